@@ -1,0 +1,44 @@
+# dragd3d: DragD3D mesh editing (geometry core, renderer, Stable Diffusion prior) in C++/LibTorch.
+cmake_minimum_required(VERSION 3.22)
+project(dragd3d VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(DRAGD3D_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(DRAGD3D_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(DRAGD3D_BUILD_FUZZERS "Build libFuzzer targets for the mesh readers (needs clang)" OFF)
+option(DRAGD3D_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(DRAGD3D_CUDA "Build the CUDA rasteriser (needs a CUDA LibTorch and nvcc)" OFF)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(Dependencies)
+include(Warnings)
+
+if(DRAGD3D_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# Where tests, benchmarks and examples find data they read but never copy.
+set(DRAGD3D_SHARED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared" CACHE PATH "The shared cases and golden data")
+set(DRAGD3D_DATA_DIR "${CMAKE_CURRENT_SOURCE_DIR}/data" CACHE PATH "Meshes the setup extracts (CGAL demo data)")
+
+add_subdirectory(src/dragd3d)
+add_subdirectory(app)
+if(DRAGD3D_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(DRAGD3D_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+if(DRAGD3D_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
+endif()

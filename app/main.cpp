@@ -1,0 +1,45 @@
+// dragd3d: the command-line entry point. Parses the subcommand, runs it, and turns every
+// dragd3d::Error into one line on stderr and a non-zero exit.
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+#include <map>
+
+#include "command.h"
+#include "dragd3d/core/error.h"
+#include "dragd3d/core/log.h"
+
+int main(int argc, char** argv) {
+  CLI::App cli{"dragd3d " DRAGD3D_VERSION
+               ": drag points of a triangle mesh; the rest of the region follows, rigid parts stay "
+               "rigid, and a Stable Diffusion prior keeps the object plausible (DragD3D)."};
+  cli.require_subcommand(1);
+  cli.set_version_flag("--version", DRAGD3D_VERSION);
+  int verbose = 0;
+  bool quiet = false;
+  cli.add_flag("-v,--verbose", verbose, "More log output (debug)");
+  cli.add_flag("-q,--quiet", quiet, "Warnings and errors only");
+
+  std::map<CLI::App*, dragd3d::app::Action> actions;
+  for (const auto& setup : dragd3d::app::registered_commands()) {
+    auto [sub, action] = setup(cli);
+    actions[sub] = std::move(action);
+  }
+  try {
+    cli.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return cli.exit(e);
+  }
+  dragd3d::log::set_verbosity(quiet ? 0 : 1 + verbose);
+  try {
+    for (auto& [sub, action] : actions)
+      if (sub->parsed()) return action();
+    return 2;
+  } catch (const dragd3d::Error& e) {
+    std::fprintf(stderr, "dragd3d: error: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "dragd3d: error: %s\n", e.what());
+    return 1;
+  }
+}

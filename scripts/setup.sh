@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# One command for a fresh Debian 12 machine: installs every dependency from Debian's archive,
+# extracts the CGAL demo meshes to data/, builds dragd3d (Release) and runs an example edit.
+#   scripts/setup.sh            everything
+#   scripts/setup.sh --no-example   skip the example edit (CI)
+#   scripts/setup.sh --deps-only    only install packages and data
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+run_example=1; build=1
+for arg in "$@"; do
+  case "$arg" in
+    --no-example) run_example=0 ;;
+    --deps-only) build=0; run_example=0 ;;
+    -h|--help) sed -n '2,7p' "$0"; exit 0 ;;
+    *) echo "setup.sh: unknown option '$arg' (see --help)" >&2; exit 2 ;;
+  esac
+done
+
+packages=(
+  build-essential cmake ninja-build pkg-config git
+  libtorch-dev libopenblas0-openmp            # LibTorch; OpenBLAS instead of the reference BLAS (~30x matmul)
+  libeigen3-dev libsuitesparse-dev            # Eigen + CHOLMOD
+  libcgal-dev libcgal-demo                    # ARAP baseline; real test meshes in its data.tar.gz
+  libtinyobjloader-dev libtinygltf-dev libstb-dev nlohmann-json3-dev
+  libcli11-dev libspdlog-dev libcpp-httplib-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  clang libclang-rt-14-dev                    # libFuzzer targets
+)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "==> installing ${#missing[@]} Debian packages: ${missing[*]}"
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO=sudo
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+if [ ! -d data/cgal/meshes ]; then
+  echo "==> extracting CGAL demo meshes to data/cgal"
+  mkdir -p data/cgal.tmp
+  tar -xzf /usr/share/doc/libcgal-dev/data.tar.gz -C data/cgal.tmp --strip-components=1 data/meshes
+  rm -rf data/cgal && mv data/cgal.tmp data/cgal
+fi
+
+[ "$build" = 1 ] || exit 0
+echo "==> building (Release) in build/"
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build build
+
+if [ "$run_example" = 1 ]; then
+  echo "==> running the example edit: examples/elephant_trunk.json"
+  ./build/app/dragd3d edit examples/elephant_trunk.json --out out/elephant_trunk
+  echo "==> done: results in out/elephant_trunk (mesh, before/after renders, log.jsonl)"
+fi

@@ -1,0 +1,27 @@
+# One static library per module; the arrows core <- mesh <- geometry <- deform -> render, diffusion
+# are the only link dependencies, so a wrong include is a link error.
+# Each module compiles every .cpp in its folder (new files need no CMake edit).
+function(dragd3d_module name)
+  cmake_parse_arguments(M "" "" "DEPS;PRIVATE_DEPS" ${ARGN})
+  file(GLOB _srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${name}/*.cpp)
+  if(NOT _srcs)  # a module still being written: an empty library keeps the tree configurable
+    set(_srcs ${CMAKE_CURRENT_BINARY_DIR}/empty_${name}.cpp)
+    file(WRITE ${_srcs} "")
+  endif()
+  add_library(dragd3d_${name} STATIC ${_srcs})
+  target_include_directories(dragd3d_${name} PUBLIC ${PROJECT_SOURCE_DIR}/src)
+  target_link_libraries(dragd3d_${name} PUBLIC ${M_DEPS} PRIVATE ${M_PRIVATE_DEPS})
+  dragd3d_warnings(dragd3d_${name})
+endfunction()
+
+dragd3d_module(core DEPS spdlog::spdlog Threads::Threads)
+dragd3d_module(mesh DEPS dragd3d_core Eigen3::Eigen PRIVATE_DEPS tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json)
+if(TINYGLTF_INCLUDE_DIR)
+  target_include_directories(dragd3d_mesh SYSTEM PRIVATE ${TINYGLTF_INCLUDE_DIR} ${STB_INCLUDE_DIR})
+  target_compile_definitions(dragd3d_mesh PRIVATE DRAGD3D_HAVE_TINYGLTF=1)
+endif()
+dragd3d_module(geometry DEPS dragd3d_mesh dragd3d_torch PRIVATE_DEPS SuiteSparse::CHOLMOD)
+dragd3d_module(render DEPS dragd3d_mesh dragd3d_torch PRIVATE_DEPS dragd3d_stb)
+dragd3d_module(diffusion DEPS dragd3d_core dragd3d_torch PRIVATE_DEPS nlohmann_json::nlohmann_json)
+dragd3d_module(deform DEPS dragd3d_geometry dragd3d_render dragd3d_diffusion nlohmann_json::nlohmann_json)
+add_subdirectory(baseline)

@@ -1,0 +1,54 @@
+#include "dragd3d/core/atomic_file.h"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <fstream>
+
+#include "dragd3d/core/check.h"
+
+namespace dragd3d {
+
+namespace fs = std::filesystem;
+
+fs::path temporary_path_for(const fs::path& path) {
+  static std::atomic<int> counter{0};
+  fs::path tmp = path;
+  tmp += fmt::format(".tmp-{}-{}", ::getpid(), counter++);
+  return tmp;
+}
+
+void commit_temporary(const fs::path& tmp, const fs::path& path) {
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw IoError(fmt::format("{}: cannot write ({})", path.string(), ec.message()));
+  }
+}
+
+void write_file_atomic(const fs::path& path, const std::function<void(std::ostream&)>& write,
+                       bool binary) {
+  const fs::path tmp = temporary_path_for(path);
+  try {
+    {
+      std::ofstream out(tmp, binary ? std::ios::binary | std::ios::out : std::ios::out);
+      DRAGD3D_CHECK_AS(IoError, out.good(), "{}: cannot write (folder missing or not writable)",
+                       path.string());
+      write(out);
+      out.flush();
+      DRAGD3D_CHECK_AS(IoError, out.good(), "{}: write failed (disk full?)", path.string());
+    }
+    commit_temporary(tmp, path);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw;
+  }
+}
+
+void write_text_atomic(const fs::path& path, const std::string& contents) {
+  write_file_atomic(path, [&](std::ostream& out) { out << contents; }, true);
+}
+
+}  // namespace dragd3d

@@ -1,0 +1,68 @@
+// The Poisson solve of Neural Jacobian Fields (paper §3.1; DESIGN §1.1): the vertices whose
+// Jacobians are least-squares closest to target matrices M solve L V = ∇ᵀA M. L is factored ONCE
+// (CHOLMOD simplicial LDLᵀ) in the constructor; every solve is two triangular solves per
+// coordinate. CHOLMOD stays behind a pimpl.
+#pragma once
+
+#include <Eigen/Core>
+#include <memory>
+#include <vector>
+
+#include "dragd3d/geometry/jacobians.h"
+
+namespace dragd3d {
+
+/// How the translation (L's null space) is fixed.
+enum class BoundaryMode {
+  /// The reference: pin one vertex, solve, then translate so that the centre of the bounding box
+  /// of the anchor vertices (the ROI boundary; all vertices if it has none) matches the original.
+  Soft,
+  /// The anchor (ROI boundary) vertices are Dirichlet constraints at their original positions.
+  Hard,
+};
+
+struct PoissonOptions {
+  BoundaryMode boundary = BoundaryMode::Soft;
+  /// Vertex indices the translation is fixed by (see BoundaryMode). Empty with Soft: all
+  /// vertices. Hard needs at least one.
+  std::vector<int> anchor_vertices;
+};
+
+class PoissonSolver {
+ public:
+  /// Builds ∇, A, L of (V, F) and factors L (reduced by the pinned / Dirichlet vertices).
+  /// `V` #V×3 rest positions (also the positions anchors keep), `F` #F×3, single component.
+  /// \throw InvalidInput on bad input; \throw SolverError when the factorisation fails, with
+  /// what to do (several components, degenerate faces).
+  PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, PoissonOptions options = {});
+  ~PoissonSolver();
+  PoissonSolver(PoissonSolver&&) noexcept;
+  PoissonSolver& operator=(PoissonSolver&&) noexcept;
+
+  int num_vertices() const;
+  int num_faces() const;
+  const PoissonOptions& options() const;
+  const SparseMatrixd& gradient() const;      ///< ∇ (3m×n)
+  const Eigen::VectorXd& mass() const;        ///< diag(A) (3m)
+  const SparseMatrixd& laplacian() const;     ///< L = ∇ᵀA∇ (n×n)
+  const Eigen::MatrixXd& rest_positions() const;
+  const JacobianStack& rest_jacobians() const;  ///< J_f of the rest positions
+
+  /// Vertices (#V×3) whose Jacobians best match `M` (3m×3 stack), translation fixed per options.
+  Eigen::MatrixXd solve(const JacobianStack& M) const;
+
+  /// Adjoint of solve: given dℓ/dV (#V×3), returns dℓ/dM (3m×3 stack). One more solve with
+  /// the same factor. For Soft, `V_solved` (the output of the forward solve) decides which
+  /// vertices span the anchors' bounding box (the re-centring is piecewise linear).
+  JacobianStack solve_adjoint(const Eigen::MatrixXd& dV, const Eigen::MatrixXd& V_solved) const;
+
+  /// Raw solve L_r x = b with the reduced factor (#V×3 → #V×3, the pinned / Dirichlet rows
+  /// zero). For benchmarks: the floor one iteration is compared against.
+  Eigen::MatrixXd solve_raw(const Eigen::MatrixXd& b) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace dragd3d

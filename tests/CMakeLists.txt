@@ -1,0 +1,36 @@
+# One GoogleTest executable per module (tests/<module>/*_test.cpp), labelled with the module name.
+# Test data: DRAGD3D_SHARED_DIR (../shared) and DRAGD3D_DATA_DIR (CGAL meshes from the setup);
+# tests that need them skip with a message when they are absent.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_library(dragd3d_test_support STATIC support/test_main.cpp support/fixtures.cpp)
+target_include_directories(dragd3d_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(dragd3d_test_support PUBLIC GTest::gtest GTest::gmock dragd3d_core dragd3d_torch)
+target_compile_definitions(dragd3d_test_support PUBLIC
+  DRAGD3D_SHARED_DIR="${DRAGD3D_SHARED_DIR}" DRAGD3D_DATA_DIR="${DRAGD3D_DATA_DIR}"
+  DRAGD3D_BINARY="$<TARGET_FILE:dragd3d>" DRAGD3D_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+function(dragd3d_test_module name)
+  file(GLOB _tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${name}/*_test.cpp)
+  if(NOT _tests)
+    return()
+  endif()
+  add_executable(${name}_tests ${_tests})
+  target_link_libraries(${name}_tests PRIVATE dragd3d_test_support ${ARGN})
+  dragd3d_warnings(${name}_tests)
+  gtest_discover_tests(${name}_tests PROPERTIES LABELS ${name} DISCOVERY_TIMEOUT 120
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+endfunction()
+
+dragd3d_test_module(core dragd3d_core)
+dragd3d_test_module(mesh dragd3d_mesh)
+dragd3d_test_module(geometry dragd3d_geometry)
+dragd3d_test_module(render dragd3d_render)
+dragd3d_test_module(diffusion dragd3d_diffusion nlohmann_json::nlohmann_json)
+dragd3d_test_module(deform dragd3d_deform)
+dragd3d_test_module(baseline dragd3d_baseline)
+dragd3d_test_module(e2e dragd3d_mesh nlohmann_json::nlohmann_json)
+if(TARGET e2e_tests)
+  add_dependencies(e2e_tests dragd3d)
+endif()
