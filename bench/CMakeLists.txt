@@ -3,7 +3,7 @@ find_package(benchmark REQUIRED)
 file(GLOB _benches CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
 foreach(_b ${_benches})
   get_filename_component(_name ${_b} NAME_WE)
-  add_executable(${_name} ${_b})
+  add_executable(${_name} ${_b} ${PROJECT_SOURCE_DIR}/tests/support/mesh_gen.cpp)
   target_include_directories(${_name} PRIVATE ${PROJECT_SOURCE_DIR}/src ${PROJECT_SOURCE_DIR}/tests)
   target_link_libraries(${_name} PRIVATE benchmark::benchmark dragd3d_deform dragd3d_render
     dragd3d_diffusion dragd3d_geometry dragd3d_mesh dragd3d_baseline nlohmann_json::nlohmann_json)

@@ -1,0 +1,146 @@
+// The Poisson solve on real meshes: the mesh's own Jacobians give back V (soft and hard), a
+// global rotation Q gives Q·V and a uniform scale s gives s·V up to translation, at scales 1,
+// 1e8 and 1e-8; CHOLMOD agrees with Eigen's LDLᵀ; failures explain themselves.
+#include "dragd3d/geometry/poisson.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <Eigen/SparseCholesky>
+
+#include "dragd3d/core/error.h"
+#include "dragd3d/geometry/submesh.h"
+#include "dragd3d/mesh/mesh.h"
+#include "geometry_fixtures.h"
+
+namespace dragd3d {
+namespace {
+
+Eigen::MatrixXd centred(const Eigen::MatrixXd& X) { return X.rowwise() - X.colwise().mean(); }
+
+JacobianStack transform_all(const JacobianStack& J, const Eigen::Matrix3d& T) {
+  JacobianStack out(J.rows(), 3);
+  for (Eigen::Index f = 0; f < J.rows() / 3; ++f) out.block<3, 3>(3 * f, 0) = T * J.block<3, 3>(3 * f, 0);
+  return out;
+}
+
+// A region of about a third of the mesh (faces whose centroid is below a height), so that the
+// hard mode has a boundary.
+std::vector<int> lower_third(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F) {
+  const double lo = V.col(1).minCoeff(), hi = V.col(1).maxCoeff();
+  std::vector<int> faces;
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    const double y = (V(F(f, 0), 1) + V(F(f, 1), 1) + V(F(f, 2), 1)) / 3;
+    if (y < lo + (hi - lo) / 3) faces.push_back(static_cast<int>(f));
+  }
+  return faces;
+}
+
+class PoissonOnMesh : public ::testing::TestWithParam<test::PropertyMesh> {};
+
+TEST_P(PoissonOnMesh, RoundTripRotationAndScale) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  if (!test::load_property_mesh(GetParam(), V, F)) GTEST_SKIP() << "skipped: " << GetParam().name << " not found";
+  const double diag = bounding_box_diagonal(V);
+
+  const PoissonSolver soft(V, F, {BoundaryMode::Soft, {}});
+  const JacobianStack& J = soft.rest_jacobians();
+  EXPECT_LE((soft.solve(J) - V).cwiseAbs().maxCoeff(), 1e-8 * diag) << "soft round trip";
+
+  const Eigen::Matrix3d Q = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, -0.5).normalized()).toRotationMatrix();
+  const Eigen::MatrixXd VQ = soft.solve(transform_all(J, Q));
+  EXPECT_LE((centred(VQ) - centred(V * Q.transpose())).cwiseAbs().maxCoeff(), 1e-8 * diag) << "rotation";
+
+  const double s = 1.7;
+  const Eigen::MatrixXd Vs = soft.solve(J * s);
+  EXPECT_LE((centred(Vs) - centred(V * s)).cwiseAbs().maxCoeff(), 1e-8 * diag * s) << "scale";
+
+  // Hard: a sub-region with its boundary as Dirichlet vertices.
+  const SubMesh roi = extract_submesh(V, F, lower_third(V, F));
+  ASSERT_FALSE(roi.boundary_vertices.empty());
+  const PoissonSolver hard(roi.V, roi.F, {BoundaryMode::Hard, roi.boundary_vertices});
+  EXPECT_LE((hard.solve(hard.rest_jacobians()) - roi.V).cwiseAbs().maxCoeff(), 1e-8 * diag) << "hard round trip";
+  // Soft on the same region, re-centred on its boundary's bounding box.
+  const PoissonSolver soft_roi(roi.V, roi.F, {BoundaryMode::Soft, roi.boundary_vertices});
+  EXPECT_LE((soft_roi.solve(soft_roi.rest_jacobians()) - roi.V).cwiseAbs().maxCoeff(), 1e-8 * diag)
+      << "soft round trip on a region";
+}
+
+std::string mesh_name(const ::testing::TestParamInfo<test::PropertyMesh>& info) {
+  std::string s = info.param.name + (info.param.scale == 1 ? "" : info.param.scale > 1 ? "_x1e8" : "_x1em8");
+  for (char& c : s)
+    if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+  return s;
+}
+
+INSTANTIATE_TEST_SUITE_P(Meshes, PoissonOnMesh, ::testing::ValuesIn(test::property_meshes()), mesh_name);
+
+TEST(Poisson, CholmodAgreesWithEigenLDLT) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::sphere_mesh(3, V, F);
+  const PoissonSolver solver(V, F, {BoundaryMode::Soft, {}});
+  // solve_raw pins vertex 0: compare with Eigen on L without row/column 0.
+  const Eigen::Index n = V.rows();
+  Eigen::MatrixXd b = Eigen::MatrixXd::Random(n, 3);
+  b.row(0).setZero();
+  const Eigen::MatrixXd x = solver.solve_raw(b);
+  const SparseMatrixd Lr = solver.laplacian().bottomRightCorner(n - 1, n - 1);
+  Eigen::SimplicialLDLT<SparseMatrixd> ldlt(Lr);
+  ASSERT_EQ(ldlt.info(), Eigen::Success);
+  const Eigen::MatrixXd xe = ldlt.solve(b.bottomRows(n - 1));
+  EXPECT_LE((x.bottomRows(n - 1) - xe).cwiseAbs().maxCoeff() / xe.cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_EQ(x.row(0).norm(), 0.0);
+}
+
+TEST(Poisson, HardBoundaryVerticesStayExactly) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::grid_mesh(12, 9, V, F);
+  std::vector<int> boundary;
+  for (int v = 0; v < V.rows(); ++v)
+    if (V(v, 0) == 0 || V(v, 0) == 1 || V(v, 1) == 0 || V(v, 1) == 1) boundary.push_back(v);
+  const PoissonSolver hard(V, F, {BoundaryMode::Hard, boundary});
+  const Eigen::Matrix3d Q = Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  const Eigen::MatrixXd X = hard.solve(transform_all(hard.rest_jacobians(), Q));
+  for (int v : boundary) EXPECT_EQ((X.row(v) - V.row(v)).norm(), 0.0) << "vertex " << v;
+}
+
+TEST(Poisson, SoftKeepsTheAnchorBoundingBoxCentre) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::grid_mesh(10, 10, V, F);
+  const std::vector<int> anchors = {0, 5, 10, 60};
+  const PoissonSolver soft(V, F, {BoundaryMode::Soft, anchors});
+  const Eigen::MatrixXd X = soft.solve(soft.rest_jacobians() * 2.0);
+  Eigen::RowVector3d lo = X.row(anchors[0]), hi = lo, lo0 = V.row(anchors[0]), hi0 = lo0;
+  for (int a : anchors) {
+    lo = lo.cwiseMin(X.row(a)), hi = hi.cwiseMax(X.row(a));
+    lo0 = lo0.cwiseMin(V.row(a)), hi0 = hi0.cwiseMax(V.row(a));
+  }
+  EXPECT_LE(((lo + hi) - (lo0 + hi0)).norm(), 1e-12);
+}
+
+TEST(Poisson, SeveralComponentsIsAnExplainedSolverError) {
+  Eigen::MatrixXd V(6, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 5, 0, 0, 6, 0, 0, 5, 1, 0;
+  Eigen::MatrixXi F(2, 3);
+  F << 0, 1, 2, 3, 4, 5;
+  try {
+    PoissonSolver solver(V, F);
+    FAIL() << "no throw";
+  } catch (const SolverError& e) {
+    EXPECT_NE(std::string(e.what()).find("2 connected components"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Poisson, HardWithoutBoundaryIsAnError) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::sphere_mesh(1, V, F);
+  EXPECT_THROW(PoissonSolver(V, F, {BoundaryMode::Hard, {}}), InvalidInput);
+}
+
+}  // namespace
+}  // namespace dragd3d
