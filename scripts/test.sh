@@ -21,8 +21,7 @@ ctest --test-dir build --output-on-failure -j "$jobs"
 
 if [ "$asan" = 1 ]; then
   echo "==> AddressSanitizer + UBSan: core, mesh and geometry suites"
-  cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DDRAGD3D_SANITIZE=ON \
-    -DDRAGD3D_BUILD_BENCH=OFF >/dev/null
+  cmake --preset asan >/dev/null
   cmake --build build-asan --target core_tests mesh_tests geometry_tests e2e_tests dragd3d
   ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=print_stacktrace=1 \
     ctest --test-dir build-asan --output-on-failure -j "$jobs" -L 'core|mesh|geometry|e2e' -LE slow
