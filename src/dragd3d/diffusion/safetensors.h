@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -43,5 +44,16 @@ class SafeTensorsFile {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+}  // namespace dragd3d
+
+namespace dragd3d {
+
+/// Writes `tensors` (CPU, contiguous copies are made; F32/F16/BF16/I64/...) to `path` as a
+/// safetensors file, in the order given, with an optional `__metadata__` map; atomic.
+/// \throw IoError when the file cannot be written, InvalidInput for an unsupported dtype.
+void write_safetensors(const std::filesystem::path& path,
+                       const std::vector<std::pair<std::string, at::Tensor>>& tensors,
+                       const std::map<std::string, std::string>& metadata = {});
 
 }  // namespace dragd3d
