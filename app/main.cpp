@@ -1,5 +1,7 @@
 // dragd3d: the command-line entry point. Parses the subcommand, runs it, and turns every
 // dragd3d::Error into one line on stderr and a non-zero exit.
+#include <ATen/Parallel.h>
+
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
@@ -8,6 +10,7 @@
 #include "command.h"
 #include "dragd3d/core/error.h"
 #include "dragd3d/core/log.h"
+#include "dragd3d/core/threads.h"
 
 int main(int argc, char** argv) {
   CLI::App cli{"dragd3d " DRAGD3D_VERSION
@@ -32,6 +35,8 @@ int main(int argc, char** argv) {
   }
   dragd3d::log::set_verbosity(quiet ? 0 : 1 + verbose);
   try {
+    // LibTorch defaults to one thread here; use the machine (or DRAGD3D_THREADS).
+    at::set_num_threads(dragd3d::thread_count());
     for (auto& [sub, action] : actions)
       if (sub->parsed()) return action();
     return 2;
