@@ -6,7 +6,7 @@ include(GoogleTest)
 
 add_library(dragd3d_test_support STATIC support/test_main.cpp support/fixtures.cpp support/gradcheck.cpp support/mesh_gen.cpp)
 target_include_directories(dragd3d_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
-target_link_libraries(dragd3d_test_support PUBLIC GTest::gtest GTest::gmock dragd3d_core dragd3d_torch)
+target_link_libraries(dragd3d_test_support PUBLIC GTest::gtest GTest::gmock dragd3d_core dragd3d_torch Eigen3::Eigen)
 target_compile_definitions(dragd3d_test_support PUBLIC
   DRAGD3D_SHARED_DIR="${DRAGD3D_SHARED_DIR}" DRAGD3D_DATA_DIR="${DRAGD3D_DATA_DIR}"
   DRAGD3D_BINARY="$<TARGET_FILE:dragd3d>" DRAGD3D_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
