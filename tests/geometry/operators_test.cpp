@@ -13,6 +13,11 @@
 namespace dragd3d {
 namespace {
 
+double max_abs(SparseMatrixd m) {
+  m.makeCompressed();
+  return m.nonZeros() == 0 ? 0.0 : Eigen::Map<const Eigen::VectorXd>(m.valuePtr(), m.nonZeros()).cwiseAbs().maxCoeff();
+}
+
 class OperatorsOnMesh : public ::testing::TestWithParam<test::PropertyMesh> {};
 
 TEST_P(OperatorsOnMesh, LaplacianProperties) {
@@ -27,13 +32,13 @@ TEST_P(OperatorsOnMesh, LaplacianProperties) {
   EXPECT_LE(L1.cwiseAbs().maxCoeff() / diag_max, 1e-10) << "L·1 != 0";
 
   const SparseMatrixd asym = L - SparseMatrixd(L.transpose());
-  EXPECT_LE(asym.cwiseAbs().coeffs().maxCoeff() / diag_max, 1e-14) << "L not symmetric";
+  EXPECT_LE(max_abs(asym) / diag_max, 1e-14) << "L not symmetric";
 
   const SparseMatrixd G = gradient_operator(V, F);
   const Eigen::VectorXd A = mass_matrix_diagonal(V, F);
   const SparseMatrixd GtAG = SparseMatrixd(G.transpose()) * A.asDiagonal() * G;
   const SparseMatrixd diff = L - GtAG;
-  EXPECT_LE(diff.cwiseAbs().coeffs().maxCoeff() / diag_max, 1e-10) << "L != ∇ᵀA∇";
+  EXPECT_LE(max_abs(diff) / diag_max, 1e-10) << "L != ∇ᵀA∇";
 }
 
 TEST_P(OperatorsOnMesh, GradientOfLinearFunctionIsItsTangentialPart) {

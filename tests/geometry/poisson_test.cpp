@@ -57,7 +57,8 @@ TEST_P(PoissonOnMesh, RoundTripRotationAndScale) {
   EXPECT_LE((centred(Vs) - centred(V * s)).cwiseAbs().maxCoeff(), 1e-8 * diag * s) << "scale";
 
   // Hard: a sub-region with its boundary as Dirichlet vertices.
-  const SubMesh roi = extract_submesh(V, F, lower_third(V, F));
+  const std::vector<int> region = lower_third(V, F);
+  const SubMesh roi = extract_submesh(V, F, region, {region.front()});
   ASSERT_FALSE(roi.boundary_vertices.empty());
   const PoissonSolver hard(roi.V, roi.F, {BoundaryMode::Hard, roi.boundary_vertices});
   EXPECT_LE((hard.solve(hard.rest_jacobians()) - roi.V).cwiseAbs().maxCoeff(), 1e-8 * diag) << "hard round trip";
@@ -132,6 +133,21 @@ TEST(Poisson, SeveralComponentsIsAnExplainedSolverError) {
     FAIL() << "no throw";
   } catch (const SolverError& e) {
     EXPECT_NE(std::string(e.what()).find("2 connected components"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Poisson, HardNeedsABoundaryVertexInEveryComponent) {
+  Eigen::MatrixXd V(6, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 5, 0, 0, 6, 0, 0, 5, 1, 0;
+  Eigen::MatrixXi F(2, 3);
+  F << 0, 1, 2, 3, 4, 5;
+  EXPECT_NO_THROW(PoissonSolver(V, F, {BoundaryMode::Hard, {0, 3}}));
+  try {
+    PoissonSolver solver(V, F, {BoundaryMode::Hard, {0}});
+    FAIL() << "no throw";
+  } catch (const SolverError& e) {
+    EXPECT_NE(std::string(e.what()).find("1 of the region's 2 connected components touch no boundary vertex"),
+              std::string::npos) << e.what();
   }
 }
 

@@ -12,23 +12,24 @@ namespace dragd3d {
 
 namespace {
 
-// Connected components over shared vertices, to explain a failed factorisation.
-int count_components(const Eigen::MatrixXi& F, int n) {
+// Component id (0, 1, ...) of each vertex, over shared faces; unreferenced vertices get their own.
+std::vector<int> vertex_components(const Eigen::MatrixXi& F, int n) {
   std::vector<int> parent(n);
   std::iota(parent.begin(), parent.end(), 0);
   auto find = [&](int x) {
     while (parent[x] != x) x = parent[x] = parent[parent[x]];
     return x;
   };
-  std::vector<char> used(n, 0);
   for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int c = 0; c < 3; ++c) {
-      used[F(f, c)] = 1;
-      parent[find(F(f, c))] = find(F(f, (c + 1) % 3));
-    }
-  int count = 0;
-  for (int v = 0; v < n; ++v) count += used[v] && find(v) == v;
-  return count;
+    for (int c = 0; c < 3; ++c) parent[find(F(f, c))] = find(F(f, (c + 1) % 3));
+  std::vector<int> id(n, -1), out(n);
+  int next = 0;
+  for (int v = 0; v < n; ++v) {
+    const int r = find(v);
+    if (id[r] < 0) id[r] = next++;
+    out[v] = id[r];
+  }
+  return out;
 }
 
 }  // namespace
@@ -97,11 +98,31 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   for (int a : s.options.anchor_vertices)
     DRAGD3D_CHECK(a >= 0 && a < n, "PoissonSolver: anchor vertex {} is out of range (mesh has {} vertices)", a, n);
 
-  std::vector<char> fixed(n, 0);
-  if (s.options.boundary == BoundaryMode::Hard) {
+  if (s.options.boundary == BoundaryMode::Hard)
     DRAGD3D_CHECK(!s.options.anchor_vertices.empty(),
                   "PoissonSolver: boundary \"hard\" needs ROI boundary vertices, and this region has "
                   "none (it is a whole component); use boundary \"soft\"");
+  // A singular system would still factor (with a tiny pivot) and give garbage: check first.
+  const std::vector<int> component = vertex_components(F, n);
+  const int components = *std::max_element(component.begin(), component.end()) + 1;
+  if (s.options.boundary == BoundaryMode::Soft) {
+    DRAGD3D_CHECK_AS(SolverError, components == 1,
+                     "Laplacian not positive definite: the region has {} connected components; "
+                     "dragd3d keeps the one with the handles — pass --keep-components to override",
+                     components);
+  } else {
+    std::vector<char> anchored(components, 0);
+    for (int a : s.options.anchor_vertices) anchored[component[a]] = 1;
+    for (int c = 0; c < components; ++c)
+      DRAGD3D_CHECK_AS(SolverError, anchored[c],
+                       "Laplacian not positive definite: {} of the region's {} connected components "
+                       "touch no boundary vertex, so boundary \"hard\" cannot fix them; use "
+                       "boundary \"soft\" or a region that is one component",
+                       std::count(anchored.begin(), anchored.end(), 0), components);
+  }
+
+  std::vector<char> fixed(n, 0);
+  if (s.options.boundary == BoundaryMode::Hard) {
     for (int a : s.options.anchor_vertices) fixed[a] = 1;
   } else {
     fixed[0] = 1;  // Pin one vertex; the re-centring below removes its arbitrariness.
@@ -169,17 +190,10 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   s.factor = cholmod_analyze(&A, &s.common);
   DRAGD3D_CHECK_AS(SolverError, s.factor, "Poisson solver: CHOLMOD analysis failed (status {})", s.common.status);
   const int ok = cholmod_factorize(&A, s.factor, &s.common);
-  if (!ok || s.common.status != CHOLMOD_OK) {
-    const int components = count_components(F, n);
-    throw SolverError(
-        components > 1
-            ? fmt::format("Laplacian not positive definite: the region has {} connected components; "
-                          "dragd3d keeps the one with the handles — pass --keep-components to override",
-                          components)
-            : fmt::format("Laplacian not positive definite (CHOLMOD status {}): the region has "
-                          "degenerate faces or unreferenced vertices; run `dragd3d info` on the mesh",
-                          s.common.status));
-  }
+  DRAGD3D_CHECK_AS(SolverError, ok && s.common.status == CHOLMOD_OK,
+                   "Laplacian not positive definite (CHOLMOD status {}): the region has degenerate "
+                   "faces or unreferenced vertices; run `dragd3d info` on the mesh",
+                   s.common.status);
 }
 
 PoissonSolver::~PoissonSolver() = default;

@@ -1,5 +1,6 @@
 #include "dragd3d/geometry/poisson_op.h"
 
+#include <torch/custom_class.h>
 #include <torch/torch.h>
 
 #include "dragd3d/core/check.h"
@@ -14,6 +15,8 @@ using RowMatrix3 = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
 struct SolverHolder : torch::CustomClassHolder {
   std::shared_ptr<const PoissonSolver> solver;
 };
+// IValue can only carry registered custom classes.
+const auto kSolverHolderRegistration = torch::class_<SolverHolder>("dragd3d", "PoissonSolverHolder");
 
 class PoissonSolveFunction : public torch::autograd::Function<PoissonSolveFunction> {
  public:
