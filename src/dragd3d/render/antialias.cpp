@@ -1,0 +1,316 @@
+#include "dragd3d/render/antialias.h"
+
+#include <ATen/ATen.h>
+#include <ATen/Parallel.h>
+#include <torch/csrc/autograd/custom_function.h>
+
+#include <algorithm>
+#include <cmath>
+#include <unordered_map>
+#include <vector>
+
+#include "dragd3d/render/op_checks.h"
+
+namespace dragd3d {
+
+namespace {
+
+using torch::autograd::AutogradContext;
+using torch::autograd::variable_list;
+
+struct Event {
+  int64_t a, o;  // flat pixel indices (b·H·W + y·W + x): front pixel, other pixel
+  int64_t f;     // front face
+  int64_t k;     // crossing edge of f (opposite corner k)
+  double t;      // crossing position from a's centre, in [0, 1]
+};
+
+struct Screen {
+  double x, y;
+  bool ok;
+};
+
+template <typename scalar_t>
+inline Screen to_screen(const scalar_t* c, int H, int W) {
+  const double w = c[3];
+  if (!(w > 0)) return {0, 0, false};
+  return {(c[0] / w + 1.0) * 0.5 * W, (c[1] / w + 1.0) * 0.5 * H, true};
+}
+
+// Edge function of edge i→j at p (unsigned: its sign is the side).
+inline double edge_fn(const Screen& i, const Screen& j, double px, double py) {
+  return (j.x - i.x) * (py - i.y) - (j.y - i.y) * (px - i.x);
+}
+
+template <typename scalar_t>
+void find_events(const at::Tensor& rast_t, const at::Tensor& clip_t, const at::Tensor& tri_t, const at::Tensor& nb_t,
+                 std::vector<Event>& events) {
+  const int64_t B = rast_t.size(0), NV = clip_t.size(1);
+  const int H = static_cast<int>(rast_t.size(1)), W = static_cast<int>(rast_t.size(2));
+  const scalar_t* rast = rast_t.data_ptr<scalar_t>();
+  const scalar_t* clip = clip_t.data_ptr<scalar_t>();
+  const int64_t* tri = tri_t.data_ptr<int64_t>();
+  const int64_t* nb = nb_t.data_ptr<int64_t>();
+  std::vector<std::vector<Event>> rows(static_cast<size_t>(B * H));
+  at::parallel_for(0, B * H, 16, [&](int64_t begin, int64_t end) {
+    for (int64_t row = begin; row < end; ++row) {
+      const int64_t b = row / H;
+      const int y = static_cast<int>(row % H);
+      const scalar_t* cv = clip + b * NV * 4;
+      auto& out = rows[static_cast<size_t>(row)];
+      for (int x = 0; x < W; ++x) {
+        for (int dir = 0; dir < 2; ++dir) {
+          const int x1 = dir == 0 ? x + 1 : x, y1 = dir == 0 ? y : y + 1;
+          if (x1 >= W || y1 >= H) continue;
+          const int64_t p0 = (b * H + y) * W + x, p1 = (b * H + y1) * W + x1;
+          const int64_t f0 = static_cast<int64_t>(rast[p0 * 4 + 3]) - 1;
+          const int64_t f1 = static_cast<int64_t>(rast[p1 * 4 + 3]) - 1;
+          if (f0 == f1) continue;
+          bool first_front;
+          if (f0 < 0) first_front = false;
+          else if (f1 < 0) first_front = true;
+          else first_front = rast[p0 * 4 + 2] <= rast[p1 * 4 + 2];
+          const int64_t pa = first_front ? p0 : p1, po = first_front ? p1 : p0;
+          const int64_t f = first_front ? f0 : f1;
+          const double ax = (first_front ? x : x1) + 0.5, ay = (first_front ? y : y1) + 0.5;
+          const double ox = (first_front ? x1 : x) + 0.5, oy = (first_front ? y1 : y) + 0.5;
+          // Follow the segment a→o across the surface at a: through edges where the surface
+          // continues (to the neighbour face) until it leaves through a silhouette edge.
+          int64_t cur = f;
+          double t_exit = -1;
+          int exit_k = -1;
+          for (int step = 0; step < 8 && cur >= 0; ++step) {
+            Screen s[3];
+            bool ok = true;
+            for (int i = 0; i < 3; ++i) {
+              s[i] = to_screen(cv + tri[3 * cur + i] * 4, H, W);
+              ok = ok && s[i].ok;
+            }
+            if (!ok) break;
+            const double area = edge_fn(s[0], s[1], s[2].x, s[2].y);
+            if (area == 0) break;
+            const double sigma = area > 0 ? 1.0 : -1.0;
+            int best_k = -1;
+            double best_t = 1.0;
+            for (int k = 0; k < 3; ++k) {
+              const Screen& si = s[(k + 1) % 3];
+              const Screen& sj = s[(k + 2) % 3];
+              const double ea = sigma * edge_fn(si, sj, ax, ay);
+              const double eo = sigma * edge_fn(si, sj, ox, oy);
+              if (!(eo < ea) || !(eo < 0)) continue;  // the segment does not leave through this edge
+              const double t = std::max(0.0, ea) / (std::max(0.0, ea) - eo);
+              if (t < best_t) {
+                best_t = t;
+                best_k = k;
+              }
+            }
+            if (best_k < 0) break;  // o lies on this face: no silhouette between a and o
+            const int64_t g = nb[3 * cur + best_k];
+            bool continues = false;
+            if (g >= 0) {
+              const int64_t vi = tri[3 * cur + (best_k + 1) % 3], vj = tri[3 * cur + (best_k + 2) % 3];
+              int64_t vg = -1;
+              for (int i = 0; i < 3; ++i)
+                if (tri[3 * g + i] != vi && tri[3 * g + i] != vj) vg = tri[3 * g + i];
+              const Screen q = vg >= 0 ? to_screen(cv + vg * 4, H, W) : Screen{0, 0, false};
+              if (q.ok) {
+                const Screen& si = s[(best_k + 1) % 3];
+                const Screen& sj = s[(best_k + 2) % 3];
+                continues = edge_fn(si, sj, s[best_k].x, s[best_k].y) * edge_fn(si, sj, q.x, q.y) < 0;
+              }
+            }
+            if (!continues) {
+              // Each silhouette edge is handled in one direction only: horizontal pixel pairs for
+              // edges closer to vertical, vertical pairs for edges closer to horizontal (as in the
+              // paper); otherwise a diagonal edge would be blended twice.
+              const Screen& si = s[(best_k + 1) % 3];
+              const Screen& sj = s[(best_k + 2) % 3];
+              const bool more_vertical = std::abs(sj.x - si.x) <= std::abs(sj.y - si.y);
+              if (more_vertical == (dir == 0)) {
+                t_exit = best_t;
+                exit_k = best_k;
+              }
+              break;
+            }
+            if (g == (first_front ? f1 : f0)) break;  // the other pixel shows the continuation
+            cur = g;
+          }
+          if (exit_k < 0) continue;
+          out.push_back({pa, po, cur, exit_k, std::min(1.0, t_exit)});
+        }
+      }
+    }
+  });
+  size_t total = 0;
+  for (const auto& r : rows) total += r.size();
+  events.reserve(total);
+  for (const auto& r : rows) events.insert(events.end(), r.begin(), r.end());
+}
+
+class AntialiasFunction : public torch::autograd::Function<AntialiasFunction> {
+ public:
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& color, const at::Tensor& rast,
+                            const at::Tensor& clip, const at::Tensor& tri, const at::Tensor& nb) {
+    at::Tensor out = color.clone();
+    const int64_t C = color.size(3);
+    std::vector<Event> events;
+    AT_DISPATCH_FLOATING_TYPES(color.scalar_type(), "antialias", [&] {
+      find_events<scalar_t>(rast, clip, tri, nb, events);
+      const scalar_t* c = color.data_ptr<scalar_t>();
+      scalar_t* o = out.data_ptr<scalar_t>();
+      for (const Event& e : events) {
+        if (e.t > 0.5) {
+          const double alpha = e.t - 0.5;
+          for (int64_t ch = 0; ch < C; ++ch)
+            o[e.o * C + ch] += static_cast<scalar_t>(alpha * (c[e.a * C + ch] - c[e.o * C + ch]));
+        } else {
+          const double beta = 0.5 - e.t;
+          for (int64_t ch = 0; ch < C; ++ch)
+            o[e.a * C + ch] += static_cast<scalar_t>(beta * (c[e.o * C + ch] - c[e.a * C + ch]));
+        }
+      }
+    });
+    at::Tensor ev = at::empty({static_cast<int64_t>(events.size()), 4}, at::kLong);
+    at::Tensor et = at::empty({static_cast<int64_t>(events.size())}, at::kDouble);
+    int64_t* evp = ev.data_ptr<int64_t>();
+    double* etp = et.data_ptr<double>();
+    for (size_t i = 0; i < events.size(); ++i) {
+      evp[4 * i] = events[i].a;
+      evp[4 * i + 1] = events[i].o;
+      evp[4 * i + 2] = events[i].f;
+      evp[4 * i + 3] = events[i].k;
+      etp[i] = events[i].t;
+    }
+    ctx->save_for_backward({color, rast, clip, tri, ev, et});
+    return out;
+  }
+
+  static variable_list backward(AutogradContext* ctx, variable_list grad_outputs) {
+    const auto s = ctx->get_saved_variables();
+    const at::Tensor &color = s[0], &rast = s[1], &clip = s[2], &tri_t = s[3], &ev = s[4], &et = s[5];
+    const at::Tensor grad = grad_outputs[0].contiguous();
+    at::Tensor gcolor = grad.clone();
+    at::Tensor gclip = at::zeros_like(clip);
+    const int64_t C = color.size(3), NV = clip.size(1);
+    const int H = static_cast<int>(rast.size(1)), W = static_cast<int>(rast.size(2));
+    const int64_t HW = static_cast<int64_t>(H) * W;
+    AT_DISPATCH_FLOATING_TYPES(color.scalar_type(), "antialias_backward", [&] {
+      const scalar_t* c = color.data_ptr<scalar_t>();
+      const scalar_t* g = grad.data_ptr<scalar_t>();
+      const scalar_t* cl = clip.data_ptr<scalar_t>();
+      const int64_t* tri = tri_t.data_ptr<int64_t>();
+      scalar_t* gc = gcolor.data_ptr<scalar_t>();
+      scalar_t* gcl = gclip.data_ptr<scalar_t>();
+      const int64_t* evp = ev.data_ptr<int64_t>();
+      const double* etp = et.data_ptr<double>();
+      for (int64_t i = 0; i < ev.size(0); ++i) {
+        const int64_t a = evp[4 * i], o = evp[4 * i + 1], f = evp[4 * i + 2], k = evp[4 * i + 3];
+        const double t = etp[i];
+        double gt = 0;
+        if (t > 0.5) {
+          const double alpha = t - 0.5;
+          for (int64_t ch = 0; ch < C; ++ch) {
+            const double go = g[o * C + ch];
+            gc[a * C + ch] += static_cast<scalar_t>(alpha * go);
+            gc[o * C + ch] -= static_cast<scalar_t>(alpha * go);
+            gt += go * (c[a * C + ch] - c[o * C + ch]);
+          }
+        } else {
+          const double beta = 0.5 - t;
+          for (int64_t ch = 0; ch < C; ++ch) {
+            const double ga = g[a * C + ch];
+            gc[o * C + ch] += static_cast<scalar_t>(beta * ga);
+            gc[a * C + ch] -= static_cast<scalar_t>(beta * ga);
+            gt -= ga * (c[o * C + ch] - c[a * C + ch]);
+          }
+        }
+        if (gt == 0 || t >= 1.0) continue;
+        // t = Ea / (Ea − Eo) with E the edge function of edge i→j at the two pixel centres.
+        const int64_t b = a / HW;
+        const double ax = (a % HW) % W + 0.5, ay = static_cast<double>((a % HW) / W) + 0.5;
+        const double ox = (o % HW) % W + 0.5, oy = static_cast<double>((o % HW) / W) + 0.5;
+        const int64_t vi = tri[3 * f + (k + 1) % 3], vj = tri[3 * f + (k + 2) % 3];
+        const scalar_t* ci = cl + (b * NV + vi) * 4;
+        const scalar_t* cj = cl + (b * NV + vj) * 4;
+        const Screen si = to_screen(ci, H, W), sj = to_screen(cj, H, W);
+        const double Ea = edge_fn(si, sj, ax, ay), Eo = edge_fn(si, sj, ox, oy);
+        const double den = Ea - Eo;
+        if (den == 0) continue;
+        const double dEa = gt * (-Eo) / (den * den), dEo = gt * Ea / (den * den);
+        // dE/d(six, siy, sjx, sjy) at p: (sjy − py, px − sjx, py − siy, −(px − six)).
+        const double gsix = dEa * (sj.y - ay) + dEo * (sj.y - oy);
+        const double gsiy = dEa * (ax - sj.x) + dEo * (ox - sj.x);
+        const double gsjx = dEa * (ay - si.y) + dEo * (oy - si.y);
+        const double gsjy = -dEa * (ax - si.x) - dEo * (ox - si.x);
+        auto to_clip = [&](const scalar_t* cc, double gsx, double gsy, scalar_t* out) {
+          const double w = cc[3];
+          const double kx = 0.5 * W / w, ky = 0.5 * H / w;
+          out[0] += static_cast<scalar_t>(gsx * kx);
+          out[1] += static_cast<scalar_t>(gsy * ky);
+          out[3] += static_cast<scalar_t>(-(gsx * kx * cc[0] + gsy * ky * cc[1]) / w);
+        };
+        to_clip(ci, gsix, gsiy, gcl + (b * NV + vi) * 4);
+        to_clip(cj, gsjx, gsjy, gcl + (b * NV + vj) * 4);
+      }
+    });
+    return {gcolor, at::Tensor(), gclip, at::Tensor(), at::Tensor()};
+  }
+};
+
+}  // namespace
+
+at::Tensor edge_neighbors(const at::Tensor& tri) {
+  detail::check_shape("edge_neighbors", "tri", tri, {-1, 3}, "[F, 3]");
+  const at::Tensor t = tri.to(at::kCPU, at::kLong).contiguous();
+  const int64_t F = t.size(0);
+  const int64_t* p = t.data_ptr<int64_t>();
+  at::Tensor out = at::full({F, 3}, -1, at::kLong);
+  int64_t* o = out.data_ptr<int64_t>();
+  struct Slot {
+    int64_t face = -1, k = -1;
+    int count = 0;
+  };
+  std::unordered_map<uint64_t, Slot> edges;
+  edges.reserve(static_cast<size_t>(F * 2));
+  auto key = [](int64_t a, int64_t b) {
+    if (a > b) std::swap(a, b);
+    return (static_cast<uint64_t>(a) << 32) ^ static_cast<uint64_t>(b);
+  };
+  for (int64_t f = 0; f < F; ++f)
+    for (int k = 0; k < 3; ++k) {
+      Slot& s = edges[key(p[3 * f + (k + 1) % 3], p[3 * f + (k + 2) % 3])];
+      ++s.count;
+      if (s.count == 1) {
+        s.face = f;
+        s.k = k;
+      } else if (s.count == 2) {
+        o[3 * f + k] = s.face;
+        o[3 * s.face + s.k] = f;
+      } else if (s.count == 3) {  // non-manifold: every face of the edge sees a boundary
+        o[3 * f + k] = -1;
+        const int64_t g = o[3 * s.face + s.k];
+        o[3 * s.face + s.k] = -1;
+        if (g >= 0)
+          for (int kk = 0; kk < 3; ++kk)
+            if (o[3 * g + kk] == s.face) o[3 * g + kk] = -1;
+      }
+    }
+  return out;
+}
+
+at::Tensor antialias(const at::Tensor& color, const at::Tensor& rast, const at::Tensor& clip, const at::Tensor& tri,
+                     const at::Tensor& neighbors) {
+  detail::check_shape("antialias", "rast", rast, {-1, -1, -1, 4}, "[B, H, W, 4]");
+  detail::check_floating("antialias", "rast", rast);
+  detail::check_shape("antialias", "color", color, {rast.size(0), rast.size(1), rast.size(2), -1}, "[B, H, W, C]");
+  detail::check_shape("antialias", "clip", clip, {rast.size(0), -1, 4}, "[B, V, 4]");
+  detail::check_shape("antialias", "tri", tri, {-1, 3}, "[F, 3]");
+  detail::check_shape("antialias", "neighbors", neighbors, {tri.size(0), 3}, "[F, 3]");
+  detail::check_same("antialias", "color", color, rast, "rast");
+  detail::check_same("antialias", "clip", clip, rast, "rast");
+  DRAGD3D_CHECK(rast.device().is_cpu(), "antialias: only the CPU implementation exists, got {}", rast.device().str());
+  return AntialiasFunction::apply(color.contiguous(), rast.detach().contiguous(), clip.contiguous(),
+                                  tri.to(at::kLong).contiguous(), neighbors.to(at::kLong).contiguous());
+}
+
+}  // namespace dragd3d

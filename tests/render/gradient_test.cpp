@@ -1,0 +1,181 @@
+// Gradients of image losses against central finite differences (float64, tests/support/
+// gradcheck.h): perspective-correct barycentrics w.r.t. clip coordinates, vertex positions with
+// interior-only motion (barycentrics, UVs, texture slope, normals, lighting), vertex positions
+// with silhouette motion (the antialiasing path), and the texture.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include <Eigen/Core>
+
+#include "dragd3d/render/rasterize.h"
+#include "dragd3d/render/renderer.h"
+#include "render/render_fixtures.h"
+#include "support/gradcheck.h"
+
+namespace dragd3d {
+namespace {
+
+// Σ w ⊙ image with fixed random weights: every pixel and channel matters.
+torch::Tensor weighted_sum(const torch::Tensor& image, int64_t seed) {
+  torch::Generator gen = at::detail::createCPUGenerator(static_cast<uint64_t>(seed));
+  const torch::Tensor w = torch::rand(image.sizes(), gen, torch::kFloat64);
+  return (image * w).sum();
+}
+
+/// A 3×3-vertex grid over [−0.6, 0.6]² at z = 0 (8 triangles), UVs from positions.
+void grid(Eigen::MatrixXd& V, Eigen::MatrixXi& F) {
+  V.resize(9, 3);
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) V.row(i * 3 + j) << -0.6 + 0.6 * j, -0.6 + 0.6 * i, 0.0;
+  F.resize(8, 3);
+  int f = 0;
+  for (int i = 0; i < 2; ++i)
+    for (int j = 0; j < 2; ++j) {
+      const int a = i * 3 + j;
+      F.row(f++) << a, a + 1, a + 4;
+      F.row(f++) << a, a + 4, a + 3;
+    }
+}
+
+Camera oblique(int res) {
+  Camera c;
+  c.elevation_deg = 12;
+  c.azimuth_deg = 21;
+  c.distance = 2.6;
+  c.width = c.height = res;
+  return c;
+}
+
+TEST(RenderGradient, BarycentricsWrtClipCoordinates) {
+  // One triangle with distinct w per vertex (perspective); loss on u, v of every covered pixel.
+  const torch::Tensor clip0 =
+      torch::tensor({-0.7, -0.6, 0.1, 1.0, 0.8, -0.4, 0.3, 1.6, -0.1, 0.9, 0.2, 1.3}, torch::kFloat64).reshape({1, 3, 4});
+  const torch::Tensor tri = torch::tensor({0, 1, 2}, torch::kLong).reshape({1, 3});
+  auto f = [&](const torch::Tensor& clip) {
+    const torch::Tensor rast = rasterize(clip, tri, 20, 20);
+    return weighted_sum(rast.slice(3, 0, 2), 5);
+  };
+  test::GradcheckOptions o;
+  o.eps = 1e-7;
+  o.rtol = 1e-5;
+  const auto r = test::gradcheck(f, clip0, o);
+  EXPECT_LT(r.rel_error, 1e-5) << r.report;
+  EXPECT_GT(r.max_abs_numeric, 1e-3);
+}
+
+TEST(RenderGradient, VertexPositionsInteriorMotion) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  grid(V, F);
+  RenderMesh mesh = make_render_mesh(V, F, at::kDouble);
+  at::manual_seed(4);
+  mesh.texture = torch::rand({6, 6, 3}, torch::kFloat64) * 0.5 + 0.2;
+  mesh.UV = mesh.V.slice(1, 0, 2).detach() / 1.2 + 0.5;
+  mesh.FUV = mesh.F.clone();
+  RenderOptions opt;
+  opt.ambient = 0.1;
+  opt.light_power = 2.0;  // keeps the image below the sRGB clamp
+  opt.background = {0.2, 0.2, 0.2};
+  const torch::Tensor base = mesh.V.detach().clone();
+  const torch::Tensor onehot = torch::zeros({9, 1}, torch::kFloat64).index_fill_(0, torch::tensor({4}), 1.0);
+  auto f = [&](const torch::Tensor& x) {  // x [3]: displacement of the centre vertex only
+    const torch::Tensor Vx = base + onehot * x.unsqueeze(0);
+    return weighted_sum(render(mesh.with_positions(Vx), {oblique(24)}, opt), 7);
+  };
+  test::GradcheckOptions o;
+  o.eps = 1e-6;
+  const auto r = test::gradcheck(f, torch::tensor({0.03, -0.02, 0.05}, torch::kFloat64), o);
+  EXPECT_LT(r.rel_error, 1e-4) << r.report;
+  EXPECT_GT(r.max_abs_numeric, 1e-2);
+}
+
+TEST(RenderGradient, VertexPositionsSilhouetteMotion) {
+  // A lit grey triangle on a grey background: moving a corner in the image plane moves the
+  // silhouette, whose gradient only the antialiasing carries.
+  Eigen::MatrixXd V(3, 3);
+  V << -0.6, -0.5, 0.0, 0.55, -0.45, 0.1, 0.05, 0.6, -0.1;
+  Eigen::MatrixXi F(1, 3);
+  F << 0, 1, 2;
+  const RenderMesh mesh = make_render_mesh(V, F, at::kDouble);
+  RenderOptions opt;
+  opt.ambient = 0.1;
+  opt.light_power = 2.0;
+  opt.background = {0.1, 0.1, 0.1};
+  const torch::Tensor base = mesh.V.detach().clone();
+  for (int vertex = 0; vertex < 3; ++vertex) {
+    const torch::Tensor onehot =
+        torch::zeros({3, 1}, torch::kFloat64).index_fill_(0, torch::tensor({static_cast<int64_t>(vertex)}), 1.0);
+    auto f = [&](const torch::Tensor& x) {
+      const torch::Tensor Vx = base + onehot * x.unsqueeze(0);
+      return weighted_sum(render(mesh.with_positions(Vx), {oblique(24)}, opt), 11);
+    };
+    test::GradcheckOptions o;
+    o.eps = 1e-6;
+    const auto r = test::gradcheck(f, torch::tensor({0.01, 0.02, -0.01}, torch::kFloat64), o);
+    EXPECT_LT(r.rel_error, 1e-4) << "vertex " << vertex << ": " << r.report;
+    EXPECT_GT(r.max_abs_numeric, 1e-2);
+    // Without antialiasing the silhouette term is missing: the analytic gradient is then wrong.
+    RenderOptions no_aa = opt;
+    no_aa.antialias = false;
+    auto g = [&](const torch::Tensor& x) {
+      const torch::Tensor Vx = base + onehot * x.unsqueeze(0);
+      return weighted_sum(render(mesh.with_positions(Vx), {oblique(24)}, no_aa), 11);
+    };
+    const torch::Tensor x = torch::tensor({0.01, 0.02, -0.01}, torch::kFloat64).requires_grad_(true);
+    const torch::Tensor ga = torch::autograd::grad({g(x)}, {x})[0];
+    const torch::Tensor gb = torch::autograd::grad({f(x)}, {x})[0];
+    EXPECT_GT((ga - gb).abs().max().item<double>(), 0.1 * gb.abs().max().item<double>());
+  }
+}
+
+TEST(RenderGradient, Texture) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  grid(V, F);
+  RenderMesh mesh = make_render_mesh(V, F, at::kDouble);
+  mesh.UV = mesh.V.slice(1, 0, 2).detach() / 1.2 + 0.5;
+  mesh.FUV = mesh.F.clone();
+  RenderOptions opt;
+  opt.ambient = 0.1;
+  opt.light_power = 2.0;
+  at::manual_seed(9);
+  const torch::Tensor tex0 = torch::rand({5, 4, 3}, torch::kFloat64) * 0.5 + 0.2;
+  auto f = [&](const torch::Tensor& tex) {
+    RenderMesh m = mesh;
+    m.texture = tex;
+    return weighted_sum(render(m, {oblique(20)}, opt), 13);
+  };
+  test::GradcheckOptions o;
+  o.eps = 1e-6;
+  const auto r = test::gradcheck(f, tex0, o);
+  EXPECT_LT(r.rel_error, 1e-5) << r.report;
+  EXPECT_GT(r.max_abs_numeric, 1e-2);
+}
+
+TEST(RenderGradient, Float32RendersMatchFloat64) {
+  // The renderer's production dtype: float32 images and gradients agree with float64 ones.
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  grid(V, F);
+  RenderOptions opt;
+  opt.light_power = 2.0;
+  torch::Tensor img[2], grad[2];
+  int i = 0;
+  for (auto dtype : {torch::kFloat64, torch::kFloat32}) {
+    RenderMesh mesh = make_render_mesh(V, F, dtype);
+    const torch::Tensor Vx = mesh.V.detach().clone().requires_grad_(true);
+    img[i] = render(mesh.with_positions(Vx), {oblique(32)}, opt);
+    (img[i].to(torch::kFloat64) * torch::linspace(0, 1, img[i].numel(), torch::kFloat64).reshape(img[i].sizes()))
+        .sum()
+        .backward();
+    grad[i] = Vx.grad().to(torch::kFloat64);
+    ASSERT_TRUE(torch::isfinite(img[i]).all().item<bool>());
+    ASSERT_TRUE(torch::isfinite(grad[i]).all().item<bool>());
+    ++i;
+  }
+  EXPECT_LT((img[0] - img[1].to(torch::kFloat64)).abs().max().item<double>(), 1e-4);
+  EXPECT_LT((grad[0] - grad[1]).abs().max().item<double>(), 1e-3 * grad[0].abs().max().item<double>() + 1e-4);
+}
+
+}  // namespace
+}  // namespace dragd3d
