@@ -1,0 +1,44 @@
+// `dragd3d model-check` dispatch and the shared comparison.
+#include "dragd3d/diffusion/model_check.h"
+
+#include <limits>
+#include <torch/torch.h>
+
+#include "dragd3d/core/check.h"
+
+namespace dragd3d {
+
+double relative_error(const at::Tensor& actual, const at::Tensor& golden) {
+  DRAGD3D_CHECK(actual.sizes() == golden.sizes(), "relative_error: shape [{}] differs from the golden [{}]",
+                fmt::join(actual.sizes(), ", "), fmt::join(golden.sizes(), ", "));
+  if (!golden.is_floating_point()) return static_cast<double>(actual.ne(golden.to(actual.device())).sum().item<int64_t>());
+  const auto a = actual.detach().to(torch::kCPU, torch::kFloat64);
+  const auto g = golden.detach().to(torch::kCPU, torch::kFloat64);
+  if (a.numel() == 0) return 0;
+  if (!torch::isfinite(a).all().item<bool>()) return std::numeric_limits<double>::infinity();
+  const double diff = (a - g).abs().max().item<double>();
+  const double scale = g.abs().max().item<double>();
+  return scale > 0 ? diff / scale : diff;
+}
+
+std::vector<CheckResult> check_case(const std::filesystem::path& model_dir, const std::filesystem::path& case_file) {
+  const std::string name = case_file.filename().string();
+  auto starts = [&](const char* prefix) { return name.rfind(prefix, 0) == 0; };
+  if (starts("tokenizer_")) return check_tokenizer_case(model_dir, case_file);
+  const std::vector<std::pair<const char*, std::vector<CheckResult> (*)(const std::filesystem::path&,
+                                                                        const SafeTensorsFile&)>>
+      kinds = {{"text_encoder_", check_text_encoder_case}, {"scheduler_", check_scheduler_case},
+               {"unet_", check_unet_case},                 {"vae_", check_vae_case},
+               {"pipeline_", check_pipeline_case}};
+  for (const auto& [prefix, fn] : kinds) {
+    if (!starts(prefix)) continue;
+    SafeTensorsFile c(case_file);
+    return fn(model_dir, c);
+  }
+  throw InvalidInput(fmt::format(
+      "{}: unknown case kind (expected a name starting with tokenizer_, text_encoder_, unet_, vae_, scheduler_ or "
+      "pipeline_)",
+      case_file.string()));
+}
+
+}  // namespace dragd3d

@@ -1,0 +1,26 @@
+// Finding a Stable Diffusion model on disk: a diffusers folder (model_index.json, unet/, vae/,
+// text_encoder/, tokenizer/, scheduler/), or a Hugging Face model id "ORG/NAME" resolved in the
+// local hub cache (models--ORG--NAME/snapshots/<rev>, <rev> from refs/main). Never any network.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace dragd3d {
+
+/// The hub cache folders searched, in order, for the variables that are set: $HF_HUB_CACHE,
+/// $HUGGINGFACE_HUB_CACHE, $HF_HOME/hub, $XDG_CACHE_HOME/huggingface/hub, then
+/// ~/.cache/huggingface/hub. Duplicates removed.
+std::vector<std::filesystem::path> hf_hub_cache_dirs();
+
+/// Resolves `model`: an existing folder is returned as it is; otherwise an id "ORG/NAME"
+/// (optionally "ORG/NAME@REVISION", a ref name or a commit) is looked up in hf_hub_cache_dirs().
+/// \throw ModelLoadError naming every place it looked and how to point at weights on disk.
+std::filesystem::path resolve_model_dir(const std::string& model);
+
+/// The snapshot of `repo_id` ("ORG/NAME") at `revision` in one cache folder, or empty when absent.
+std::filesystem::path find_in_hf_cache(const std::filesystem::path& cache_dir, const std::string& repo_id,
+                                       const std::string& revision = "main");
+
+}  // namespace dragd3d
