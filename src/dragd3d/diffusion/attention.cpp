@@ -1,0 +1,223 @@
+// Ref: diffusers v0.24 src/diffusers/models/attention_processor.py, attention.py, transformer_2d.py
+#include "dragd3d/diffusion/attention.h"
+
+#include <torch/torch.h>
+#include <torch/version.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstring>
+
+#include "dragd3d/core/check.h"
+
+namespace dragd3d {
+
+namespace {
+std::atomic<int> g_default_backend{static_cast<int>(AttentionBackend::kAuto)};
+}  // namespace
+
+void set_default_attention_backend(AttentionBackend backend) {
+  g_default_backend.store(static_cast<int>(backend));
+}
+
+AttentionBackend default_attention_backend() {
+  return static_cast<AttentionBackend>(g_default_backend.load());
+}
+
+AttentionBackend parse_attention_backend(const char* name) {
+  if (std::strcmp(name, "classic") == 0) return AttentionBackend::kClassic;
+  if (std::strcmp(name, "sdpa") == 0) return AttentionBackend::kSdpa;
+  if (std::strcmp(name, "auto") == 0) return AttentionBackend::kAuto;
+  throw InvalidInput(fmt::format("attention backend '{}': expected classic, sdpa or auto", name));
+}
+
+}  // namespace dragd3d
+
+namespace dragd3d::diffusers {
+
+AttentionBackend resolve_attention_backend(AttentionBackend backend, const at::Tensor& like) {
+  if (backend != AttentionBackend::kAuto) return backend;
+#if TORCH_VERSION_MAJOR >= 2
+  return like.is_cuda() ? AttentionBackend::kSdpa : AttentionBackend::kClassic;
+#else
+  (void)like;
+  return AttentionBackend::kClassic;
+#endif
+}
+
+at::Tensor scaled_dot_product_attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v,
+                                        int64_t heads, AttentionBackend backend, bool upcast_attention,
+                                        bool upcast_softmax) {
+  const int64_t B = q.size(0), L = q.size(1), S = k.size(1), C = q.size(2);
+  DRAGD3D_CHECK(C % heads == 0, "attention: {} channels are not divisible by {} heads", C, heads);
+  const int64_t D = C / heads;
+  const double scale = 1.0 / std::sqrt(static_cast<double>(D));
+  backend = resolve_attention_backend(backend, q);
+
+  if (backend == AttentionBackend::kSdpa) {
+    // [B, L, H·D] → [B, H, L, D]
+    auto qh = q.view({B, L, heads, D}).transpose(1, 2);
+    auto kh = k.view({B, S, heads, D}).transpose(1, 2);
+    auto vh = v.view({B, S, heads, D}).transpose(1, 2);
+#if TORCH_VERSION_MAJOR >= 2
+    auto out = at::scaled_dot_product_attention(qh, kh, vh);  // default scale D^-0.5
+#else
+    auto out = std::get<0>(at::_scaled_dot_product_attention(qh, kh, vh));  // scale D^-0.5
+#endif
+    return out.transpose(1, 2).reshape({B, L, C});             // [B, L, H·D]
+  }
+
+  // Classic AttnProcessor. head_to_batch_dim: [B, L, H·D] → [B·H, L, D]
+  const auto dtype = q.scalar_type();
+  auto qh = q.reshape({B, L, heads, D}).permute({0, 2, 1, 3}).reshape({B * heads, L, D});
+  auto kh = k.reshape({B, S, heads, D}).permute({0, 2, 1, 3}).reshape({B * heads, S, D});
+  auto vh = v.reshape({B, S, heads, D}).permute({0, 2, 1, 3}).reshape({B * heads, S, D});
+  if (upcast_attention) {
+    qh = qh.to(torch::kFloat32);
+    kh = kh.to(torch::kFloat32);
+  }
+  // get_attention_scores: upstream calls baddbmm(empty, q, kᵀ, beta=0, alpha=scale); with
+  // Debian's torch 1.13 that lets NaNs from the uninitialised buffer through, so bmm then scale.
+  auto scores = torch::bmm(qh, kh.transpose(1, 2));            // [B·H, L, S]
+  scores.mul_(scale);
+  if (upcast_softmax) scores = scores.to(torch::kFloat32);
+  auto probs = torch::softmax(scores, -1).to(dtype);
+  auto out = torch::bmm(probs, vh);                             // [B·H, L, D]
+  // batch_to_head_dim: [B·H, L, D] → [B, L, H·D]
+  return out.view({B, heads, L, D}).permute({0, 2, 1, 3}).reshape({B, L, C});
+}
+
+AttentionImpl::AttentionImpl(const AttentionOptions& o) : options_(o) {
+  const int64_t inner = o.heads * o.dim_head;
+  const int64_t ctx = o.cross_attention_dim > 0 ? o.cross_attention_dim : o.query_dim;
+  if (o.norm_num_groups > 0)
+    group_norm = register_module(
+        "group_norm", torch::nn::GroupNorm(torch::nn::GroupNormOptions(o.norm_num_groups, o.query_dim).eps(o.eps)));
+  to_q = register_module("to_q", torch::nn::Linear(torch::nn::LinearOptions(o.query_dim, inner).bias(o.bias)));
+  to_k = register_module("to_k", torch::nn::Linear(torch::nn::LinearOptions(ctx, inner).bias(o.bias)));
+  to_v = register_module("to_v", torch::nn::Linear(torch::nn::LinearOptions(ctx, inner).bias(o.bias)));
+  out_proj_ = torch::nn::Linear(torch::nn::LinearOptions(inner, o.query_dim).bias(o.out_bias));
+  to_out = register_module("to_out", torch::nn::ModuleList(out_proj_));
+}
+
+at::Tensor AttentionImpl::forward(const at::Tensor& x, const at::Tensor& context) {
+  // 1. feature maps become tokens: [B, C, H, W] → [B, HW, C]
+  const bool spatial = x.dim() == 4;
+  int64_t B = x.size(0), C = 0, H = 0, W = 0;
+  auto h = x;
+  if (spatial) {
+    C = x.size(1), H = x.size(2), W = x.size(3);
+    h = x.view({B, C, H * W}).transpose(1, 2);
+  }
+  // 2. optional GroupNorm over channels
+  if (group_norm) h = group_norm(h.transpose(1, 2)).transpose(1, 2);
+  // 3. projections and attention
+  const auto& ctx = context.defined() ? context : h;
+  auto q = to_q(h);                                              // [B, L, H·D]
+  auto k = to_k(ctx);                                            // [B, S, H·D]
+  auto v = to_v(ctx);
+  auto a = scaled_dot_product_attention(q, k, v, options_.heads, backend.value_or(default_attention_backend()),
+                                        options_.upcast_attention, options_.upcast_softmax);
+  // 4. output projection (to_out.1 is dropout, a no-op here)
+  auto out = out_proj_(a);                                       // [B, L, C]
+  if (spatial) out = out.transpose(-1, -2).reshape({B, C, H, W});
+  if (options_.residual_connection) out = out + x;
+  if (options_.rescale_output_factor != 1.0) out = out / options_.rescale_output_factor;
+  return out;
+}
+
+void set_attention_backend_recursive(torch::nn::Module& root, std::optional<AttentionBackend> backend) {
+  for (auto& child : root.modules(/*include_self=*/true))
+    if (auto* a = child->as<AttentionImpl>()) a->backend = backend;
+}
+
+GEGLUImpl::GEGLUImpl(int64_t dim_in, int64_t dim_out) {
+  proj = register_module("proj", torch::nn::Linear(dim_in, dim_out * 2));
+}
+
+at::Tensor GEGLUImpl::forward(const at::Tensor& x) {
+  auto hg = proj(x).chunk(2, -1);                               // 2 × [..., dim_out]
+  return hg[0] * torch::gelu(hg[1]);                            // exact (erf) gelu
+}
+
+FeedForwardImpl::FeedForwardImpl(int64_t dim, int64_t mult) {
+  const int64_t inner = dim * mult;
+  geglu_ = GEGLU(dim, inner);
+  out_ = torch::nn::Linear(inner, dim);
+  net = register_module("net", torch::nn::ModuleList(geglu_, torch::nn::Dropout(0.0), out_));
+}
+
+at::Tensor FeedForwardImpl::forward(const at::Tensor& x) { return out_(geglu_(x)); }
+
+BasicTransformerBlockImpl::BasicTransformerBlockImpl(int64_t dim, int64_t heads, int64_t dim_head,
+                                                     int64_t cross_attention_dim, bool upcast_attention) {
+  using torch::nn::LayerNormOptions;
+  AttentionOptions self;
+  self.query_dim = dim, self.heads = heads, self.dim_head = dim_head, self.upcast_attention = upcast_attention;
+  AttentionOptions cross = self;
+  cross.cross_attention_dim = cross_attention_dim;
+  norm1 = register_module("norm1", torch::nn::LayerNorm(LayerNormOptions({dim}).eps(1e-5)));
+  attn1 = register_module("attn1", Attention(self));
+  norm2 = register_module("norm2", torch::nn::LayerNorm(LayerNormOptions({dim}).eps(1e-5)));
+  attn2 = register_module("attn2", Attention(cross));
+  norm3 = register_module("norm3", torch::nn::LayerNorm(LayerNormOptions({dim}).eps(1e-5)));
+  ff = register_module("ff", FeedForward(dim));
+}
+
+at::Tensor BasicTransformerBlockImpl::forward(const at::Tensor& x, const at::Tensor& context) {
+  // 1. self-attention
+  auto h = attn1(norm1(x)) + x;
+  // 2. cross-attention on the text states
+  h = attn2(norm2(h), context) + h;
+  // 3. feed-forward
+  return ff(norm3(h)) + h;
+}
+
+Transformer2DModelImpl::Transformer2DModelImpl(int64_t num_attention_heads, int64_t attention_head_dim,
+                                               int64_t in_channels, int64_t num_layers,
+                                               int64_t cross_attention_dim, int64_t norm_num_groups,
+                                               bool use_linear_projection, bool upcast_attention)
+    : use_linear_projection_(use_linear_projection), inner_dim_(num_attention_heads * attention_head_dim) {
+  norm = register_module("norm", torch::nn::GroupNorm(
+                                     torch::nn::GroupNormOptions(norm_num_groups, in_channels).eps(1e-6)));
+  if (use_linear_projection) {
+    proj_in_linear_ = register_module("proj_in", torch::nn::Linear(in_channels, inner_dim_));
+  } else {
+    proj_in_conv_ = register_module("proj_in", torch::nn::Conv2d(torch::nn::Conv2dOptions(in_channels, inner_dim_, 1)));
+  }
+  transformer_blocks = register_module("transformer_blocks", torch::nn::ModuleList());
+  for (int64_t i = 0; i < num_layers; ++i)
+    transformer_blocks->push_back(BasicTransformerBlock(inner_dim_, num_attention_heads, attention_head_dim,
+                                                        cross_attention_dim, upcast_attention));
+  if (use_linear_projection) {
+    proj_out_linear_ = register_module("proj_out", torch::nn::Linear(inner_dim_, in_channels));
+  } else {
+    proj_out_conv_ = register_module("proj_out", torch::nn::Conv2d(torch::nn::Conv2dOptions(inner_dim_, in_channels, 1)));
+  }
+}
+
+at::Tensor Transformer2DModelImpl::forward(const at::Tensor& x, const at::Tensor& context) {
+  const int64_t B = x.size(0), H = x.size(2), W = x.size(3);
+  // 1. input: norm, project, flatten to tokens                  // [B, HW, inner]
+  auto h = norm(x);
+  if (use_linear_projection_) {
+    h = h.permute({0, 2, 3, 1}).reshape({B, H * W, x.size(1)});
+    h = proj_in_linear_(h);
+  } else {
+    h = proj_in_conv_(h);
+    h = h.permute({0, 2, 3, 1}).reshape({B, H * W, inner_dim_});
+  }
+  // 2. blocks
+  for (const auto& block : *transformer_blocks) h = block->as<BasicTransformerBlockImpl>()->forward(h, context);
+  // 3. output: project, back to a feature map, residual          // [B, C, H, W]
+  if (use_linear_projection_) {
+    h = proj_out_linear_(h);
+    h = h.reshape({B, H, W, x.size(1)}).permute({0, 3, 1, 2}).contiguous();
+  } else {
+    h = h.reshape({B, H, W, inner_dim_}).permute({0, 3, 1, 2}).contiguous();
+    h = proj_out_conv_(h);
+  }
+  return h + x;
+}
+
+}  // namespace dragd3d::diffusers
