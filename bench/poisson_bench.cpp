@@ -4,7 +4,8 @@
 //   build/bench/poisson_bench --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
 
-#include <chrono>
+#include <time.h>
+
 #include <filesystem>
 #include <map>
 
@@ -24,6 +25,14 @@ const std::map<int, Case> kCases = {{3, {"elk.off", 0}},
                                     {10, {"homer.off", 0}},
                                     {100, {"refined_elephant.off", 0}},
                                     {500, {"man.off", 2}}};
+
+// This thread's CPU time: the solves are single-threaded, and on a shared 2-core machine wall
+// time mostly measures the other processes.
+double thread_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
 
 bool load(int key, Eigen::MatrixXd& V, Eigen::MatrixXi& F, benchmark::State& state) {
   const auto path = std::filesystem::path(DRAGD3D_DATA_DIR) / "cgal/meshes" / kCases.at(key).file;
@@ -56,23 +65,26 @@ void BM_PoissonIteration(benchmark::State& state) {
   Eigen::MatrixXi F;
   if (!load(static_cast<int>(state.range(0)), V, F, state)) return;
   const dragd3d::PoissonSolver solver(V, F);
+  // The raw-buffer API, as the autograd function calls it (outputs preallocated once here).
   const dragd3d::JacobianStack M = solver.rest_jacobians() * 1.1;
-  const Eigen::MatrixXd dV = Eigen::MatrixXd::Random(V.rows(), 3);
+  const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> dV = Eigen::MatrixXd::Random(V.rows(), 3);
+  Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> X(V.rows(), 3);
+  dragd3d::JacobianStack gM(M.rows(), 3);
+  const Eigen::MatrixXd b = dV;
   double t_iter = 0, t_raw = 0;
-  using clock = std::chrono::steady_clock;
   for (auto _ : state) {
-    auto t0 = clock::now();
-    const Eigen::MatrixXd X = solver.solve(M);
-    const dragd3d::JacobianStack gM = solver.solve_adjoint(dV, X);
+    const double t0 = thread_seconds();
+    solver.solve(M.data(), X.data());
+    solver.solve_adjoint(dV.data(), X.data(), gM.data());
     benchmark::DoNotOptimize(gM.data());
-    auto t1 = clock::now();
-    const Eigen::MatrixXd a = solver.solve_raw(dV);
-    const Eigen::MatrixXd b = solver.solve_raw(a);
-    benchmark::DoNotOptimize(b.data());
-    auto t2 = clock::now();
-    t_iter += std::chrono::duration<double>(t1 - t0).count();
-    t_raw += std::chrono::duration<double>(t2 - t1).count();
-    state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count());
+    const double t1 = thread_seconds();
+    const Eigen::MatrixXd x1 = solver.solve_raw(b);
+    const Eigen::MatrixXd x2 = solver.solve_raw(x1);
+    benchmark::DoNotOptimize(x2.data());
+    const double t2 = thread_seconds();
+    t_iter += t1 - t0;
+    t_raw += t2 - t1;
+    state.SetIterationTime(t1 - t0);
   }
   const double n = static_cast<double>(state.iterations());
   state.counters["iter_ms"] = 1e3 * t_iter / n;

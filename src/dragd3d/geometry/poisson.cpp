@@ -39,14 +39,17 @@ struct PoissonSolver::Impl {
   Eigen::MatrixXd V0;
   Eigen::MatrixXi F;
   SparseMatrixd G;           // ∇, 3m×n
-  SparseMatrixd GtA;         // ∇ᵀA, n×3m (the right-hand-side operator)
+  // The per-iteration products ∇ᵀA·W and A∇·g run as per-face loops over these (no 3m×3
+  // temporaries: at 500k faces their page faults alone cost more than the triangular solves).
+  std::vector<double> face_grad;  // 9 per face: A_f·∇φ_i on face f, component k at 9f + 3i + k
   Eigen::VectorXd mass;      // diag(A), 3m
   SparseMatrixd L;           // ∇ᵀA∇, n×n
   JacobianStack J0;
   std::vector<int> free_to_full;   // reduced index → vertex
   std::vector<int> full_to_free;   // vertex → reduced index, -1 when pinned / Dirichlet
-  SparseMatrixd L_fb;              // L restricted to free rows × fixed columns (Hard)
+  std::vector<int> face_free;      // 3 per face: full_to_free of its corners (contiguous reads)
   Eigen::MatrixXd X_fixed;         // positions of the fixed vertices (Hard)
+  Eigen::MatrixXd hard_bias;       // −L_fb·X_fixed, added to the free right-hand side (Hard)
   std::vector<int> anchors;        // vertices whose bounding box centre is kept (Soft)
   Eigen::RowVector3d anchor_centre;
 
@@ -68,18 +71,17 @@ struct PoissonSolver::Impl {
   int n() const { return static_cast<int>(V0.rows()); }
   int n_free() const { return static_cast<int>(free_to_full.size()); }
 
-  // x = L_r⁻¹ b for the reduced system; b and x are n_free×3.
-  Eigen::MatrixXd reduced_solve(const Eigen::MatrixXd& b) {
-    std::lock_guard<std::mutex> lock(mutex);
+  double* rhs_buffer() {
     if (!B) B = cholmod_allocate_dense(n_free(), 3, n_free(), CHOLMOD_REAL, &common);
-    std::copy(b.data(), b.data() + b.size(), static_cast<double*>(B->x));
+    return static_cast<double*>(B->x);
+  }
+
+  // X = L_r⁻¹ B in place of CHOLMOD's reused buffers (column-major n_free×3); returns X's data.
+  const double* reduced_solve() {
     const int ok = cholmod_solve2(CHOLMOD_A, factor, B, nullptr, &X, nullptr, &Y, &E, &common);
     DRAGD3D_CHECK_AS(SolverError, ok && common.status == CHOLMOD_OK,
                      "Poisson solve: CHOLMOD solve failed (status {})", common.status);
-    Eigen::MatrixXd x(n_free(), 3);
-    const double* xs = static_cast<const double*>(X->x);
-    std::copy(xs, xs + x.size(), x.data());
-    return x;
+    return static_cast<const double*>(X->x);
   }
 };
 
@@ -91,7 +93,14 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   s.F = F;
   s.G = gradient_operator(V, F);
   s.mass = mass_matrix_diagonal(V, F);
-  s.GtA = SparseMatrixd(s.G.transpose()) * s.mass.asDiagonal();
+  const Eigen::Index m = F.rows();
+  s.face_grad.assign(9 * m, 0.0);
+  for (int col = 0; col < s.G.outerSize(); ++col)
+    for (SparseMatrixd::InnerIterator it(s.G, col); it; ++it) {
+      const Eigen::Index f = it.row() / 3, k = it.row() % 3;
+      for (int i = 0; i < 3; ++i)
+        if (F(f, i) == col) s.face_grad[9 * f + 3 * i + k] += s.mass[3 * f] * it.value();
+    }
   s.L = cotangent_laplacian(V, F);
   s.J0 = face_jacobians(s.G, V);
   const int n = s.n();
@@ -151,6 +160,9 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
     }
   }
   DRAGD3D_CHECK(s.n_free() > 0, "PoissonSolver: every vertex is fixed; nothing to solve");
+  s.face_free.resize(3 * static_cast<size_t>(F.rows()));
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int c = 0; c < 3; ++c) s.face_free[3 * f + c] = s.full_to_free[F(f, c)];
   std::vector<int> fixed_index(n, -1);
   for (size_t i = 0; i < fixed_list.size(); ++i) fixed_index[fixed_list[i]] = static_cast<int>(i);
 
@@ -165,10 +177,11 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   SparseMatrixd Lr(s.n_free(), s.n_free());
   Lr.setFromTriplets(ff.begin(), ff.end());
   Lr.makeCompressed();
-  s.L_fb = SparseMatrixd(s.n_free(), static_cast<Eigen::Index>(fixed_list.size()));
-  s.L_fb.setFromTriplets(fb.begin(), fb.end());
+  SparseMatrixd L_fb(s.n_free(), static_cast<Eigen::Index>(fixed_list.size()));
+  L_fb.setFromTriplets(fb.begin(), fb.end());
   s.X_fixed.resize(static_cast<Eigen::Index>(fixed_list.size()), 3);
   for (size_t i = 0; i < fixed_list.size(); ++i) s.X_fixed.row(static_cast<Eigen::Index>(i)) = V.row(fixed_list[i]);
+  s.hard_bias = -(L_fb * s.X_fixed);
 
   cholmod_start(&s.common);
   s.common.supernodal = CHOLMOD_SIMPLICIAL;  // measured faster than supernodal for 3 RHS here
@@ -209,81 +222,137 @@ const SparseMatrixd& PoissonSolver::laplacian() const { return impl_->L; }
 const Eigen::MatrixXd& PoissonSolver::rest_positions() const { return impl_->V0; }
 const JacobianStack& PoissonSolver::rest_jacobians() const { return impl_->J0; }
 
-Eigen::MatrixXd PoissonSolver::solve(const JacobianStack& M) const {
+void PoissonSolver::solve(const double* M, double* V_out) const {
   Impl& s = *impl_;
   const Eigen::Index m = s.F.rows();
-  DRAGD3D_CHECK(M.rows() == 3 * m, "PoissonSolver::solve: M has {} rows, expected 3·#F = {}", M.rows(), 3 * m);
-  // Right-hand side ∇ᵀA·W with W's face block = M_fᵀ (W(3f+k, r) = M_f(r, k)).
-  JacobianStack W(3 * m, 3);
-  for (Eigen::Index f = 0; f < m; ++f) W.block<3, 3>(3 * f, 0) = M.block<3, 3>(3 * f, 0).transpose();
-  const Eigen::MatrixXd rhs = s.GtA * W;
-  Eigen::MatrixXd b(s.n_free(), 3);
-  for (int i = 0; i < s.n_free(); ++i) b.row(i) = rhs.row(s.free_to_full[i]);
-  if (s.options.boundary == BoundaryMode::Hard) b -= s.L_fb * s.X_fixed;
-  const Eigen::MatrixXd x = s.reduced_solve(b);
-
-  Eigen::MatrixXd out(s.n(), 3);
+  const int nf = s.n_free(), n = s.n();
+  std::lock_guard<std::mutex> lock(s.mutex);
+  // Right-hand side ∇ᵀA·M: vertex v_i of face f gets M_f · (A_f∇φ_i).
+  double* b = s.rhs_buffer();
   if (s.options.boundary == BoundaryMode::Hard) {
-    int j = 0;
-    for (int v = 0; v < s.n(); ++v)
-      out.row(v) = s.full_to_free[v] >= 0 ? Eigen::RowVector3d(x.row(s.full_to_free[v])) : Eigen::RowVector3d(s.X_fixed.row(j++));
-    return out;
+    for (int r = 0; r < 3; ++r) std::copy(s.hard_bias.col(r).data(), s.hard_bias.col(r).data() + nf, b + r * nf);
+  } else {
+    std::fill(b, b + 3 * nf, 0.0);
   }
-  for (int v = 0; v < s.n(); ++v)
-    out.row(v) = s.full_to_free[v] >= 0 ? Eigen::RowVector3d(x.row(s.full_to_free[v])) : Eigen::RowVector3d::Zero();
-  Eigen::RowVector3d lo = out.row(s.anchors[0]), hi = lo;
-  for (int a : s.anchors) {
-    lo = lo.cwiseMin(out.row(a));
-    hi = hi.cwiseMax(out.row(a));
+  // Σ_i ∇φ_i = 0 on every face, so corner 0's share is minus the other two's.
+  for (Eigen::Index f = 0; f < m; ++f) {
+    const double* Mf = M + 9 * f;
+    const double* g = s.face_grad.data() + 9 * f;
+    double c1[3], c2[3];
+    for (int r = 0; r < 3; ++r) {
+      c1[r] = Mf[3 * r] * g[3] + Mf[3 * r + 1] * g[4] + Mf[3 * r + 2] * g[5];
+      c2[r] = Mf[3 * r] * g[6] + Mf[3 * r + 1] * g[7] + Mf[3 * r + 2] * g[8];
+    }
+    const int f0 = s.face_free[3 * f], f1 = s.face_free[3 * f + 1], f2 = s.face_free[3 * f + 2];
+    for (int r = 0; r < 3; ++r) {
+      double* br = b + r * nf;
+      if (f0 >= 0) br[f0] -= c1[r] + c2[r];
+      if (f1 >= 0) br[f1] += c1[r];
+      if (f2 >= 0) br[f2] += c2[r];
+    }
   }
-  out.rowwise() += s.anchor_centre - 0.5 * (lo + hi);
-  return out;
+  const double* x = s.reduced_solve();
+  int j = 0;
+  for (int v = 0; v < n; ++v) {
+    const int fi = s.full_to_free[v];
+    for (int r = 0; r < 3; ++r)
+      V_out[3 * v + r] = fi >= 0 ? x[r * nf + fi] : s.options.boundary == BoundaryMode::Hard ? s.X_fixed(j, r) : 0.0;
+    if (fi < 0) ++j;
+  }
+  if (s.options.boundary == BoundaryMode::Hard) return;
+  double lo[3], hi[3], shift[3];
+  for (int r = 0; r < 3; ++r) lo[r] = hi[r] = V_out[3 * s.anchors[0] + r];
+  for (int a : s.anchors)
+    for (int r = 0; r < 3; ++r) {
+      lo[r] = std::min(lo[r], V_out[3 * a + r]);
+      hi[r] = std::max(hi[r], V_out[3 * a + r]);
+    }
+  for (int r = 0; r < 3; ++r) shift[r] = s.anchor_centre[r] - 0.5 * (lo[r] + hi[r]);
+  for (int v = 0; v < n; ++v)
+    for (int r = 0; r < 3; ++r) V_out[3 * v + r] += shift[r];
 }
 
-JacobianStack PoissonSolver::solve_adjoint(const Eigen::MatrixXd& dV, const Eigen::MatrixXd& V_solved) const {
+void PoissonSolver::solve_adjoint(const double* dV, const double* V_solved, double* dM) const {
   Impl& s = *impl_;
-  DRAGD3D_CHECK(dV.rows() == s.n() && dV.cols() == 3, "PoissonSolver::solve_adjoint: dV is {}×{}, expected {}×3",
-                dV.rows(), dV.cols(), s.n());
-  Eigen::MatrixXd g = dV;
+  const Eigen::Index m = s.F.rows();
+  const int nf = s.n_free(), n = s.n();
+  std::lock_guard<std::mutex> lock(s.mutex);
+  double* b = s.rhs_buffer();
+  for (int v = 0; v < n; ++v) {
+    const int fi = s.full_to_free[v];
+    if (fi >= 0)
+      for (int r = 0; r < 3; ++r) b[r * nf + fi] = dV[3 * v + r];
+  }
   if (s.options.boundary == BoundaryMode::Soft) {
     // Re-centring V = x − (max_a x + min_a x)/2 + c₀: the first arg-max / arg-min anchor of each
     // coordinate carries −½ of the total gradient (a subgradient at ties).
-    DRAGD3D_CHECK(V_solved.rows() == s.n() && V_solved.cols() == 3,
-                  "PoissonSolver::solve_adjoint: V_solved is {}×{}, expected {}×3", V_solved.rows(),
-                  V_solved.cols(), s.n());
-    const Eigen::RowVector3d total = dV.colwise().sum();
+    double total[3] = {0, 0, 0}, vmax[3], vmin[3];
+    int amax[3], amin[3];
+    for (int v = 0; v < n; ++v)
+      for (int r = 0; r < 3; ++r) total[r] += dV[3 * v + r];
     for (int r = 0; r < 3; ++r) {
-      int amax = s.anchors[0], amin = s.anchors[0];
-      for (int a : s.anchors) {
-        if (V_solved(a, r) > V_solved(amax, r)) amax = a;
-        if (V_solved(a, r) < V_solved(amin, r)) amin = a;
+      amax[r] = amin[r] = s.anchors[0];
+      vmax[r] = vmin[r] = V_solved[3 * s.anchors[0] + r];
+    }
+    for (int a : s.anchors)
+      for (int r = 0; r < 3; ++r) {
+        const double x = V_solved[3 * a + r];
+        if (x > vmax[r]) vmax[r] = x, amax[r] = a;
+        if (x < vmin[r]) vmin[r] = x, amin[r] = a;
       }
-      g(amax, r) -= 0.5 * total[r];
-      g(amin, r) -= 0.5 * total[r];
+    for (int r = 0; r < 3; ++r)
+      for (int a : {amax[r], amin[r]})
+        if (s.full_to_free[a] >= 0) b[r * nf + s.full_to_free[a]] -= 0.5 * total[r];
+  }
+  const double* y = s.reduced_solve();  // L symmetric: the adjoint is one more solve
+  // rhs = ∇ᵀA·M  ⇒  dℓ/dM_f = A_f Σ_i (dℓ/drhs)_{v_i} ⊗ ∇φ_i.
+  // With Σ_i ∇φ_i = 0: dℓ/dM_f = (y₁ − y₀) ⊗ A∇φ₁ + (y₂ − y₀) ⊗ A∇φ₂ (fixed vertices have y = 0).
+  for (Eigen::Index f = 0; f < m; ++f) {
+    double* out = dM + 9 * f;
+    const double* g = s.face_grad.data() + 9 * f;
+    const int f0 = s.face_free[3 * f], f1 = s.face_free[3 * f + 1], f2 = s.face_free[3 * f + 2];
+    for (int r = 0; r < 3; ++r) {
+      const double* yr = y + r * nf;
+      const double y0 = f0 >= 0 ? yr[f0] : 0.0;
+      const double d1 = (f1 >= 0 ? yr[f1] : 0.0) - y0, d2 = (f2 >= 0 ? yr[f2] : 0.0) - y0;
+      for (int k = 0; k < 3; ++k) out[3 * r + k] = d1 * g[3 + k] + d2 * g[6 + k];
     }
   }
-  Eigen::MatrixXd gb(s.n_free(), 3);
-  for (int i = 0; i < s.n_free(); ++i) gb.row(i) = g.row(s.free_to_full[i]);
-  const Eigen::MatrixXd y = s.reduced_solve(gb);  // L symmetric: the adjoint is one more solve
-  Eigen::MatrixXd grhs = Eigen::MatrixXd::Zero(s.n(), 3);
-  for (int i = 0; i < s.n_free(); ++i) grhs.row(s.free_to_full[i]) = y.row(i);
-  // rhs = ∇ᵀA·W  ⇒  dℓ/dW = A∇·(dℓ/drhs); face block of dℓ/dM is the transpose.
-  const Eigen::MatrixXd gW = s.mass.asDiagonal() * (s.G * grhs);
-  const Eigen::Index m = s.F.rows();
-  JacobianStack gM(3 * m, 3);
-  for (Eigen::Index f = 0; f < m; ++f) gM.block<3, 3>(3 * f, 0) = gW.block<3, 3>(3 * f, 0).transpose();
-  return gM;
+}
+
+Eigen::MatrixXd PoissonSolver::solve(const JacobianStack& M) const {
+  DRAGD3D_CHECK(M.rows() == 3 * num_faces(), "PoissonSolver::solve: M has {} rows, expected 3·#F = {}", M.rows(),
+                3 * num_faces());
+  Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> V(num_vertices(), 3);
+  solve(M.data(), V.data());
+  return V;
+}
+
+JacobianStack PoissonSolver::solve_adjoint(const Eigen::MatrixXd& dV, const Eigen::MatrixXd& V_solved) const {
+  const int n = num_vertices();
+  DRAGD3D_CHECK(dV.rows() == n && dV.cols() == 3, "PoissonSolver::solve_adjoint: dV is {}×{}, expected {}×3",
+                dV.rows(), dV.cols(), n);
+  DRAGD3D_CHECK(V_solved.rows() == n && V_solved.cols() == 3,
+                "PoissonSolver::solve_adjoint: V_solved is {}×{}, expected {}×3", V_solved.rows(), V_solved.cols(), n);
+  const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> g = dV, X = V_solved;
+  JacobianStack dM(3 * num_faces(), 3);
+  solve_adjoint(g.data(), X.data(), dM.data());
+  return dM;
 }
 
 Eigen::MatrixXd PoissonSolver::solve_raw(const Eigen::MatrixXd& b) const {
   Impl& s = *impl_;
   DRAGD3D_CHECK(b.rows() == s.n() && b.cols() == 3, "PoissonSolver::solve_raw: b is {}×{}, expected {}×3",
                 b.rows(), b.cols(), s.n());
-  Eigen::MatrixXd br(s.n_free(), 3);
-  for (int i = 0; i < s.n_free(); ++i) br.row(i) = b.row(s.free_to_full[i]);
-  const Eigen::MatrixXd x = s.reduced_solve(br);
+  const int nf = s.n_free();
+  std::lock_guard<std::mutex> lock(s.mutex);
+  double* B = s.rhs_buffer();
+  for (int i = 0; i < nf; ++i)
+    for (int r = 0; r < 3; ++r) B[r * nf + i] = b(s.free_to_full[i], r);
+  const double* x = s.reduced_solve();
   Eigen::MatrixXd out = Eigen::MatrixXd::Zero(s.n(), 3);
-  for (int i = 0; i < s.n_free(); ++i) out.row(s.free_to_full[i]) = x.row(i);
+  for (int i = 0; i < nf; ++i)
+    for (int r = 0; r < 3; ++r) out(s.free_to_full[i], r) = x[r * nf + i];
   return out;
 }
 

@@ -56,6 +56,12 @@ class PoissonSolver {
   /// vertices span the anchors' bounding box (the re-centring is piecewise linear).
   JacobianStack solve_adjoint(const Eigen::MatrixXd& dV, const Eigen::MatrixXd& V_solved) const;
 
+  /// The same two operations on raw row-major buffers, without allocating: `M` and `dM` are
+  /// [m, 3, 3] (= a JacobianStack's memory), `V_out`, `dV` and `V_solved` are [n, 3].
+  /// Shapes are not checked here: the Eigen overloads and poisson_op.h check them.
+  void solve(const double* M, double* V_out) const;
+  void solve_adjoint(const double* dV, const double* V_solved, double* dM) const;
+
   /// Raw solve L_r x = b with the reduced factor (#V×3 → #V×3, the pinned / Dirichlet rows
   /// zero). For benchmarks: the floor one iteration is compared against.
   Eigen::MatrixXd solve_raw(const Eigen::MatrixXd& b) const;

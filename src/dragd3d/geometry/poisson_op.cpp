@@ -9,8 +9,6 @@ namespace dragd3d {
 
 namespace {
 
-using RowMatrix3 = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
-
 // Holds the solver for backward; autograd's SavedVariable only stores tensors.
 struct SolverHolder : torch::CustomClassHolder {
   std::shared_ptr<const PoissonSolver> solver;
@@ -23,10 +21,8 @@ class PoissonSolveFunction : public torch::autograd::Function<PoissonSolveFuncti
   static torch::Tensor forward(torch::autograd::AutogradContext* ctx, torch::Tensor M,
                                const std::shared_ptr<const PoissonSolver>& solver) {
     const torch::Tensor Mc = M.contiguous();
-    const Eigen::Map<const JacobianStack> Mmap(Mc.data_ptr<double>(), Mc.size(0) * 3, 3);
-    const Eigen::MatrixXd V = solver->solve(Mmap);
-    torch::Tensor out = torch::empty({V.rows(), 3}, M.options());
-    Eigen::Map<RowMatrix3>(out.data_ptr<double>(), V.rows(), 3) = V;
+    torch::Tensor out = torch::empty({solver->num_vertices(), 3}, M.options());
+    solver->solve(Mc.data_ptr<double>(), out.data_ptr<double>());
     ctx->saved_data["V"] = out.clone();
     auto holder = c10::make_intrusive<SolverHolder>();
     holder->solver = solver;
@@ -39,11 +35,8 @@ class PoissonSolveFunction : public torch::autograd::Function<PoissonSolveFuncti
     const auto holder = ctx->saved_data["solver"].toCustomClass<SolverHolder>();
     const torch::Tensor V = ctx->saved_data["V"].toTensor();
     const torch::Tensor g = grad_outputs[0].to(torch::kFloat64).contiguous();
-    const Eigen::Map<const RowMatrix3> gmap(g.data_ptr<double>(), g.size(0), 3);
-    const Eigen::Map<const RowMatrix3> vmap(V.data_ptr<double>(), V.size(0), 3);
-    const JacobianStack gM = holder->solver->solve_adjoint(gmap, vmap);
-    torch::Tensor out = torch::empty({gM.rows() / 3, 3, 3}, g.options());
-    Eigen::Map<JacobianStack>(out.data_ptr<double>(), gM.rows(), 3) = gM;
+    torch::Tensor out = torch::empty({holder->solver->num_faces(), 3, 3}, g.options());
+    holder->solver->solve_adjoint(g.data_ptr<double>(), V.data_ptr<double>(), out.data_ptr<double>());
     return {out, torch::Tensor()};
   }
 };
