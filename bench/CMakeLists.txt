@@ -1,6 +1,7 @@
 # Google Benchmark programs, one per bench/<module>_bench.cpp. Figures go to BENCHMARKS.md.
 find_package(benchmark REQUIRED)
 set(bench_deps_poisson_bench dragd3d_geometry)
+set(bench_deps_render_bench dragd3d_render)
 file(GLOB _benches CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
 foreach(_b ${_benches})
   get_filename_component(_name ${_b} NAME_WE)

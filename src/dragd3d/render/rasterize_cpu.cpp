@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <vector>
 
 #include "dragd3d/render/rasterize_kernels.h"
@@ -90,7 +91,7 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
   scalar_t* rast = rast_t.data_ptr<scalar_t>();
   const int bands = (H + kBand - 1) / kBand;
 
-  std::vector<TriSetup> setup(static_cast<size_t>(B * NF));
+  std::unique_ptr<TriSetup[]> setup(new TriSetup[static_cast<size_t>(B * NF)]);  // no zero-fill: every entry is written
   at::parallel_for(0, B * NF, 2048, [&](int64_t begin, int64_t end) {
     for (int64_t i = begin; i < end; ++i) {
       const int64_t b = i / NF, f = i % NF;

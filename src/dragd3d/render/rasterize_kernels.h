@@ -4,6 +4,12 @@
 
 #include <ATen/core/Tensor.h>
 
+#if defined(__CUDACC__)
+#define DRAGD3D_HOST_DEVICE __host__ __device__
+#else
+#define DRAGD3D_HOST_DEVICE
+#endif
+
 namespace dragd3d::detail {
 
 /// Forward: fills rast [B, H, W, 4] (see rasterize()). `tri` is int64.
@@ -22,7 +28,7 @@ void rasterize_backward_cuda(const at::Tensor& clip, const at::Tensor& tri, cons
 /// barycentrics are n / Σn with n = A × C (2D homogeneous rasterisation, Olano & Greer 1997).
 /// Returns false when the triangle is degenerate for this ray.
 template <typename T>
-inline bool clip_barycentrics(const T x[3], const T y[3], const T w[3], T px, T py, T b[3]) {
+DRAGD3D_HOST_DEVICE inline bool clip_barycentrics(const T x[3], const T y[3], const T w[3], T px, T py, T b[3]) {
   const T A[3] = {x[0] - px * w[0], x[1] - px * w[1], x[2] - px * w[2]};
   const T C[3] = {y[0] - py * w[0], y[1] - py * w[1], y[2] - py * w[2]};
   const T n0 = A[1] * C[2] - A[2] * C[1], n1 = A[2] * C[0] - A[0] * C[2], n2 = A[0] * C[1] - A[1] * C[0];
@@ -37,7 +43,7 @@ inline bool clip_barycentrics(const T x[3], const T y[3], const T w[3], T px, T 
 /// Backward of clip_barycentrics: given dL/db1 = gu and dL/db2 = gv (b0 = 1 − b1 − b2 carries
 /// none separately), adds dL/dx_i, dL/dy_i, dL/dw_i.
 template <typename T>
-inline void clip_barycentrics_backward(const T x[3], const T y[3], const T w[3], T px, T py, T gu, T gv, T gx[3],
+DRAGD3D_HOST_DEVICE inline void clip_barycentrics_backward(const T x[3], const T y[3], const T w[3], T px, T py, T gu, T gv, T gx[3],
                                        T gy[3], T gw[3]) {
   const T A[3] = {x[0] - px * w[0], x[1] - px * w[1], x[2] - px * w[2]};
   const T C[3] = {y[0] - py * w[0], y[1] - py * w[1], y[2] - py * w[2]};

@@ -149,10 +149,6 @@ template <typename T>
 inline T srgb_encode(T x) {
   return x <= T(0.0031308) ? T(12.92) * x : T(1.055) * std::pow(x, T(1.0 / 2.4)) - T(0.055);
 }
-template <typename T>
-inline T srgb_encode_deriv(T x) {
-  return x <= T(0.0031308) ? T(12.92) : T(1.055 / 2.4) * std::pow(x, T(1.0 / 2.4 - 1.0));
-}
 
 class SrgbFunction : public torch::autograd::Function<SrgbFunction> {
  public:
@@ -163,25 +159,32 @@ class SrgbFunction : public torch::autograd::Function<SrgbFunction> {
       scalar_t* o = out.data_ptr<scalar_t>();
       at::parallel_for(0, x.numel(), 8192, [&](int64_t b, int64_t e) {
         for (int64_t i = b; i < e; ++i) {
-          const scalar_t v = in[i] < scalar_t(0) ? scalar_t(0) : (in[i] > scalar_t(1) ? scalar_t(1) : in[i]);
-          o[i] = srgb_encode(v);
+          const scalar_t v = in[i];
+          o[i] = v <= scalar_t(0) ? scalar_t(0) : (v >= scalar_t(1) ? scalar_t(1) : srgb_encode(v));
         }
       });
     });
-    ctx->save_for_backward({x});
+    ctx->save_for_backward({x, out});
     return out;
   }
   static variable_list backward(AutogradContext* ctx, variable_list grad_outputs) {
     const at::Tensor x = ctx->get_saved_variables()[0];
+    const at::Tensor y = ctx->get_saved_variables()[1];
     const at::Tensor g = grad_outputs[0].contiguous();
     at::Tensor gx = at::empty_like(x);
     AT_DISPATCH_FLOATING_TYPES(x.scalar_type(), "linear_to_srgb_backward", [&] {
       const scalar_t* in = x.data_ptr<scalar_t>();
+      const scalar_t* out = y.data_ptr<scalar_t>();
       const scalar_t* gi = g.data_ptr<scalar_t>();
       scalar_t* o = gx.data_ptr<scalar_t>();
       at::parallel_for(0, x.numel(), 8192, [&](int64_t b, int64_t e) {
-        for (int64_t i = b; i < e; ++i)
-          o[i] = (in[i] <= scalar_t(0) || in[i] >= scalar_t(1)) ? scalar_t(0) : gi[i] * srgb_encode_deriv(in[i]);
+        for (int64_t i = b; i < e; ++i) {
+          const scalar_t v = in[i];
+          // d/dx (1.055·x^(1/2.4) − 0.055) = (y + 0.055) / (2.4·x): no second pow.
+          o[i] = (v <= scalar_t(0) || v >= scalar_t(1)) ? scalar_t(0)
+                 : v <= scalar_t(0.0031308)             ? gi[i] * scalar_t(12.92)
+                                                        : gi[i] * (out[i] + scalar_t(0.055)) / (scalar_t(2.4) * v);
+        }
       });
     });
     return {gx};

@@ -1,0 +1,74 @@
+// Renderer timings (DESIGN §1.4 workload): 4 random views × 512², textured and lit, forward only
+// (a reference render, no autograd) and forward + backward (gradient of a scalar image loss
+// w.r.t. the vertex positions), for the chair case (5.5k faces) and the CGAL armadillo (52k
+// faces). Threads: DRAGD3D_THREADS or 2 (the target machine).
+//   ./build/bench/render_bench --benchmark_min_time=2
+#include <ATen/Parallel.h>
+#include <benchmark/benchmark.h>
+#include <torch/torch.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/render/renderer.h"
+
+namespace {
+
+using namespace dragd3d;
+
+const std::filesystem::path kChair = std::filesystem::path(DRAGD3D_SHARED_DIR) / "cases/chair/mesh.obj";
+const std::filesystem::path kArmadillo = std::filesystem::path(DRAGD3D_DATA_DIR) / "cgal/meshes/armadillo.off";
+
+void set_threads() {
+  const char* env = std::getenv("DRAGD3D_THREADS");
+  at::set_num_threads(env ? std::atoi(env) : 2);
+}
+
+bool load(const std::filesystem::path& path, RenderMesh& out, benchmark::State& state) {
+  if (!std::filesystem::exists(path)) {
+    state.SkipWithError(("missing " + path.string()).c_str());
+    return false;
+  }
+  const Mesh mesh = read_mesh(path);
+  out = make_render_mesh(mesh, bounding_box_normalisation(mesh.V));
+  state.counters["faces"] = static_cast<double>(mesh.num_faces());
+  return true;
+}
+
+std::vector<Camera> views() { return RandomViewSampler(0).sample(4); }
+
+void forward(benchmark::State& state, const std::filesystem::path& path) {
+  set_threads();
+  RenderMesh mesh;
+  if (!load(path, mesh, state)) return;
+  const auto cams = views();
+  torch::NoGradGuard no_grad;
+  for (auto _ : state) {
+    at::Tensor img = render(mesh, cams);
+    benchmark::DoNotOptimize(img.data_ptr());
+  }
+}
+
+void forward_backward(benchmark::State& state, const std::filesystem::path& path) {
+  set_threads();
+  RenderMesh mesh;
+  if (!load(path, mesh, state)) return;
+  const auto cams = views();
+  const torch::Tensor V0 = mesh.V.detach().clone();
+  for (auto _ : state) {
+    const torch::Tensor V = V0.clone().requires_grad_(true);
+    const torch::Tensor img = render(mesh.with_positions(V), cams);
+    img.mean().backward();
+    benchmark::DoNotOptimize(V.grad().data_ptr());
+  }
+}
+
+BENCHMARK_CAPTURE(forward, chair, kChair)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(forward_backward, chair, kChair)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(forward, armadillo_52k, kArmadillo)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(forward_backward, armadillo_52k, kArmadillo)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+
+BENCHMARK_MAIN();
