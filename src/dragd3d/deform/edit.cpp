@@ -1,0 +1,302 @@
+#include "dragd3d/deform/edit.h"
+
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <chrono>
+#include <numeric>
+
+#include "dragd3d/core/check.h"
+#include "dragd3d/core/log.h"
+#include "dragd3d/deform/adan.h"
+#include "dragd3d/deform/rotation6d.h"
+#include "dragd3d/geometry/operators.h"
+#include "dragd3d/geometry/poisson_op.h"
+#include "dragd3d/mesh/mesh.h"
+
+namespace dragd3d {
+
+namespace {
+
+const auto kF64 = torch::TensorOptions().dtype(torch::kFloat64);
+const auto kI64 = torch::TensorOptions().dtype(torch::kInt64);
+
+at::Tensor to_tensor(const Eigen::MatrixXd& M) {
+  at::Tensor t = torch::empty({M.rows(), M.cols()}, kF64);
+  auto a = t.accessor<double, 2>();
+  for (Eigen::Index i = 0; i < M.rows(); ++i)
+    for (Eigen::Index j = 0; j < M.cols(); ++j) a[i][j] = M(i, j);
+  return t;
+}
+
+Eigen::MatrixXd to_matrix(const at::Tensor& t) {
+  const at::Tensor c = t.detach().to(torch::kCPU, torch::kFloat64).contiguous();
+  Eigen::MatrixXd M(c.size(0), c.size(1));
+  auto a = c.accessor<double, 2>();
+  for (Eigen::Index i = 0; i < M.rows(); ++i)
+    for (Eigen::Index j = 0; j < M.cols(); ++j) M(i, j) = a[i][j];
+  return M;
+}
+
+at::Tensor vec_tensor(const std::vector<double>& v) { return torch::tensor(v, kF64); }
+
+}  // namespace
+
+Edit::~Edit() = default;
+
+Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings settings)
+    : settings_(std::move(settings)), V_input_(V), F_input_(F) {
+  const EditSettings& s = settings_;
+  DRAGD3D_CHECK(V.rows() > 0 && F.rows() > 0, "edit: the mesh is empty");
+  DRAGD3D_CHECK(!s.handles.empty(), "handles: at least one handle is needed");
+  DRAGD3D_CHECK(s.normalisation.scale > 0 && std::isfinite(s.normalisation.scale),
+                "normalisation.scale = {} must be positive and finite", s.normalisation.scale);
+  if (s.device != "cpu") {
+    DRAGD3D_CHECK(s.device.rfind("cuda", 0) == 0, "device = \"{}\": expected \"cpu\" or \"cuda\"", s.device);
+    DRAGD3D_CHECK(torch::cuda::is_available(),
+                  "device = \"{}\": this LibTorch build has no CUDA or no GPU is visible; use \"cpu\"", s.device);
+  }
+  diagonal_ = bounding_box_diagonal(V);
+
+  std::vector<int> region = s.region_faces;
+  if (region.empty()) {
+    region.resize(F.rows());
+    std::iota(region.begin(), region.end(), 0);
+  }
+  std::vector<char> in_region(F.rows(), 0);
+  for (int f : region) {
+    DRAGD3D_CHECK(f >= 0 && f < F.rows(), "region: face {} is out of range (mesh has {} faces)", f, F.rows());
+    in_region[f] = 1;
+  }
+  std::vector<int> handle_faces;
+  for (size_t h = 0; h < s.handles.size(); ++h) {
+    const int f = s.handles[h].face;
+    DRAGD3D_CHECK(f >= 0 && f < F.rows(), "handles[{}].face = {} is out of range (mesh has {} faces)", h, f,
+                  F.rows());
+    DRAGD3D_CHECK(in_region[f], "handles[{}]: face {} is not in the region of influence", h, f);
+    handle_faces.push_back(f);
+  }
+
+  const Eigen::MatrixXd Vn = apply_normalisation(V, s.normalisation);
+  full_rest_n_ = to_tensor(Vn);
+  roi_ = extract_submesh(Vn, F, region, handle_faces);
+  if (roi_.dropped_components > 0)
+    log::warn("region: {} connected component(s) without a handle are left unchanged", roi_.dropped_components);
+  const int64_t m = roi_.F.rows(), n = roi_.V.rows();
+  vertex_to_full_ = torch::empty({n}, kI64);
+  for (int64_t i = 0; i < n; ++i) vertex_to_full_.data_ptr<int64_t>()[i] = roi_.vertex_to_full[i];
+
+  const bool whole = roi_.boundary_vertices.empty();
+  DRAGD3D_CHECK(!(whole && s.boundary == BoundaryMode::Hard),
+                "boundary = \"hard\": the region has no boundary (it covers whole components); use \"soft\"");
+  PoissonOptions po;
+  po.boundary = s.boundary;
+  po.anchor_vertices = roi_.boundary_vertices;
+  solver_ = std::make_shared<const PoissonSolver>(roi_.V, roi_.F, po);
+  {
+    const JacobianStack& J = solver_->rest_jacobians();
+    J_ = torch::empty({m, 3, 3}, kF64);
+    std::copy(J.data(), J.data() + 9 * m, J_.data_ptr<double>());
+  }
+
+  // Regulariser coefficients: DESIGN §1.3, the released code's area weighting.
+  graph_ = face_graph(roi_.F);
+  std::vector<int> roi_full(m);
+  for (int64_t i = 0; i < m; ++i) roi_full[i] = roi_.face_to_full[i];
+  weights_ = face_weights(s.weights, roi_full, s.rigid_faces);
+  const Eigen::VectorXd area = face_areas(roi_.V, roi_.F);
+  const double total_area = area.sum();
+  const double mean_area = total_area / static_cast<double>(m);
+  const int num_rigid = weights_.num_rigid();
+  const bool free = s.parameterisation == Parameterisation::Free;
+  const int64_t E = graph_.num_pairs();
+  std::vector<double> rp(E), sp(E), rf(m), sf(m);
+  const int64_t* pp = graph_.pairs.data_ptr<int64_t>();
+  for (int64_t e = 0; e < E; ++e) {
+    const int64_t i = pp[2 * e], j = pp[2 * e + 1];
+    const double w = 0.5 * (area[i] + area[j]) / total_area;
+    rp[e] = (weights_.a[i] + weights_.a[j]) * w;
+    sp[e] = (weights_.b[i] + weights_.b[j]) * w;
+  }
+  for (int64_t i = 0; i < m; ++i) {
+    rf[i] = weights_.d[i] * area[i] / total_area;
+    sf[i] = weights_.c[i] * area[i] / total_area;
+    if (weights_.rigid[i]) sf[i] += weights_.rigid_c * area[i] / (num_rigid * mean_area);
+  }
+  if (free) {  // T plays both roles: neighbour a + b, identity c + d (+ mask)
+    for (int64_t e = 0; e < E; ++e) rp[e] += sp[e];
+    for (int64_t i = 0; i < m; ++i) rf[i] += sf[i];
+  }
+  rot_pair_w_ = vec_tensor(rp);
+  rot_face_w_ = vec_tensor(rf);
+  str_pair_w_ = vec_tensor(sp);
+  str_face_w_ = vec_tensor(sf);
+
+  // L_bd data.
+  const int64_t nb = static_cast<int64_t>(roi_.boundary_vertices.size());
+  bd_vertices_ = torch::empty({nb}, kI64);
+  bd_rest_ = torch::empty({nb, 3}, kF64);
+  for (int64_t i = 0; i < nb; ++i) {
+    const int v = roi_.boundary_vertices[i];
+    bd_vertices_.data_ptr<int64_t>()[i] = v;
+    for (int k = 0; k < 3; ++k) bd_rest_.data_ptr<double>()[3 * i + k] = roi_.V(v, k);
+  }
+  std::vector<double> bf(m, 0.0);
+  for (int f : roi_.boundary_faces) bf[f] = 1.0 / static_cast<double>(roi_.boundary_faces.size());
+  bd_face_w_ = vec_tensor(bf);
+
+  // L_user data.
+  const int64_t h = static_cast<int64_t>(s.handles.size());
+  handle_corners_ = torch::empty({h, 3}, kI64);
+  handle_bary_ = torch::empty({h, 3}, kF64);
+  handle_targets_ = torch::empty({h, 3}, kF64);
+  for (int64_t k = 0; k < h; ++k) {
+    const SurfaceHandle& hd = s.handles[k];
+    const int local = roi_.face_from_full[hd.face];
+    DRAGD3D_CHECK(local >= 0, "handles[{}]: face {} is not in the region of influence", k, hd.face);
+    DRAGD3D_CHECK(hd.target.allFinite(), "handles[{}].target is not finite", k);
+    const Eigen::Vector3d t = (hd.target - s.normalisation.center) * s.normalisation.scale;
+    for (int c = 0; c < 3; ++c) {
+      handle_corners_[k][c] = roi_.F(local, c);
+      handle_bary_[k][c] = hd.barycentric[c];
+      handle_targets_[k][c] = t[c];
+    }
+  }
+
+  rest_normals_ = face_normals(roi_.V, roi_.F);
+  params_ = identity_parameters(m, s.parameterisation, whole);
+  std::vector<torch::Tensor> list;
+  if (free) {
+    list.push_back(params_.free);
+  } else {
+    list.push_back(params_.rotation);
+    list.push_back(params_.stretch);
+  }
+  if (whole) list.push_back(params_.translation);
+  optimizer_ = std::make_unique<Adan>(list, AdanOptions(s.learning_rate));
+}
+
+Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior) {
+  const EditSettings& s = settings_;
+  LossTensors f;
+  const at::Tensor M = deformed_jacobians(p, J_);
+  f.V = poisson_solve(solver_, M);
+  if (p.translation.defined()) f.V = f.V + p.translation;
+  f.points = handle_points(f.V, handle_corners_, handle_bary_);
+  f.user = user_loss(f.points, handle_targets_);
+
+  const bool free = p.kind == Parameterisation::Free;
+  static const at::Tensor kRotI = torch::tensor(std::vector<double>(kIdentityRotation6d, kIdentityRotation6d + 6), kF64);
+  static const at::Tensor kStrI = torch::tensor(std::vector<double>(kIdentityStretch6d, kIdentityStretch6d + 6), kF64);
+  static const at::Tensor kFreeI = torch::eye(3, kF64).reshape({9});
+  if (free) {
+    f.reg = difference_norm_loss(p.free, graph_, rot_pair_w_, kFreeI, rot_face_w_, s.reg_norm);
+  } else {
+    f.reg = difference_norm_loss(p.rotation, graph_, rot_pair_w_, kRotI, rot_face_w_, s.reg_norm) +
+            difference_norm_loss(p.stretch, graph_, str_pair_w_, kStrI, str_face_w_, s.reg_norm);
+  }
+  if (bd_vertices_.numel() > 0) {
+    f.boundary = (f.V.index_select(0, bd_vertices_) - bd_rest_).square().mean();
+    if (free) {
+      f.boundary = f.boundary + difference_norm_loss(p.free, graph_, {}, kFreeI, bd_face_w_, s.reg_norm);
+    } else {
+      f.boundary = f.boundary +
+                   difference_norm_loss(p.stretch, graph_, {}, kStrI, bd_face_w_, s.reg_norm) +
+                   difference_norm_loss(p.rotation, graph_, {}, kRotI, bd_face_w_, s.reg_norm);
+    }
+  } else {
+    f.boundary = torch::zeros({}, kF64);
+  }
+  f.total = s.lambda_user * f.user + f.reg + s.lambda_boundary * f.boundary;
+  if (with_prior && s.prior) {
+    PriorInput in;
+    in.iteration = iteration_;
+    in.roi_vertices = s.device == "cpu" ? f.V : f.V.to(torch::Device(s.device));
+    const at::Tensor base = s.device == "cpu" ? full_rest_n_ : full_rest_n_.to(torch::Device(s.device));
+    const at::Tensor index = s.device == "cpu" ? vertex_to_full_ : vertex_to_full_.to(torch::Device(s.device));
+    in.full_vertices = [base, index](const at::Tensor& roi) { return base.index_copy(0, index, roi); };
+    f.prior = s.prior(in);
+    if (f.prior.defined()) f.total = f.total + f.prior.to(torch::kCPU, torch::kFloat64);
+  }
+  return f;
+}
+
+LossTerms Edit::terms_of(const LossTensors& f) const {
+  LossTerms t;
+  t.iteration = iteration_;
+  t.total = f.total.item<double>();
+  t.user = f.user.item<double>();
+  t.reg = f.reg.item<double>();
+  t.boundary = f.boundary.item<double>();
+  t.prior = f.prior.defined() ? f.prior.item<double>() : 0.0;
+  const at::Tensor d = (f.points.detach() - handle_targets_).square().sum(1).sqrt();
+  t.max_handle_error = d.max().item<double>() / settings_.normalisation.scale;
+  t.max_handle_error_pct = 100.0 * t.max_handle_error / diagonal_;
+  t.learning_rate = adan_learning_rate(settings_.learning_rate, iteration_, settings_.lr_decay);
+  return t;
+}
+
+LossTerms Edit::step() {
+  const auto t0 = std::chrono::steady_clock::now();
+  optimizer_->set_learning_rate(adan_learning_rate(settings_.learning_rate, iteration_, settings_.lr_decay));
+  optimizer_->zero_grad();
+  LossTensors f = losses(params_, true);
+  f.total.backward();
+  LossTerms t = terms_of(f);
+  optimizer_->step();
+  ++iteration_;
+  t.milliseconds = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  return t;
+}
+
+LossTerms Edit::evaluate() {
+  torch::NoGradGuard no_grad;
+  const LossTensors f = losses(params_, true);
+  return terms_of(f);
+}
+
+at::Tensor Edit::roi_vertices_normalised() {
+  torch::NoGradGuard no_grad;
+  at::Tensor V = poisson_solve(solver_, deformed_jacobians(params_, J_));
+  if (params_.translation.defined()) V = V + params_.translation;
+  return V;
+}
+
+Eigen::MatrixXd Edit::vertices() {
+  const Eigen::MatrixXd Vs = to_matrix(roi_vertices_normalised());
+  Eigen::MatrixXd out = V_input_;
+  const Normalisation& nz = settings_.normalisation;
+  for (Eigen::Index i = 0; i < Vs.rows(); ++i)
+    out.row(roi_.vertex_to_full[i]) = Vs.row(i) / nz.scale + nz.center.transpose();
+  return out;
+}
+
+Eigen::MatrixXd Edit::handle_positions() {
+  torch::NoGradGuard no_grad;
+  const at::Tensor p = handle_points(roi_vertices_normalised(), handle_corners_, handle_bary_);
+  Eigen::MatrixXd out = to_matrix(p);
+  const Normalisation& nz = settings_.normalisation;
+  for (Eigen::Index i = 0; i < out.rows(); ++i) out.row(i) = out.row(i) / nz.scale + nz.center.transpose();
+  return out;
+}
+
+int Edit::flipped_faces() {
+  const Eigen::MatrixXd Vs = to_matrix(roi_vertices_normalised());
+  const Eigen::MatrixXd N = face_normals(Vs, roi_.F);
+  int flips = 0;
+  for (Eigen::Index i = 0; i < N.rows(); ++i)
+    if (N.row(i).dot(rest_normals_.row(i)) < 0) ++flips;
+  return flips;
+}
+
+at::Tensor Edit::face_rotations() const {
+  DRAGD3D_CHECK(params_.rotation.defined(), "face_rotations: the free parameterisation has no rotations");
+  return rotation_matrices(params_.rotation);
+}
+
+at::Tensor Edit::face_stretches() const {
+  DRAGD3D_CHECK(params_.stretch.defined(), "face_stretches: the free parameterisation has no stretches");
+  return stretch_matrices(params_.stretch);
+}
+
+}  // namespace dragd3d

@@ -1,0 +1,152 @@
+// One DragD3D edit's state (paper §3, DESIGN §1): the ROI sub-mesh, its prefactored Poisson
+// solver, the per-face parameters, the losses' fixed data and the Adan optimiser. `step()`
+// advances one iteration. Geometry-only (the paper's "without DDS" ablation) unless a prior term
+// is plugged in through EditSettings::prior.
+//
+// Frames: everything is optimised in the normalised frame of DESIGN §1.6 ((v − center)·scale),
+// which is what the reference does and what the published weights were tuned in (the Jacobians
+// and the Laplacian are scale-invariant, but L_user and the vertex part of L_bd are not: they
+// scale with scale²). Results are mapped back to the input frame; vertices outside the ROI are
+// copied bit-for-bit from the input, never round-tripped.
+#pragma once
+
+#include <ATen/core/Tensor.h>
+
+#include <Eigen/Core>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "dragd3d/deform/losses.h"
+#include "dragd3d/deform/parameters.h"
+#include "dragd3d/deform/weights.h"
+#include "dragd3d/geometry/poisson.h"
+#include "dragd3d/geometry/submesh.h"
+#include "dragd3d/render/camera.h"
+
+namespace dragd3d {
+
+class Adan;
+
+/// A handle: a point on the surface (full-mesh face, barycentric weights in F's corner order)
+/// and where it should go (input frame, mesh units).
+struct SurfaceHandle {
+  int face = -1;
+  Eigen::Vector3d barycentric{1, 0, 0};
+  Eigen::Vector3d target = Eigen::Vector3d::Zero();
+};
+
+/// What a prior term receives each iteration (all in the normalised frame, differentiable).
+struct PriorInput {
+  int64_t iteration = 0;
+  /// [n_roi, 3] deformed ROI vertices (sub-mesh order, see Edit::roi()) on the edit's device.
+  at::Tensor roi_vertices;
+  /// Maps ROI vertices to the full normalised mesh [n, 3] (outside-ROI rows constant).
+  std::function<at::Tensor(const at::Tensor&)> full_vertices;
+};
+
+/// A differentiable extra loss (e.g. the diffusion prior of DESIGN §1.4) added to L_total as is.
+/// Return an undefined tensor to add nothing this iteration.
+using PriorTerm = std::function<at::Tensor(const PriorInput&)>;
+
+/// The resolved numbers of one edit (edit_spec.h produces them from a specification).
+struct EditSettings {
+  Normalisation normalisation;             ///< input frame → optimisation frame
+  std::vector<int> region_faces;           ///< full-mesh face indices of the ROI (empty: all faces)
+  std::vector<SurfaceHandle> handles;      ///< at least one; every handle's face inside the region
+  std::vector<int> rigid_faces;            ///< rigidity mask (full-mesh faces)
+  WeightSettings weights;
+  double lambda_user = 50, lambda_boundary = 100;  ///< DESIGN §1.3
+  RegNorm reg_norm = RegNorm::L2;
+  Parameterisation parameterisation = Parameterisation::RotationStretch;
+  BoundaryMode boundary = BoundaryMode::Soft;
+  double learning_rate = 0.005, lr_decay = 0.0002;  ///< lr·10^(−lr_decay·iteration)
+  std::string device = "cpu";              ///< where the prior's tensors live; geometry stays on the CPU
+  PriorTerm prior;                         ///< optional extra loss (none: geometry-only)
+};
+
+/// The loss terms of one evaluation, all in the normalised frame except the handle errors.
+struct LossTerms {
+  int64_t iteration = 0;  ///< parameters' iteration count when evaluated
+  double total = 0, user = 0, reg = 0, boundary = 0, prior = 0;  ///< unweighted (total is weighted)
+  double max_handle_error = 0;      ///< mesh units (input frame)
+  double max_handle_error_pct = 0;  ///< % of the input's bounding-box diagonal
+  double learning_rate = 0;
+  double milliseconds = 0;          ///< wall time of the step
+};
+
+class Edit {
+ public:
+  /// Builds the ROI sub-mesh (keeping the components that hold a handle), factors the Poisson
+  /// system once and sets the parameters to the identity. `V` #V×3, `F` #F×3 in the input frame.
+  /// \throw InvalidInput on an empty region, a handle outside it, `boundary: hard` without an ROI
+  /// boundary, or device "cuda" without CUDA; \throw SolverError from the factorisation.
+  Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings settings);
+  ~Edit();
+  Edit(const Edit&) = delete;
+  Edit& operator=(const Edit&) = delete;
+
+  /// One iteration: losses at the current parameters, backward, one Adan step at the scheduled
+  /// learning rate. Returns the terms evaluated before the update.
+  LossTerms step();
+
+  /// The loss terms at the current parameters (no update, no gradient).
+  LossTerms evaluate();
+
+  /// Iterations done.
+  int64_t iteration() const { return iteration_; }
+
+  /// Full mesh at the current parameters, input frame (#V×3). Outside-ROI rows are the input's.
+  Eigen::MatrixXd vertices();
+  /// Deformed ROI vertices at the current parameters, normalised frame [n_roi, 3] float64.
+  at::Tensor roi_vertices_normalised();
+  /// Current tracked handle points, input frame (#handles×3).
+  Eigen::MatrixXd handle_positions();
+
+  /// ROI faces whose normal points against its rest normal at the current parameters.
+  int flipped_faces();
+
+  const SubMesh& roi() const { return roi_; }
+  const FaceWeights& weights() const { return weights_; }
+  const DeformParameters& parameters() const { return params_; }
+  const EditSettings& settings() const { return settings_; }
+  /// True when the ROI has no boundary and a global translation is optimised (DESIGN §1.1).
+  bool has_translation() const { return params_.translation.defined(); }
+
+  /// Per-face R_i and S_i [m, 3, 3] at the current parameters (rotation-stretch only).
+  at::Tensor face_rotations() const;
+  at::Tensor face_stretches() const;
+
+  /// The differentiable chain parameters → M → Poisson → vertices → losses, for any parameter
+  /// tensors shaped like parameters() (finite-difference tests, line searches). All 0-d except
+  /// V [n_roi, 3] and points [h, 3], normalised frame.
+  struct LossTensors {
+    at::Tensor V, points, user, reg, boundary, prior, total;
+  };
+  LossTensors losses(const DeformParameters& p, bool with_prior = true);
+
+ private:
+  LossTerms terms_of(const LossTensors& f) const;
+
+  EditSettings settings_;
+  Eigen::MatrixXd V_input_;
+  Eigen::MatrixXi F_input_;
+  double diagonal_ = 1;
+  SubMesh roi_;
+  std::shared_ptr<const PoissonSolver> solver_;
+  at::Tensor J_;  // [m, 3, 3] rest Jacobians
+  FaceGraph graph_;
+  FaceWeights weights_;
+  at::Tensor rot_pair_w_, rot_face_w_, str_pair_w_, str_face_w_;  // regulariser coefficients
+  at::Tensor bd_vertices_, bd_rest_, bd_face_w_;                   // L_bd data
+  at::Tensor handle_corners_, handle_bary_, handle_targets_;       // L_user data (normalised)
+  at::Tensor full_rest_n_;                                         // [n, 3] normalised full mesh
+  at::Tensor vertex_to_full_;
+  Eigen::MatrixXd rest_normals_;
+  DeformParameters params_;
+  std::unique_ptr<Adan> optimizer_;
+  int64_t iteration_ = 0;
+};
+
+}  // namespace dragd3d

@@ -1,0 +1,289 @@
+#include "dragd3d/deform/losses.h"
+
+#include <ATen/Parallel.h>
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <utility>
+#include <vector>
+
+#include "dragd3d/core/check.h"
+
+namespace dragd3d {
+
+using torch::autograd::AutogradContext;
+using torch::autograd::tensor_list;
+
+RegNorm parse_reg_norm(const std::string& name, const std::string& field) {
+  if (name == "l2") return RegNorm::L2;
+  if (name == "squared") return RegNorm::Squared;
+  throw InvalidInput(fmt::format("{} = \"{}\": expected \"l2\" or \"squared\"", field, name));
+}
+
+std::string to_string(RegNorm norm) { return norm == RegNorm::Squared ? "squared" : "l2"; }
+
+int64_t FaceGraph::num_pairs() const { return pairs.defined() ? pairs.size(0) : 0; }
+
+FaceGraph face_graph(const Eigen::MatrixXi& F) {
+  const int64_t m = F.rows();
+  // (min vertex, max vertex, face) per edge, sorted: faces sharing an edge become adjacent.
+  std::vector<std::tuple<int, int, int>> edges;
+  edges.reserve(3 * m);
+  for (int64_t f = 0; f < m; ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int u = F(f, k), v = F(f, (k + 1) % 3);
+      edges.emplace_back(std::min(u, v), std::max(u, v), static_cast<int>(f));
+    }
+  std::sort(edges.begin(), edges.end());
+  std::vector<std::pair<int64_t, int64_t>> pairs;
+  for (size_t s = 0; s < edges.size();) {
+    size_t e = s;
+    while (e < edges.size() && std::get<0>(edges[e]) == std::get<0>(edges[s]) &&
+           std::get<1>(edges[e]) == std::get<1>(edges[s]))
+      ++e;
+    for (size_t i = s; i < e; ++i)
+      for (size_t j = i + 1; j < e; ++j) {
+        const int fi = std::get<2>(edges[i]), fj = std::get<2>(edges[j]);
+        if (fi != fj) pairs.emplace_back(std::min(fi, fj), std::max(fi, fj));
+      }
+    s = e;
+  }
+  std::sort(pairs.begin(), pairs.end());
+  pairs.erase(std::unique(pairs.begin(), pairs.end()), pairs.end());
+  const int64_t E = static_cast<int64_t>(pairs.size());
+  const auto i64 = torch::TensorOptions().dtype(torch::kInt64);
+  FaceGraph g;
+  g.num_faces = m;
+  g.pairs = torch::empty({E, 2}, i64);
+  g.offsets = torch::zeros({m + 1}, i64);
+  g.incidence = torch::empty({2 * E}, i64);
+  auto* pp = g.pairs.data_ptr<int64_t>();
+  auto* off = g.offsets.data_ptr<int64_t>();
+  auto* inc = g.incidence.data_ptr<int64_t>();
+  for (int64_t e = 0; e < E; ++e) {
+    pp[2 * e] = pairs[e].first;
+    pp[2 * e + 1] = pairs[e].second;
+    ++off[pairs[e].first + 1];
+    ++off[pairs[e].second + 1];
+  }
+  for (int64_t f = 0; f < m; ++f) off[f + 1] += off[f];
+  std::vector<int64_t> fill(off, off + m);
+  for (int64_t e = 0; e < E; ++e) {
+    inc[fill[pairs[e].first]++] = e + 1;
+    inc[fill[pairs[e].second]++] = -(e + 1);
+  }
+  return g;
+}
+
+namespace {
+
+constexpr int64_t kGrain = 512;
+
+// n(x) and its derivative direction for the chosen norm.
+inline double norm_value(const double* x, int64_t k, bool squared) {
+  double s = 0;
+  for (int64_t c = 0; c < k; ++c) s += x[c] * x[c];
+  return squared ? s : std::sqrt(s);
+}
+
+class DifferenceNormLossFn : public torch::autograd::Function<DifferenceNormLossFn> {
+ public:
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& P, const at::Tensor& pairs,
+                            const at::Tensor& offsets, const at::Tensor& incidence, const at::Tensor& pair_w,
+                            const at::Tensor& ref, const at::Tensor& face_w, bool squared) {
+    const at::Tensor Pc = P.contiguous();
+    const int64_t m = Pc.size(0), k = Pc.size(1);
+    const double* p = Pc.data_ptr<double>();
+    double total = 0;
+    if (pair_w.numel() > 0) {
+      const int64_t E = pairs.size(0);
+      std::vector<double> val(E);
+      const int64_t* pp = pairs.data_ptr<int64_t>();
+      const double* w = pair_w.data_ptr<double>();
+      at::parallel_for(0, E, kGrain, [&](int64_t b, int64_t e) {
+        double d[16];
+        for (int64_t i = b; i < e; ++i) {
+          const double* a = p + k * pp[2 * i];
+          const double* c = p + k * pp[2 * i + 1];
+          for (int64_t t = 0; t < k; ++t) d[t] = a[t] - c[t];
+          val[i] = w[i] * norm_value(d, k, squared);
+        }
+      });
+      for (double v : val) total += v;  // fixed order: reproducible
+    }
+    if (face_w.numel() > 0) {
+      std::vector<double> val(m);
+      const double* r = ref.data_ptr<double>();
+      const double* u = face_w.data_ptr<double>();
+      at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+        double d[16];
+        for (int64_t i = b; i < e; ++i) {
+          if (u[i] == 0) {
+            val[i] = 0;
+            continue;
+          }
+          for (int64_t t = 0; t < k; ++t) d[t] = p[k * i + t] - r[t];
+          val[i] = u[i] * norm_value(d, k, squared);
+        }
+      });
+      for (double v : val) total += v;
+    }
+    ctx->save_for_backward({Pc, pairs, offsets, incidence, pair_w, ref, face_w});
+    ctx->saved_data["squared"] = squared;
+    return torch::tensor(total, Pc.options());
+  }
+
+  static tensor_list backward(AutogradContext* ctx, tensor_list grads) {
+    const auto s = ctx->get_saved_variables();
+    const at::Tensor& Pc = s[0];
+    const at::Tensor &pairs = s[1], &offsets = s[2], &incidence = s[3], &pair_w = s[4], &ref = s[5],
+                     &face_w = s[6];
+    const bool squared = ctx->saved_data["squared"].toBool();
+    const int64_t m = Pc.size(0), k = Pc.size(1);
+    at::Tensor gP = torch::zeros_like(Pc);
+    const double go = grads[0].defined() ? grads[0].item<double>() : 0.0;
+    if (go != 0) {
+      const double* p = Pc.data_ptr<double>();
+      double* g = gP.data_ptr<double>();
+      const int64_t* pp = pairs.numel() > 0 ? pairs.data_ptr<int64_t>() : nullptr;
+      const int64_t* off = offsets.data_ptr<int64_t>();
+      const int64_t* inc = incidence.numel() > 0 ? incidence.data_ptr<int64_t>() : nullptr;
+      const double* w = pair_w.numel() > 0 ? pair_w.data_ptr<double>() : nullptr;
+      const double* u = face_w.numel() > 0 ? face_w.data_ptr<double>() : nullptr;
+      const double* r = u ? ref.data_ptr<double>() : nullptr;
+      // Each face gathers the derivative of its own edges (CSR), so no two threads write the
+      // same row and the sum order is fixed.
+      at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+        double d[16];
+        for (int64_t i = b; i < e; ++i) {
+          double* gi = g + k * i;
+          if (w) {
+            for (int64_t q = off[i]; q < off[i + 1]; ++q) {
+              const int64_t code = inc[q];
+              const int64_t edge = (code > 0 ? code : -code) - 1;
+              const int64_t j = code > 0 ? pp[2 * edge + 1] : pp[2 * edge];
+              for (int64_t t = 0; t < k; ++t) d[t] = p[k * i + t] - p[k * j + t];
+              double scale;
+              if (squared) {
+                scale = 2 * w[edge];
+              } else {
+                const double n = norm_value(d, k, false);
+                scale = n > 0 ? w[edge] / n : 0.0;
+              }
+              for (int64_t t = 0; t < k; ++t) gi[t] += go * scale * d[t];
+            }
+          }
+          if (u && u[i] != 0) {
+            for (int64_t t = 0; t < k; ++t) d[t] = p[k * i + t] - r[t];
+            double scale;
+            if (squared) {
+              scale = 2 * u[i];
+            } else {
+              const double n = norm_value(d, k, false);
+              scale = n > 0 ? u[i] / n : 0.0;
+            }
+            for (int64_t t = 0; t < k; ++t) gi[t] += go * scale * d[t];
+          }
+        }
+      });
+    }
+    return {gP, at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor()};
+  }
+};
+
+class HandlePointsFn : public torch::autograd::Function<HandlePointsFn> {
+ public:
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& V, const at::Tensor& corners,
+                            const at::Tensor& bary) {
+    const at::Tensor Vc = V.contiguous();
+    const int64_t h = corners.size(0);
+    at::Tensor out = torch::zeros({h, 3}, Vc.options());
+    const double* v = Vc.data_ptr<double>();
+    const int64_t* c = corners.data_ptr<int64_t>();
+    const double* w = bary.data_ptr<double>();
+    double* o = out.data_ptr<double>();
+    for (int64_t i = 0; i < h; ++i)
+      for (int q = 0; q < 3; ++q)
+        for (int t = 0; t < 3; ++t) o[3 * i + t] += w[3 * i + q] * v[3 * c[3 * i + q] + t];
+    ctx->save_for_backward({corners, bary});
+    ctx->saved_data["n"] = Vc.size(0);
+    return out;
+  }
+
+  static tensor_list backward(AutogradContext* ctx, tensor_list grads) {
+    const auto s = ctx->get_saved_variables();
+    const int64_t n = ctx->saved_data["n"].toInt();
+    at::Tensor gV = torch::zeros({n, 3}, s[1].options());
+    if (grads[0].defined()) {
+      const at::Tensor go = grads[0].contiguous();
+      const int64_t h = s[0].size(0);
+      const int64_t* c = s[0].data_ptr<int64_t>();
+      const double* w = s[1].data_ptr<double>();
+      const double* g = go.data_ptr<double>();
+      double* o = gV.data_ptr<double>();
+      for (int64_t i = 0; i < h; ++i)
+        for (int q = 0; q < 3; ++q)
+          for (int t = 0; t < 3; ++t) o[3 * c[3 * i + q] + t] += w[3 * i + q] * g[3 * i + t];
+    }
+    return {gV, at::Tensor(), at::Tensor()};
+  }
+};
+
+void check_f64(const at::Tensor& t, const char* fn, const char* arg) {
+  DRAGD3D_CHECK(t.device().is_cpu() && t.scalar_type() == at::kDouble, "{}: {} must be a CPU float64 tensor", fn,
+                arg);
+}
+
+}  // namespace
+
+at::Tensor difference_norm_loss(const at::Tensor& P, const FaceGraph& graph, const at::Tensor& pair_weights,
+                                const at::Tensor& reference, const at::Tensor& face_weights, RegNorm norm) {
+  const char* fn = "difference_norm_loss";
+  DRAGD3D_CHECK(P.defined() && P.dim() == 2 && P.size(0) == graph.num_faces && P.size(1) <= 16,
+                "{}: P must have shape [{}, k<=16]", fn, graph.num_faces);
+  check_f64(P, fn, "P");
+  if (pair_weights.defined()) {
+    check_f64(pair_weights, fn, "pair_weights");
+    DRAGD3D_CHECK(pair_weights.dim() == 1 && pair_weights.size(0) == graph.num_pairs(),
+                  "{}: pair_weights must have shape [{}]", fn, graph.num_pairs());
+  }
+  if (face_weights.defined()) {
+    check_f64(face_weights, fn, "face_weights");
+    check_f64(reference, fn, "reference");
+    DRAGD3D_CHECK(face_weights.dim() == 1 && face_weights.size(0) == graph.num_faces,
+                  "{}: face_weights must have shape [{}]", fn, graph.num_faces);
+    DRAGD3D_CHECK(reference.dim() == 1 && reference.size(0) == P.size(1), "{}: reference must have shape [{}]", fn,
+                  P.size(1));
+  }
+  // Absent terms travel as empty tensors: autograd functions reject undefined tensor inputs.
+  const at::Tensor none = torch::empty({0}, P.options());
+  return DifferenceNormLossFn::apply(P, graph.pairs, graph.offsets, graph.incidence,
+                                     pair_weights.defined() ? pair_weights.contiguous() : none,
+                                     face_weights.defined() ? reference.contiguous() : none,
+                                     face_weights.defined() ? face_weights.contiguous() : none,
+                                     norm == RegNorm::Squared);
+}
+
+at::Tensor handle_points(const at::Tensor& V, const at::Tensor& corners, const at::Tensor& barycentric) {
+  const char* fn = "handle_points";
+  check_f64(V, fn, "V");
+  check_f64(barycentric, fn, "barycentric");
+  DRAGD3D_CHECK(V.dim() == 2 && V.size(1) == 3, "{}: V must have shape [n, 3]", fn);
+  DRAGD3D_CHECK(corners.scalar_type() == at::kLong && corners.dim() == 2 && corners.size(1) == 3,
+                "{}: corners must be int64 [h, 3]", fn);
+  DRAGD3D_CHECK(barycentric.sizes() == corners.sizes(), "{}: barycentric must have shape [h, 3]", fn);
+  const int64_t n = V.size(0);
+  const at::Tensor c = corners.contiguous();
+  const int64_t* pc = c.data_ptr<int64_t>();
+  for (int64_t i = 0; i < c.numel(); ++i)
+    DRAGD3D_CHECK(pc[i] >= 0 && pc[i] < n, "{}: corner index {} out of range [0, {})", fn, pc[i], n);
+  return HandlePointsFn::apply(V, c, barycentric.contiguous());
+}
+
+at::Tensor user_loss(const at::Tensor& points, const at::Tensor& targets) {
+  return (points - targets).square().mean();
+}
+
+}  // namespace dragd3d
