@@ -1,0 +1,273 @@
+// `dragd3d edit SPEC`: runs one DragD3D edit from an edit specification (DESIGN §3) and writes
+// the deformed mesh (input format, vertex order, UVs and materials kept), log.jsonl (one line per
+// iteration, then a final summary line) and spec.resolved.json (every default filled in) into
+// the output folder. Flags override the specification. Ctrl-C stops after the current iteration
+// and writes the current result, marked partial (exit code 130).
+//
+// Geometry-only for now: the diffusion prior (prior "dds" / "sds") is not wired in yet, so a
+// specification asking for it is an error that says to pass --prior none.
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "command.h"
+#include "dragd3d/core/atomic_file.h"
+#include "dragd3d/core/check.h"
+#include "dragd3d/core/log.h"
+#include "dragd3d/deform/edit.h"
+#include "dragd3d/deform/edit_spec.h"
+#include "dragd3d/mesh/mesh_io.h"
+
+namespace dragd3d::app {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+std::atomic<bool> g_interrupted{false};
+extern "C" void on_sigint(int) { g_interrupted.store(true); }
+
+struct EditArgs {
+  std::string spec;
+  std::string prior, out, boundary, mode, device, reg_norm;
+  int iterations = 0;
+  long long seed = 0;
+  bool quiet = false;
+  CLI::Option *o_prior = nullptr, *o_iterations = nullptr, *o_out = nullptr, *o_seed = nullptr,
+              *o_boundary = nullptr, *o_mode = nullptr, *o_device = nullptr, *o_reg_norm = nullptr;
+};
+
+// The output folder must be creatable and writable before any work is done.
+void check_output_folder(const fs::path& out) {
+  std::error_code ec;
+  if (fs::exists(out, ec)) {
+    DRAGD3D_CHECK_AS(IoError, fs::is_directory(out, ec), "output = {}: exists and is not a folder", out.string());
+    DRAGD3D_CHECK_AS(IoError, ::access(out.c_str(), W_OK | X_OK) == 0, "output = {}: folder is not writable",
+                     out.string());
+    return;
+  }
+  fs::path p = fs::absolute(out).parent_path();
+  while (!p.empty() && !fs::exists(p, ec)) p = p.parent_path();
+  DRAGD3D_CHECK_AS(IoError, !p.empty() && fs::is_directory(p, ec),
+                   "output = {}: cannot create the folder ({} is not a folder)", out.string(), p.string());
+  DRAGD3D_CHECK_AS(IoError, ::access(p.c_str(), W_OK | X_OK) == 0,
+                   "output = {}: cannot create the folder ({} is not writable)", out.string(), p.string());
+}
+
+// Removes what a failed run wrote: every file that appeared in the output folder after the
+// snapshot (temporary files, the mesh and its companions, the specification) and the folders it
+// created.
+struct Cleanup {
+  fs::path dir;
+  std::set<fs::path> before;
+  std::vector<fs::path> created_dirs;  // deepest last
+  bool armed = true;
+  void snapshot(const fs::path& d) {
+    dir = d;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(d, ec)) before.insert(e.path());
+  }
+  ~Cleanup() {
+    if (!armed || dir.empty()) return;
+    std::error_code ec;
+    std::vector<fs::path> added;
+    for (const auto& e : fs::directory_iterator(dir, ec))
+      if (!before.count(e.path()) && e.is_regular_file(ec)) added.push_back(e.path());
+    for (const auto& f : added) fs::remove(f, ec);
+    for (auto it = created_dirs.rbegin(); it != created_dirs.rend(); ++it)
+      if (fs::is_empty(*it, ec)) fs::remove(*it, ec);
+  }
+};
+
+std::vector<fs::path> create_folders(const fs::path& out) {
+  std::vector<fs::path> missing;
+  std::error_code ec;
+  for (fs::path p = fs::absolute(out); !p.empty() && !fs::exists(p, ec); p = p.parent_path()) missing.push_back(p);
+  fs::create_directories(out, ec);
+  DRAGD3D_CHECK_AS(IoError, !ec, "output = {}: cannot create the folder ({})", out.string(), ec.message());
+  return {missing.rbegin(), missing.rend()};
+}
+
+json log_line(const LossTerms& t) {
+  return json{{"iteration", t.iteration},
+              {"loss", t.total},
+              {"user", t.user},
+              {"reg", t.reg},
+              {"boundary", t.boundary},
+              {"prior", t.prior},
+              {"max_handle_error", t.max_handle_error},
+              {"max_handle_error_pct", t.max_handle_error_pct},
+              {"lr", t.learning_rate},
+              {"ms", t.milliseconds}};
+}
+
+class Progress {
+ public:
+  Progress(int total, bool quiet) : total_(total), quiet_(quiet), tty_(stdout_is_tty()) {}
+  void update(const LossTerms& t, bool force = false) {
+    if (quiet_) return;
+    const auto now = std::chrono::steady_clock::now();
+    const double since = std::chrono::duration<double>(now - last_).count();
+    const int done = static_cast<int>(t.iteration) + 1;
+    if (!force && since < (tty_ ? 0.1 : 1.0) && done != total_) return;
+    last_ = now;
+    const double elapsed = std::chrono::duration<double>(now - start_).count();
+    const double rate = elapsed > 0 ? done / elapsed : 0.0;
+    if (tty_) {
+      const int width = 30, filled = static_cast<int>(width * static_cast<double>(done) / total_);
+      std::printf("\r[%s%s] %d/%d  loss %.4g  handle error %.3g%%  %.0f it/s ", std::string(filled, '#').c_str(),
+                  std::string(width - filled, '.').c_str(), done, total_, t.total, t.max_handle_error_pct, rate);
+    } else {
+      std::printf("iteration %d/%d  loss %.6g  max handle error %.4g (%.3g%% of diagonal)  %.0f it/s\n", done, total_,
+                  t.total, t.max_handle_error, t.max_handle_error_pct, rate);
+    }
+    std::fflush(stdout);
+  }
+  void finish() {
+    if (!quiet_ && tty_) std::printf("\n");
+  }
+  double seconds() const {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+  }
+
+ private:
+  int total_;
+  bool quiet_, tty_;
+  std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now(), last_{};
+};
+
+int run_edit(const EditArgs& a) {
+  const bool quiet = a.quiet || spdlog::get_level() > spdlog::level::info;
+  EditSpec spec = parse_edit_spec(a.spec);
+  if (a.o_prior->count()) spec.prior = a.prior;
+  if (a.o_iterations->count()) spec.iterations = a.iterations;
+  if (a.o_out->count()) spec.output = fs::path(a.out).lexically_normal();
+  if (a.o_seed->count()) {
+    DRAGD3D_CHECK(a.seed >= 0, "--seed = {} must be >= 0", a.seed);
+    spec.seed = static_cast<std::uint64_t>(a.seed);
+  }
+  if (a.o_boundary->count()) {
+    DRAGD3D_CHECK(a.boundary == "soft" || a.boundary == "hard", "--boundary = \"{}\": expected soft or hard", a.boundary);
+    spec.boundary = a.boundary == "hard" ? BoundaryMode::Hard : BoundaryMode::Soft;
+  }
+  if (a.o_mode->count()) spec.mode = spec.weights.mode = parse_deform_mode(a.mode, "--mode");
+  if (a.o_device->count()) spec.device = a.device;
+  if (a.o_reg_norm->count()) spec.reg_norm = parse_reg_norm(a.reg_norm, "--reg-norm");
+  validate_edit_spec(spec);
+  DRAGD3D_CHECK(spec.prior == "none",
+                "{}: prior = \"{}\": the diffusion prior is not available in `dragd3d edit` yet; pass --prior none "
+                "for a geometry-only edit",
+                spec.name, spec.prior);
+  check_output_folder(spec.output);
+
+  const Mesh mesh = read_mesh(spec.mesh);
+  const ResolvedEdit resolved = resolve_edit_spec(spec, mesh);
+  const json resolved_json = resolved_spec_json(spec, resolved);
+  Edit edit(mesh.V, mesh.F, resolved.settings);
+  if (!quiet)
+    std::printf("dragd3d edit: %s, %d vertices, %d faces; region %lld faces (%zu boundary vertices), %zu handle(s), "
+                "%d iterations\n",
+                spec.mesh.filename().string().c_str(), mesh.num_vertices(), mesh.num_faces(),
+                static_cast<long long>(edit.roi().F.rows()), edit.roi().boundary_vertices.size(),
+                resolved.handles.size(), spec.iterations);
+
+  Cleanup cleanup;
+  cleanup.created_dirs = create_folders(spec.output);
+  cleanup.snapshot(spec.output);
+  const fs::path log_path = spec.output / "log.jsonl";
+  const fs::path log_tmp = temporary_path_for(log_path);
+  std::ofstream log(log_tmp, std::ios::binary);
+  DRAGD3D_CHECK_AS(IoError, log.good(), "{}: cannot write", log_path.string());
+
+  g_interrupted.store(false);
+  auto previous = std::signal(SIGINT, on_sigint);
+  struct Restore {
+    void (*handler)(int);
+    ~Restore() { std::signal(SIGINT, handler); }
+  } restore{previous == SIG_ERR ? SIG_DFL : previous};
+
+  Progress progress(spec.iterations, quiet);
+  bool partial = false;
+  for (int it = 0; it < spec.iterations; ++it) {
+    const LossTerms t = edit.step();
+    DRAGD3D_CHECK_AS(SolverError, std::isfinite(t.total),
+                     "iteration {}: the loss is not finite (try a smaller learning_rate)", it);
+    log << log_line(t).dump() << '\n';
+    progress.update(t);
+    if (g_interrupted.load() && it + 1 < spec.iterations) {
+      partial = true;
+      break;
+    }
+  }
+  progress.finish();
+  const LossTerms final_terms = edit.evaluate();
+  const int flips = edit.flipped_faces();
+  json summary = log_line(final_terms);
+  summary.erase("ms");
+  summary["final"] = true;
+  summary["partial"] = partial;
+  summary["iterations_done"] = edit.iteration();
+  summary["flipped_faces"] = flips;
+  summary["roi_faces"] = edit.roi().F.rows();
+  log << summary.dump() << '\n';
+  log.flush();
+  DRAGD3D_CHECK_AS(IoError, log.good(), "{}: write failed (disk full?)", log_path.string());
+  log.close();
+
+  Mesh out_mesh = mesh;
+  out_mesh.V = edit.vertices();
+  write_mesh(out_mesh, spec.output / mesh.source_path.filename());
+  write_text_atomic(spec.output / "spec.resolved.json", resolved_json.dump(1) + "\n");
+  commit_temporary(log_tmp, log_path);
+  cleanup.armed = false;
+
+  if (!quiet)
+    std::printf("%s after %lld iterations (%.1f s): max handle error %.4g (%.3g%% of the bounding-box diagonal), "
+                "%d flipped face(s)\nwrote %s\n",
+                partial ? "interrupted" : "done", static_cast<long long>(edit.iteration()), progress.seconds(),
+                final_terms.max_handle_error, final_terms.max_handle_error_pct, flips, spec.output.string().c_str());
+  return partial ? 130 : 0;
+}
+
+const Registrar registrar(10, [](CLI::App& parent) {
+  auto args = std::make_shared<EditArgs>();
+  CLI::App* sub = parent.add_subcommand(
+      "edit", "Run a DragD3D edit from an edit specification (JSON, see README); flags override the spec");
+  sub->add_option("spec", args->spec, "The edit specification (JSON; paths inside are relative to it)")->required();
+  args->o_prior = sub->add_option("--prior", args->prior,
+                                  "dds | sds | none (default: the spec's, else dds). Only none (geometry-only) "
+                                  "is available yet");
+  args->o_iterations =
+      sub->add_option("--iterations", args->iterations, "Optimisation iterations (default: the spec's, else 2000)");
+  args->o_out = sub->add_option("--out", args->out,
+                                "Output folder, created if missing (default: the spec's output, else "
+                                "out/<spec name> beside the spec)");
+  args->o_seed = sub->add_option("--seed", args->seed, "Random seed (default: the spec's, else 0)");
+  args->o_boundary = sub->add_option("--boundary", args->boundary,
+                                     "soft | hard: the ROI boundary follows the reference's soft loss or is held "
+                                     "fixed (default: the spec's, else soft)");
+  args->o_mode = sub->add_option("--mode", args->mode,
+                                 "default | stretch | rotation: the regulariser weights' table (default: the "
+                                 "spec's, else default)");
+  args->o_device = sub->add_option("--device", args->device,
+                                   "cpu | cuda | cuda:N for the prior (default: the spec's, else cpu); the "
+                                   "geometry runs on the CPU");
+  args->o_reg_norm = sub->add_option("--reg-norm", args->reg_norm,
+                                     "l2 | squared: the regulariser's norm (default: the spec's, else l2, the "
+                                     "released code's)");
+  sub->add_flag("-q,--quiet", args->quiet, "No progress output (errors only)");
+  return std::pair<CLI::App*, Action>{sub, [args] { return run_edit(*args); }};
+});
+
+}  // namespace
+}  // namespace dragd3d::app
