@@ -11,7 +11,12 @@
 #include <filesystem>
 
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/render/antialias.h"
+#include "dragd3d/render/interpolate.h"
+#include "dragd3d/render/rasterize.h"
 #include "dragd3d/render/renderer.h"
+#include "dragd3d/render/shade.h"
+#include "dragd3d/render/texture.h"
 
 namespace {
 
@@ -63,6 +68,36 @@ void forward_backward(benchmark::State& state, const std::filesystem::path& path
     benchmark::DoNotOptimize(V.grad().data_ptr());
   }
 }
+
+// Forward stages one by one (armadillo, 4 × 512²), to see where the time goes.
+void stages(benchmark::State& state) {
+  set_threads();
+  RenderMesh mesh;
+  if (!load(kArmadillo, mesh, state)) return;
+  const auto cams = views();
+  torch::NoGradGuard no_grad;
+  const at::Tensor clip = transform_to_clip(mesh.V, camera_matrices(cams, at::kFloat));
+  const at::Tensor rast = rasterize(clip, mesh.F, 512, 512);
+  const at::Tensor attr = at::cat({mesh.V, mesh.V}, 1);
+  const at::Tensor interp = interpolate(attr, rast, mesh.F);
+  const at::Tensor light = at::zeros({4, 3}, at::kDouble) + 3.0;
+  const at::Tensor color = shade(interp.slice(3, 0, 3).contiguous(), interp.slice(3, 3, 6).contiguous(),
+                                 interp.slice(3, 0, 3).contiguous(), rast, light, ShadeParams{});
+  const int stage = static_cast<int>(state.range(0));
+  for (auto _ : state) {
+    at::Tensor out;
+    switch (stage) {
+      case 0: out = rasterize(clip, mesh.F, 512, 512); break;
+      case 1: out = interpolate(attr, rast, mesh.F); break;
+      case 2: out = shade(interp.slice(3, 0, 3).contiguous(), interp.slice(3, 3, 6).contiguous(),
+                          interp.slice(3, 0, 3).contiguous(), rast, light, ShadeParams{}); break;
+      case 3: out = antialias(color, rast, clip, mesh.F, mesh.neighbors); break;
+      default: out = linear_to_srgb(color); break;
+    }
+    benchmark::DoNotOptimize(out.data_ptr());
+  }
+}
+BENCHMARK(stages)->DenseRange(0, 4)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 BENCHMARK_CAPTURE(forward, chair, kChair)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(forward_backward, chair, kChair)->Unit(benchmark::kMillisecond)->UseRealTime();

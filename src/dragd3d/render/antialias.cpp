@@ -51,12 +51,17 @@ void find_events(const at::Tensor& rast_t, const at::Tensor& clip_t, const at::T
   const scalar_t* clip = clip_t.data_ptr<scalar_t>();
   const int64_t* tri = tri_t.data_ptr<int64_t>();
   const int64_t* nb = nb_t.data_ptr<int64_t>();
+  // Screen positions of every vertex of every view, computed once.
+  std::vector<Screen> screen(static_cast<size_t>(B * NV));
+  at::parallel_for(0, B * NV, 4096, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) screen[static_cast<size_t>(i)] = to_screen(clip + i * 4, H, W);
+  });
   std::vector<std::vector<Event>> rows(static_cast<size_t>(B * H));
   at::parallel_for(0, B * H, 16, [&](int64_t begin, int64_t end) {
     for (int64_t row = begin; row < end; ++row) {
       const int64_t b = row / H;
       const int y = static_cast<int>(row % H);
-      const scalar_t* cv = clip + b * NV * 4;
+      const Screen* sv = screen.data() + b * NV;
       auto& out = rows[static_cast<size_t>(row)];
       for (int x = 0; x < W; ++x) {
         for (int dir = 0; dir < 2; ++dir) {
@@ -83,7 +88,7 @@ void find_events(const at::Tensor& rast_t, const at::Tensor& clip_t, const at::T
             Screen s[3];
             bool ok = true;
             for (int i = 0; i < 3; ++i) {
-              s[i] = to_screen(cv + tri[3 * cur + i] * 4, H, W);
+              s[i] = sv[tri[3 * cur + i]];
               ok = ok && s[i].ok;
             }
             if (!ok) break;
@@ -112,7 +117,7 @@ void find_events(const at::Tensor& rast_t, const at::Tensor& clip_t, const at::T
               int64_t vg = -1;
               for (int i = 0; i < 3; ++i)
                 if (tri[3 * g + i] != vi && tri[3 * g + i] != vj) vg = tri[3 * g + i];
-              const Screen q = vg >= 0 ? to_screen(cv + vg * 4, H, W) : Screen{0, 0, false};
+              const Screen q = vg >= 0 ? sv[vg] : Screen{0, 0, false};
               if (q.ok) {
                 const Screen& si = s[(best_k + 1) % 3];
                 const Screen& sj = s[(best_k + 2) % 3];

@@ -1,0 +1,127 @@
+// `dragd3d render` on the chair case: the contact sheet's size, that it is not blank, the red
+// handle overlay at the first handle's projected pixel, the per-view PNGs, and bad input.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "dragd3d/mesh/mesh_io.h"
+#include "support/fixtures.h"
+
+#define STB_IMAGE_STATIC
+#define STB_IMAGE_IMPLEMENTATION
+#include <stb/stb_image.h>
+
+namespace dragd3d {
+namespace {
+
+struct Png {
+  int w = 0, h = 0, c = 0;
+  std::vector<unsigned char> px;
+  const unsigned char* at(int x, int y) const { return px.data() + (static_cast<size_t>(y) * w + x) * c; }
+};
+
+Png load_png(const std::filesystem::path& p) {
+  Png img;
+  unsigned char* d = stbi_load(p.string().c_str(), &img.w, &img.h, &img.c, 3);
+  if (!d) return img;
+  img.c = 3;
+  img.px.assign(d, d + static_cast<size_t>(img.w) * img.h * 3);
+  stbi_image_free(d);
+  return img;
+}
+
+// The reference camera convention (DESIGN §1.6), written out independently of render/camera.cpp:
+// eye = d·(cos e·sin a, sin e, cos e·cos a), OpenGL look-at with up (0, −1, 0), perspective with
+// vertical fov 60°, row 0 at NDC y = −1.
+Eigen::Vector2d project(const Eigen::Vector3d& p, double elev_deg, double azim_deg, double dist, int res) {
+  const double e = elev_deg * M_PI / 180, a = azim_deg * M_PI / 180;
+  const Eigen::Vector3d eye = dist * Eigen::Vector3d(std::cos(e) * std::sin(a), std::sin(e), std::cos(e) * std::cos(a));
+  const Eigen::Vector3d f = (-eye).normalized();
+  const Eigen::Vector3d s = f.cross(Eigen::Vector3d(0, -1, 0)).normalized();
+  const Eigen::Vector3d u = s.cross(f);
+  const Eigen::Vector3d c(s.dot(p - eye), u.dot(p - eye), -f.dot(p - eye));
+  const double fl = 1 / std::tan(M_PI / 6);
+  const double nx = fl * c.x() / -c.z(), ny = fl * c.y() / -c.z();
+  return {(nx + 1) * 0.5 * res, (ny + 1) * 0.5 * res};
+}
+
+TEST(RenderCli, ChairContactSheetWithOverlays) {
+  const auto dir = test::shared_dir() / "cases" / "chair";
+  DRAGD3D_REQUIRE_DATA(dir / "edit.json", "chair case");
+  const auto tmp = test::temp_dir("render_cli_chair");
+  const auto sheet = tmp / "sheet.png";
+  const auto r = test::run_command(test::dragd3d_binary().string() + " render " + (dir / "mesh.obj").string() +
+                                   " --spec " + (dir / "edit.json").string() +
+                                   " --views front,side,back,top --res 256 --out " + sheet.string());
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const Png img = load_png(sheet);
+  // 4 tiles of 256² in a row, 4-pixel gaps around and between them.
+  ASSERT_EQ(img.w, 4 * 256 + 5 * 4);
+  ASSERT_EQ(img.h, 256 + 2 * 4);
+  for (const char* v : {"front", "side", "back", "top"}) EXPECT_TRUE(std::filesystem::exists(tmp / (std::string("sheet_") + v + ".png"))) << v;
+
+  // Not blank: a good share of pixels differs from the white background, in every tile.
+  for (int t = 0; t < 4; ++t) {
+    int non_white = 0;
+    for (int y = 4; y < 260; ++y)
+      for (int x = 4 + t * 260; x < 260 + t * 260; ++x) {
+        const unsigned char* p = img.at(x, y);
+        non_white += (p[0] < 235 || p[1] < 235 || p[2] < 235);
+      }
+    EXPECT_GT(non_white, 256 * 256 / 50) << "tile " << t;
+  }
+
+  // The first handle (face + barycentric in edit.json) is drawn red in the front tile.
+  std::ifstream in(dir / "edit.json");
+  const auto spec = nlohmann::json::parse(in);
+  const Mesh mesh = read_mesh(dir / "mesh.obj");
+  const int face = spec["handles"][0]["face"];
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();
+  for (int k = 0; k < 3; ++k)
+    point += spec["handles"][0]["barycentric"][k].get<double>() * mesh.V.row(mesh.F(face, k)).transpose();
+  Eigen::Vector3d center;
+  double scale;
+  if (spec.contains("normalisation")) {
+    for (int k = 0; k < 3; ++k) center(k) = spec["normalisation"]["center"][k];
+    scale = spec["normalisation"]["scale"];
+  } else {
+    const Eigen::Vector3d lo = mesh.V.colwise().minCoeff(), hi = mesh.V.colwise().maxCoeff();
+    center = (lo + hi) / 2;
+    scale = 2 / (hi - lo).maxCoeff();
+  }
+  const Eigen::Vector2d px = project((point - center) * scale, 15, 0, 3, 256);
+  const unsigned char* p = img.at(4 + static_cast<int>(px.x()), 4 + static_cast<int>(px.y()));
+  EXPECT_GT(p[0], 200) << "at " << px.transpose();
+  EXPECT_LT(p[1], 60);
+  EXPECT_LT(p[2], 60);
+  // Its target is blue.
+  Eigen::Vector3d target;
+  for (int k = 0; k < 3; ++k) target(k) = spec["handles"][0]["target"][k];
+  const Eigen::Vector2d tx = project((target - center) * scale, 15, 0, 3, 256);
+  const unsigned char* q = img.at(4 + static_cast<int>(tx.x()), 4 + static_cast<int>(tx.y()));
+  EXPECT_LT(q[0], 60) << "at " << tx.transpose();
+  EXPECT_GT(q[2], 200);
+}
+
+TEST(RenderCli, TurntableAndErrors) {
+  const auto dir = test::shared_dir() / "cases" / "chair";
+  DRAGD3D_REQUIRE_DATA(dir / "mesh.obj", "chair case");
+  const auto tmp = test::temp_dir("render_cli_turntable");
+  const auto r = test::run_command(test::dragd3d_binary().string() + " render " + (dir / "mesh.obj").string() +
+                                   " --turntable 3 --res 64 --out " + (tmp / "tt.png").string());
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const Png img = load_png(tmp / "tt.png");
+  EXPECT_EQ(img.w, 3 * 64 + 4 * 4);
+  EXPECT_TRUE(std::filesystem::exists(tmp / "tt_turntable_002.png"));
+  const auto bad = test::run_command(test::dragd3d_binary().string() + " render " + (dir / "mesh.obj").string() +
+                                     " --views front,left --out " + (tmp / "x.png").string());
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.out.find("left"), std::string::npos) << bad.out;
+  EXPECT_FALSE(std::filesystem::exists(tmp / "x.png"));
+}
+
+}  // namespace
+}  // namespace dragd3d
