@@ -424,7 +424,7 @@ TEST(GltfIo, RoundTripGltfAndGlb) {
   m.materials = {mat};
   m.face_material = Eigen::VectorXi::Zero(12);
   for (const char* name : {"m.gltf", "m.glb"}) {
-    write_mesh(m, dir / "out" / ".." / name);
+    write_mesh(m, dir / name);
     const Mesh b = read_mesh(dir / name);
     EXPECT_EQ(b.V, m.V) << name;
     EXPECT_EQ(b.F, m.F);
