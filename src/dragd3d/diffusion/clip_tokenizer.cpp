@@ -350,6 +350,7 @@ CLIPTokenizer::CLIPTokenizer(const fs::path& dir) {
 void CLIPTokenizer::set_pad_token(const std::string& token) {
   pad_token_ = token;
   if (vocab_.count(pad_token_) == 0) vocab_.emplace(pad_token_, static_cast<int64_t>(vocab_.size()));
+  pad_id_ = vocab_.at(pad_token_);
   special_tokens_ = {bos_token_, eos_token_, unk_token_, pad_token_};
   std::sort(special_tokens_.begin(), special_tokens_.end(),
             [](const std::string& a, const std::string& b) { return a.size() > b.size(); });
