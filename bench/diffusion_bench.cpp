@@ -1,0 +1,392 @@
+// Benchmarks of the SD 2.1-base UNet and VAE encoder with RANDOM weights (the public
+// architecture; no real weights are needed): achieved GFLOP/s as a ratio to a large GEMM measured
+// in the same run (the practical ceiling of this machine and LibTorch build), and peak memory.
+//
+//   diffusion_bench [--device=cpu|cuda] [--dtype=float32|bfloat16|float16] [--threads=N]
+//                   [--attention=classic|sdpa|auto] [--channels-last=0|1] [--iters=N] [benchmark flags]
+//
+// Each case does one FLOP-counting warm-up call, then --iters timed calls (default 2); the time
+// reported is their mean (--iters=0 times the counting call itself). A markdown table of all cases is printed last. Built without Google
+// Benchmark (DRAGD3D_HAVE_GBENCH=0), it runs the same cases (--filter=TEXT) and prints the table.
+//
+// FLOPs are counted, not estimated: a RecordFunction observer sees every aten::convolution,
+// convolution_backward, mm, addmm, bmm, baddbmm and fused-attention call of one (untimed, warm-up)
+// pass with its input shapes, and adds 2·M·N·K per GEMM-like product (multiply and add counted
+// separately). Elementwise ops, norms and softmax are not counted (they are the overhead the ratio
+// to GEMM exposes).
+#if !defined(DRAGD3D_HAVE_GBENCH)
+#define DRAGD3D_HAVE_GBENCH __has_include(<benchmark/benchmark.h>)
+#endif
+#if DRAGD3D_HAVE_GBENCH
+#include <benchmark/benchmark.h>
+#endif
+#include <torch/torch.h>
+#include <ATen/record_function.h>
+#include <torch/cuda.h>
+#include <torch/version.h>
+
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "dragd3d/diffusion/autoencoder_kl.h"
+#include "dragd3d/diffusion/unet_2d_condition.h"
+
+#if defined(DRAGD3D_BENCH_CUDA)
+#include <c10/cuda/CUDACachingAllocator.h>
+#endif
+
+namespace {
+
+using dragd3d::AttentionBackend;
+
+struct Settings {
+  c10::Device device = c10::kCPU;
+  c10::ScalarType dtype = torch::kFloat32;
+  int threads = 2;
+  AttentionBackend attention = AttentionBackend::kAuto;
+  bool channels_last = false;
+  int iters = 2;
+};
+Settings g;
+double g_gemm_gflops = 0;  ///< the ceiling, from the GEMM benchmark of this run
+
+// ---- FLOP counter ------------------------------------------------------------------------------
+
+std::atomic<int64_t> g_flops{0};
+
+std::vector<int64_t> sizes_of(const c10::IValue& v) {
+  if (!v.isTensor()) return {};
+  const auto s = v.toTensor().sizes();
+  return {s.begin(), s.end()};
+}
+
+int64_t conv_flops(const std::vector<int64_t>& out, const std::vector<int64_t>& w, int64_t groups) {
+  // 2 · N · Cout · Hout · Wout · (Cin/groups) · kh · kw; w = [Cout, Cin/groups, kh, kw]
+  (void)groups;
+  if (out.size() != 4 || w.size() != 4) return 0;
+  return 2 * out[0] * out[1] * out[2] * out[3] * w[1] * w[2] * w[3];
+}
+
+std::vector<int64_t> conv_out_shape(const std::vector<int64_t>& in, const std::vector<int64_t>& w,
+                                    const std::vector<int64_t>& stride, const std::vector<int64_t>& pad,
+                                    const std::vector<int64_t>& dil) {
+  if (in.size() != 4 || w.size() != 4) return {};
+  std::vector<int64_t> out{in[0], w[0], 0, 0};
+  for (int d = 0; d < 2; ++d)
+    out[2 + d] = (in[2 + d] + 2 * pad[d] - dil[d] * (w[2 + d] - 1) - 1) / stride[d] + 1;
+  return out;
+}
+
+std::unique_ptr<at::ObserverContext> count_op(const at::RecordFunction& fn) {
+  const char* name = fn.name();
+  const auto in = fn.inputs();
+  auto is = [&](const char* n) { return std::strcmp(name, n) == 0; };
+  int64_t f = 0;
+  if (is("aten::convolution") && in.size() >= 9) {
+    auto out = conv_out_shape(sizes_of(in[0]), sizes_of(in[1]), in[3].toIntVector(), in[4].toIntVector(),
+                              in[5].toIntVector());
+    f = conv_flops(out, sizes_of(in[1]), in[8].toInt());
+  } else if (is("aten::convolution_backward") && in.size() >= 11) {
+    const auto mask = in[10].toBoolList();
+    const int64_t base = conv_flops(sizes_of(in[0]), sizes_of(in[2]), in[9].toInt());
+    f = base * ((mask.get(0) ? 1 : 0) + (mask.get(1) ? 1 : 0));
+  } else if (is("aten::mm") && in.size() >= 2) {
+    auto a = sizes_of(in[0]), b = sizes_of(in[1]);
+    if (a.size() == 2 && b.size() == 2) f = 2 * a[0] * a[1] * b[1];
+  } else if (is("aten::addmm") && in.size() >= 3) {
+    auto a = sizes_of(in[1]), b = sizes_of(in[2]);
+    if (a.size() == 2 && b.size() == 2) f = 2 * a[0] * a[1] * b[1];
+  } else if (is("aten::bmm") && in.size() >= 2) {
+    auto a = sizes_of(in[0]), b = sizes_of(in[1]);
+    if (a.size() == 3 && b.size() == 3) f = 2 * a[0] * a[1] * a[2] * b[2];
+  } else if (is("aten::baddbmm") && in.size() >= 3) {
+    auto a = sizes_of(in[1]), b = sizes_of(in[2]);
+    if (a.size() == 3 && b.size() == 3) f = 2 * a[0] * a[1] * a[2] * b[2];
+  } else if (std::strncmp(name, "aten::_scaled_dot_product_", 26) == 0 &&
+             (std::strstr(name, "flash") || std::strstr(name, "efficient") || std::strstr(name, "cudnn")) &&
+             in.size() >= 3) {
+    // Fused kernels (LibTorch 2.x): q [B, H, L, D], k [B, H, S, D]; QKᵀ and PV.
+    // Their backward is counted as twice the forward (dQ, dK, dV, dP), recomputation not counted.
+    auto q = sizes_of(in[std::strstr(name, "backward") ? 1 : 0]), k = sizes_of(in[std::strstr(name, "backward") ? 2 : 1]);
+    if (q.size() == 4 && k.size() == 4) {
+      f = 4 * q[0] * q[1] * q[2] * k[2] * q[3];
+      if (std::strstr(name, "backward")) f *= 2;
+    }
+  }
+  if (f) g_flops += f;
+  return nullptr;
+}
+
+/// FLOPs of one call of `fn` (which also serves as the warm-up pass).
+int64_t count_flops(const std::function<void()>& fn) {
+  g_flops = 0;
+  auto handle = at::addGlobalCallback(
+      at::RecordFunctionCallback(count_op).needsInputs(true).scopes({at::RecordScope::FUNCTION}));
+  fn();
+  at::removeCallback(handle);
+  return g_flops.load();
+}
+
+// ---- timing and memory -------------------------------------------------------------------------
+
+void sync() {
+  if (g.device.is_cuda()) torch::cuda::synchronize();
+}
+
+double peak_rss_gib() {
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  return static_cast<double>(ru.ru_maxrss) / (1024.0 * 1024.0);  // ru_maxrss is in KiB on Linux
+}
+
+void reset_device_peak() {
+#if defined(DRAGD3D_BENCH_CUDA)
+  if (g.device.is_cuda()) c10::cuda::CUDACachingAllocator::resetPeakStats(g.device.index() < 0 ? 0 : g.device.index());
+#endif
+}
+
+double device_peak_gib() {
+#if defined(DRAGD3D_BENCH_CUDA)
+  if (g.device.is_cuda()) {
+    const auto stats = c10::cuda::CUDACachingAllocator::getDeviceStats(g.device.index() < 0 ? 0 : g.device.index());
+    // allocated_bytes[0] is StatType::AGGREGATE (an enum whose namespace moved between versions).
+    return static_cast<double>(stats.allocated_bytes[0].peak) / (1024.0 * 1024.0 * 1024.0);
+  }
+#endif
+  return 0;
+}
+
+struct Result {
+  std::string name;
+  double gflop = 0, seconds = 0, gflops = 0, of_gemm = 0, peak_rss = 0, peak_dev = 0, params_m = 0;
+};
+std::vector<Result> g_results;
+
+/// One FLOP-counting warm-up call of `fn`, then `g.iters` timed calls: GFLOP/s, the ratio to the
+/// GEMM ceiling, seconds per call and peak memory.
+Result measure(const std::string& name, const std::function<void()>& fn) {
+  reset_device_peak();
+  Result r;
+  r.name = name;
+  double total = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  r.gflop = static_cast<double>(count_flops([&] { fn(); sync(); })) / 1e9;
+  if (g.iters == 0) {
+    // --iters=0: the counting call is the one timed (for slow CPU cases; the observer's cost is
+    // per op, negligible next to multi-second convolutions, but the call includes the warm-up).
+    total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  for (int i = 0; i < g.iters; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    fn();
+    sync();
+    total += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  r.seconds = total / std::max(g.iters, 1);
+  r.gflops = r.gflop / r.seconds;
+  r.of_gemm = g_gemm_gflops > 0 ? r.gflops / g_gemm_gflops : 0;
+  r.peak_rss = peak_rss_gib();
+  r.peak_dev = device_peak_gib();
+  return r;
+}
+
+torch::TensorOptions opts() { return torch::TensorOptions().device(g.device).dtype(g.dtype); }
+
+at::Tensor layout(at::Tensor t) { return g.channels_last ? t.contiguous(at::MemoryFormat::ChannelsLast) : t; }
+
+// ---- benchmarks --------------------------------------------------------------------------------
+
+Result bench_gemm(const std::string& name, int64_t n) {
+  auto a = torch::randn({n, n}, opts()), b = torch::randn({n, n}, opts());
+  at::Tensor c;
+  // The ceiling is cheap to measure: at least 5 timed calls whatever --iters says.
+  const int iters = g.iters;
+  g.iters = std::max(iters, 5);
+  auto r = measure(name, [&] { c = torch::mm(a, b); });
+  g.iters = iters;
+  // The ceiling for the ratios of the benchmarks that follow.
+  g_gemm_gflops = std::max(g_gemm_gflops, r.gflops);
+  r.of_gemm = r.gflops / g_gemm_gflops;
+  return r;
+}
+
+dragd3d::UNet2DConditionModel& unet() {
+  static auto m = [] {
+    auto u = dragd3d::UNet2DConditionModel::from_config(dragd3d::UNet2DConditionConfig::sd21_base(), 0);
+    u.to(g.device, g.dtype);
+    u.set_requires_grad(false);
+    u.set_attention_backend(g.attention);
+    u.set_channels_last(g.channels_last);
+    return u;
+  }();
+  return m;
+}
+
+dragd3d::AutoencoderKL& vae() {
+  static auto m = [] {
+    auto v = dragd3d::AutoencoderKL::from_config(dragd3d::AutoencoderKLConfig::sd_vae(), 0);
+    v.to(g.device, g.dtype);
+    v.set_requires_grad(false);  // the prior's VAE is frozen; gradients flow to the image only
+    v.set_attention_backend(g.attention);
+    v.set_channels_last(g.channels_last);
+    return v;
+  }();
+  return m;
+}
+
+Result bench_unet(const std::string& name, int64_t batch, int64_t size) {
+  auto& u = unet();
+  auto x = layout(torch::randn({batch, 4, size, size}, opts()));
+  auto ehs = torch::randn({batch, 77, 1024}, opts());
+  auto t = torch::full({batch}, 500, torch::TensorOptions().dtype(torch::kInt64).device(g.device));
+  torch::NoGradGuard no_grad;
+  at::Tensor y;
+  auto r = measure(name, [&] { y = u.forward(x, t, ehs); });
+  r.params_m = static_cast<double>(u.num_parameters()) / 1e6;
+  return r;
+}
+
+Result bench_vae_encoder(const std::string& name, int64_t size, bool backward) {
+  auto& v = vae();
+  auto x = layout(torch::rand({1, 3, size, size}, opts()) * 2 - 1);
+  auto eps = torch::randn({1, 4, size / 8, size / 8}, opts());
+  auto g_lat = torch::randn({1, 4, size / 8, size / 8}, opts());
+  Result r;
+  if (backward) {
+    // The prior's pass: z = scaling·sample(x); inject the gradient g as d/dz; d/dx by backprop.
+    r = measure(name, [&] {
+      auto xi = x.detach().requires_grad_(true);
+      auto z = v.encode(xi).sample(eps) * v.scaling_factor();
+      z.backward(g_lat);
+    });
+  } else {
+    torch::NoGradGuard no_grad;
+    r = measure(name, [&] { auto z = v.encode(x).sample(eps); });
+  }
+  r.params_m = static_cast<double>(v.num_parameters()) / 1e6;
+  return r;
+}
+
+bool take_flag(const char* arg, const char* name, std::string& value) {
+  const size_t n = std::strlen(name);
+  if (std::strncmp(arg, name, n) == 0 && arg[n] == '=') {
+    value = arg + n + 1;
+    return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<char*> rest{argv[0]};
+  for (int i = 1; i < argc; ++i) {
+    std::string v;
+    if (take_flag(argv[i], "--device", v)) {
+      g.device = c10::Device(v);
+    } else if (take_flag(argv[i], "--dtype", v)) {
+      g.dtype = v == "bfloat16" ? torch::kBFloat16 : v == "float16" ? torch::kFloat16 : torch::kFloat32;
+      if (v != "bfloat16" && v != "float16" && v != "float32") {
+        std::fprintf(stderr, "diffusion_bench: --dtype must be float32, bfloat16 or float16\n");
+        return 2;
+      }
+    } else if (take_flag(argv[i], "--threads", v)) {
+      g.threads = std::stoi(v);
+    } else if (take_flag(argv[i], "--attention", v)) {
+      g.attention = dragd3d::parse_attention_backend(v.c_str());
+    } else if (take_flag(argv[i], "--channels-last", v)) {
+      g.channels_last = v == "1";
+    } else if (take_flag(argv[i], "--iters", v)) {
+      g.iters = std::stoi(v);
+    } else {
+      rest.push_back(argv[i]);
+    }
+  }
+  if (g.device.is_cuda() && !torch::cuda::is_available()) {
+    std::fprintf(stderr, "diffusion_bench: --device=%s but CUDA is not available\n", g.device.str().c_str());
+    return 2;
+  }
+  torch::set_num_threads(g.threads);
+  if (g.device.is_cuda()) {
+    // TF32 off: the GEMM ceiling and the models then use the same arithmetic.
+    at::globalContext().setAllowTF32CuBLAS(false);
+    at::globalContext().setAllowTF32CuDNN(false);
+    at::globalContext().setBenchmarkCuDNN(true);
+  }
+  const std::string tag = std::string(c10::toString(g.dtype)) + (g.channels_last ? "/channels_last" : "");
+  std::vector<std::pair<std::string, std::function<Result(const std::string&)>>> cases;
+  const int64_t gemm_n = g.device.is_cuda() ? 8192 : 2048;
+  cases.emplace_back("GEMM/" + std::to_string(gemm_n), [=](const std::string& n) { return bench_gemm(n, gemm_n); });
+  for (int64_t b : {1, 2})
+    cases.emplace_back("UNet_forward/64x64/batch:" + std::to_string(b),
+                       [=](const std::string& n) { return bench_unet(n, b, 64); });
+  for (int64_t size : {256, 512})
+    for (bool bwd : {false, true})
+      cases.emplace_back(std::string(bwd ? "VAE_encoder_forward_backward/" : "VAE_encoder_forward/") +
+                             std::to_string(size),
+                         [=](const std::string& n) { return bench_vae_encoder(n, size, bwd); });
+
+#if DRAGD3D_HAVE_GBENCH
+  for (const auto& [name, fn] : cases) {
+    const std::string full = name + "/" + tag;
+    benchmark::RegisterBenchmark(full.c_str(), [full, fn = fn](benchmark::State& state) {
+      Result r;
+      for (auto _ : state) {
+        r = fn(full);
+        state.SetIterationTime(r.seconds);  // the mean of --iters timed calls
+      }
+      state.counters["GFLOP"] = r.gflop;
+      state.counters["GFLOP/s"] = r.gflops;
+      state.counters["of_GEMM"] = r.of_gemm;
+      state.counters["peak_rss_GiB"] = r.peak_rss;
+      if (g.device.is_cuda()) state.counters["peak_dev_GiB"] = r.peak_dev;
+      if (r.params_m > 0) state.counters["params_M"] = r.params_m;
+      g_results.push_back(r);
+    })->Iterations(1)->UseManualTime()->Unit(benchmark::kMillisecond);
+  }
+  int rest_argc = static_cast<int>(rest.size());
+  benchmark::AddCustomContext("torch", TORCH_VERSION);
+  benchmark::AddCustomContext("device", g.device.str());
+  benchmark::AddCustomContext("intra_op_threads", std::to_string(at::get_num_threads()));
+  benchmark::AddCustomContext("mkldnn", at::hasMKLDNN() ? "yes" : "no");
+  benchmark::Initialize(&rest_argc, rest.data());
+  if (benchmark::ReportUnrecognizedArguments(rest_argc, rest.data())) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+#else
+  // Without Google Benchmark (e.g. a GPU image without it): the same cases, optionally filtered
+  // by a substring given as --filter=TEXT.
+  std::string filter;
+  for (size_t i = 1; i < rest.size(); ++i)
+    if (!take_flag(rest[i], "--filter", filter)) {
+      std::fprintf(stderr, "diffusion_bench: unknown argument '%s'\n", rest[i]);
+      return 2;
+    }
+  for (const auto& [name, fn] : cases) {
+    const std::string full = name + "/" + tag;
+    if (!filter.empty() && full.find(filter) == std::string::npos && name.rfind("GEMM", 0) != 0) continue;
+    g_results.push_back(fn(full));
+    std::printf("done: %s\n", full.c_str());
+    std::fflush(stdout);
+  }
+#endif
+  // The summary table, last.
+  std::printf("\n| benchmark (torch %s, %s, %d threads) | ms/call | GFLOP | GFLOP/s | of GEMM | peak RSS GiB%s |\n",
+              TORCH_VERSION, g.device.str().c_str(), at::get_num_threads(), g.device.is_cuda() ? " | peak GPU GiB" : "");
+  std::printf("|---|---:|---:|---:|---:|---:%s|\n", g.device.is_cuda() ? "|---:" : "");
+  for (const auto& r : g_results) {
+    std::printf("| %s | %.1f | %.1f | %.1f | %.2f | %.2f", r.name.c_str(), r.seconds * 1e3, r.gflop, r.gflops, r.of_gemm,
+                r.peak_rss);
+    if (g.device.is_cuda()) std::printf(" | %.2f", r.peak_dev);
+    std::printf(" |\n");
+  }
+  return 0;
+}
