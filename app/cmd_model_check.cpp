@@ -1,0 +1,48 @@
+// `dragd3d model-check --model PATH --case FILE`: runs the diffusion components on the inputs a
+// golden case file holds and prints max|Δ|/max|golden| for every output it knows; exit 3 when an
+// output is above its tolerance, 1 when the model or the case cannot be loaded.
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "command.h"
+#include "dragd3d/diffusion/model_check.h"
+#include "dragd3d/diffusion/model_dir.h"
+
+namespace dragd3d::app {
+namespace {
+
+constexpr int kExitAboveTolerance = 3;
+
+Registrar reg(60, [](CLI::App& parent) {
+  struct Args {
+    std::string model, case_file;
+  };
+  auto args = std::make_shared<Args>();
+  CLI::App* sub = parent.add_subcommand(
+      "model-check", "Compare the diffusion components with a golden case file (max|Δ|/max|golden| per output; "
+                     "exit 3 above tolerance)");
+  sub->add_option("--model", args->model,
+                  "Diffusers model folder (or Hugging Face id in the local cache) the case was made with; for "
+                  "tokenizer cases a tokenizer folder")
+      ->required();
+  sub->add_option("--case", args->case_file, "Case file (cases/<kind>_*.safetensors or tokenizer_*.json)")->required();
+  return std::make_pair(sub, Action([args]() {
+    const auto model_dir = resolve_model_dir(args->model);
+    const auto results = check_case(model_dir, args->case_file);
+    int failed = 0;
+    std::printf("%-40s %12s %10s\n", "output", "rel_error", "tolerance");
+    for (const auto& r : results) {
+      std::printf("%-40s %12.3e %10.1e  %s\n", r.name.c_str(), r.rel_error, r.tolerance, r.passed() ? "ok" : "FAIL");
+      if (!r.passed()) ++failed;
+    }
+    std::fflush(stdout);
+    if (failed == 0) return 0;
+    std::fprintf(stderr, "dragd3d: %s: %d of %zu outputs above tolerance\n", args->case_file.c_str(), failed,
+                 results.size());
+    return kExitAboveTolerance;
+  }));
+});
+
+}  // namespace
+}  // namespace dragd3d::app
