@@ -34,8 +34,8 @@ TEST(DifferenceNormLoss, AnalyticValue) {
   F << 0, 1, 2, 2, 1, 3;
   const FaceGraph g = face_graph(F);
   ASSERT_EQ(g.num_pairs(), 1);
-  const at::Tensor P = torch::tensor({0.0, 0.0, 3.0, 4.0}, kF64).view({2, 2});
-  const at::Tensor ref = torch::tensor({1.0, 0.0}, kF64);
+  const at::Tensor P = torch::tensor({0.0, 0.0, 0.0, 3.0, 4.0, 0.0}, kF64).view({2, 3});
+  const at::Tensor ref = torch::tensor({1.0, 0.0, 0.0}, kF64);
   const at::Tensor pw = torch::tensor({2.0}, kF64);
   const at::Tensor fw = torch::tensor({0.5, 0.25}, kF64);
   // l2: 2·‖(−3,−4)‖ + 0.5·‖(−1,0)‖ + 0.25·‖(2,4)‖

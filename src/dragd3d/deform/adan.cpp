@@ -1,5 +1,6 @@
 #include "dragd3d/deform/adan.h"
 
+#include <ATen/Parallel.h>
 #include <torch/torch.h>
 
 #include <cmath>
@@ -52,18 +53,21 @@ torch::Tensor Adan::step(LossClosure closure) {
         double* v = s.v.data_ptr<double>();
         double* n = s.n.data_ptr<double>();
         double* pg = s.previous_grad.data_ptr<double>();
-        const int64_t count = p.numel();
-        for (int64_t i = 0; i < count; ++i) {
+        const double inv_bc1 = 1 / bc1, b2_over_bc2 = b2 / bc2, inv_sqrt_bc3 = 1 / sqrt_bc3,
+                     inv_decay = 1 / (1 + lr * wd);
+        at::parallel_for(0, p.numel(), 4096, [&](int64_t begin, int64_t end) {
+        for (int64_t i = begin; i < end; ++i) {
           const double gi = gr[i], diff = gi - pg[i];
           m[i] = b1 * m[i] + (1 - b1) * gi;
           v[i] = b2 * v[i] + (1 - b2) * diff;
           const double u = gi + b2 * diff;
           n[i] = b3 * n[i] + (1 - b3) * u * u;
-          const double denom = std::sqrt(n[i]) / sqrt_bc3 + eps;
-          const double update = (m[i] / bc1 + b2 * v[i] / bc2) / denom;
-          th[i] = (th[i] - lr * update) / (1 + lr * wd);
+          const double denom = std::sqrt(n[i]) * inv_sqrt_bc3 + eps;
+          const double update = (m[i] * inv_bc1 + v[i] * b2_over_bc2) / denom;
+          th[i] = (th[i] - lr * update) * inv_decay;
           pg[i] = gi;
         }
+        });
       } else {
         const torch::Tensor diff = g - s.previous_grad;
         s.m.mul_(b1).add_(g, 1 - b1);

@@ -81,11 +81,77 @@ namespace {
 
 constexpr int64_t kGrain = 512;
 
-// n(x) and its derivative direction for the chosen norm.
-inline double norm_value(const double* x, int64_t k, bool squared) {
+// n(d) and dn/dd·w for one difference vector of K entries (K fixed at compile time for 6 and 9).
+template <int K>
+inline double norm_and_grad(const double* d, double w, bool squared, double* g) {
   double s = 0;
-  for (int64_t c = 0; c < k; ++c) s += x[c] * x[c];
-  return squared ? s : std::sqrt(s);
+  for (int t = 0; t < K; ++t) s += d[t] * d[t];
+  if (squared) {
+    for (int t = 0; t < K; ++t) g[t] = 2 * w * d[t];
+    return w * s;
+  }
+  const double n = std::sqrt(s);
+  const double scale = n > 0 ? w / n : 0.0;  // torch.norm's subgradient 0 at 0
+  for (int t = 0; t < K; ++t) g[t] = scale * d[t];
+  return w * n;
+}
+
+// The forward pass also stores each term's derivative (per edge and per face), so the backward
+// pass is one gather per face over its CSR edges: no second pass of square roots.
+template <int K>
+double difference_norm_forward(const double* p, int64_t m, const int64_t* pp, int64_t E, const double* w,
+                               const double* r, const double* u, bool squared, double* edge_grad, double* face_grad) {
+  std::vector<double> val(std::max(E, m));
+  double total = 0;
+  if (w) {
+    at::parallel_for(0, E, kGrain, [&](int64_t b, int64_t e) {
+      double d[K];
+      for (int64_t i = b; i < e; ++i) {
+        const double* a = p + K * pp[2 * i];
+        const double* c = p + K * pp[2 * i + 1];
+        for (int t = 0; t < K; ++t) d[t] = a[t] - c[t];
+        val[i] = norm_and_grad<K>(d, w[i], squared, edge_grad + K * i);
+      }
+    });
+    for (int64_t i = 0; i < E; ++i) total += val[i];  // fixed order: reproducible
+  }
+  if (u) {
+    at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+      double d[K];
+      for (int64_t i = b; i < e; ++i) {
+        if (u[i] == 0) {
+          val[i] = 0;
+          for (int t = 0; t < K; ++t) face_grad[K * i + t] = 0;
+          continue;
+        }
+        for (int t = 0; t < K; ++t) d[t] = p[K * i + t] - r[t];
+        val[i] = norm_and_grad<K>(d, u[i], squared, face_grad + K * i);
+      }
+    });
+    for (int64_t i = 0; i < m; ++i) total += val[i];
+  }
+  return total;
+}
+
+template <int K>
+void difference_norm_backward(double go, int64_t m, const int64_t* off, const int64_t* inc, const double* edge_grad,
+                              const double* face_grad, double* g) {
+  at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+    for (int64_t i = b; i < e; ++i) {
+      double acc[K];
+      for (int t = 0; t < K; ++t) acc[t] = face_grad ? face_grad[K * i + t] : 0.0;
+      if (edge_grad)
+        for (int64_t q = off[i]; q < off[i + 1]; ++q) {
+          const int64_t code = inc[q];
+          const double* ge = edge_grad + K * ((code > 0 ? code : -code) - 1);
+          if (code > 0)
+            for (int t = 0; t < K; ++t) acc[t] += ge[t];
+          else
+            for (int t = 0; t < K; ++t) acc[t] -= ge[t];
+        }
+      for (int t = 0; t < K; ++t) g[K * i + t] = go * acc[t];
+    }
+  });
 }
 
 class DifferenceNormLossFn : public torch::autograd::Function<DifferenceNormLossFn> {
@@ -94,100 +160,47 @@ class DifferenceNormLossFn : public torch::autograd::Function<DifferenceNormLoss
                             const at::Tensor& offsets, const at::Tensor& incidence, const at::Tensor& pair_w,
                             const at::Tensor& ref, const at::Tensor& face_w, bool squared) {
     const at::Tensor Pc = P.contiguous();
-    const int64_t m = Pc.size(0), k = Pc.size(1);
+    const int64_t m = Pc.size(0), k = Pc.size(1), E = pairs.size(0);
+    const bool has_pairs = pair_w.numel() > 0, has_faces = face_w.numel() > 0;
+    at::Tensor edge_grad = has_pairs ? torch::empty({E, k}, Pc.options()) : torch::empty({0}, Pc.options());
+    at::Tensor face_grad = has_faces ? torch::empty({m, k}, Pc.options()) : torch::empty({0}, Pc.options());
     const double* p = Pc.data_ptr<double>();
-    double total = 0;
-    if (pair_w.numel() > 0) {
-      const int64_t E = pairs.size(0);
-      std::vector<double> val(E);
-      const int64_t* pp = pairs.data_ptr<int64_t>();
-      const double* w = pair_w.data_ptr<double>();
-      at::parallel_for(0, E, kGrain, [&](int64_t b, int64_t e) {
-        double d[16];
-        for (int64_t i = b; i < e; ++i) {
-          const double* a = p + k * pp[2 * i];
-          const double* c = p + k * pp[2 * i + 1];
-          for (int64_t t = 0; t < k; ++t) d[t] = a[t] - c[t];
-          val[i] = w[i] * norm_value(d, k, squared);
-        }
-      });
-      for (double v : val) total += v;  // fixed order: reproducible
+    const int64_t* pp = has_pairs ? pairs.data_ptr<int64_t>() : nullptr;
+    const double* w = has_pairs ? pair_w.data_ptr<double>() : nullptr;
+    const double* r = has_faces ? ref.data_ptr<double>() : nullptr;
+    const double* u = has_faces ? face_w.data_ptr<double>() : nullptr;
+    double* eg = has_pairs ? edge_grad.data_ptr<double>() : nullptr;
+    double* fg = has_faces ? face_grad.data_ptr<double>() : nullptr;
+    double total;
+    switch (k) {
+      case 6: total = difference_norm_forward<6>(p, m, pp, E, w, r, u, squared, eg, fg); break;
+      case 9: total = difference_norm_forward<9>(p, m, pp, E, w, r, u, squared, eg, fg); break;
+      case 3: total = difference_norm_forward<3>(p, m, pp, E, w, r, u, squared, eg, fg); break;
+      default: throw InvalidInput(fmt::format("difference_norm_loss: P must have 3, 6 or 9 columns, got {}", k));
     }
-    if (face_w.numel() > 0) {
-      std::vector<double> val(m);
-      const double* r = ref.data_ptr<double>();
-      const double* u = face_w.data_ptr<double>();
-      at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
-        double d[16];
-        for (int64_t i = b; i < e; ++i) {
-          if (u[i] == 0) {
-            val[i] = 0;
-            continue;
-          }
-          for (int64_t t = 0; t < k; ++t) d[t] = p[k * i + t] - r[t];
-          val[i] = u[i] * norm_value(d, k, squared);
-        }
-      });
-      for (double v : val) total += v;
-    }
-    ctx->save_for_backward({Pc, pairs, offsets, incidence, pair_w, ref, face_w});
-    ctx->saved_data["squared"] = squared;
+    ctx->save_for_backward({offsets, incidence, edge_grad, face_grad});
+    ctx->saved_data["m"] = m;
+    ctx->saved_data["k"] = k;
     return torch::tensor(total, Pc.options());
   }
 
   static tensor_list backward(AutogradContext* ctx, tensor_list grads) {
     const auto s = ctx->get_saved_variables();
-    const at::Tensor& Pc = s[0];
-    const at::Tensor &pairs = s[1], &offsets = s[2], &incidence = s[3], &pair_w = s[4], &ref = s[5],
-                     &face_w = s[6];
-    const bool squared = ctx->saved_data["squared"].toBool();
-    const int64_t m = Pc.size(0), k = Pc.size(1);
-    at::Tensor gP = torch::zeros_like(Pc);
+    const at::Tensor &offsets = s[0], &incidence = s[1], &edge_grad = s[2], &face_grad = s[3];
+    const int64_t m = ctx->saved_data["m"].toInt(), k = ctx->saved_data["k"].toInt();
+    at::Tensor gP = torch::zeros({m, k}, edge_grad.options());
     const double go = grads[0].defined() ? grads[0].item<double>() : 0.0;
     if (go != 0) {
-      const double* p = Pc.data_ptr<double>();
-      double* g = gP.data_ptr<double>();
-      const int64_t* pp = pairs.numel() > 0 ? pairs.data_ptr<int64_t>() : nullptr;
       const int64_t* off = offsets.data_ptr<int64_t>();
       const int64_t* inc = incidence.numel() > 0 ? incidence.data_ptr<int64_t>() : nullptr;
-      const double* w = pair_w.numel() > 0 ? pair_w.data_ptr<double>() : nullptr;
-      const double* u = face_w.numel() > 0 ? face_w.data_ptr<double>() : nullptr;
-      const double* r = u ? ref.data_ptr<double>() : nullptr;
-      // Each face gathers the derivative of its own edges (CSR), so no two threads write the
-      // same row and the sum order is fixed.
-      at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
-        double d[16];
-        for (int64_t i = b; i < e; ++i) {
-          double* gi = g + k * i;
-          if (w) {
-            for (int64_t q = off[i]; q < off[i + 1]; ++q) {
-              const int64_t code = inc[q];
-              const int64_t edge = (code > 0 ? code : -code) - 1;
-              const int64_t j = code > 0 ? pp[2 * edge + 1] : pp[2 * edge];
-              for (int64_t t = 0; t < k; ++t) d[t] = p[k * i + t] - p[k * j + t];
-              double scale;
-              if (squared) {
-                scale = 2 * w[edge];
-              } else {
-                const double n = norm_value(d, k, false);
-                scale = n > 0 ? w[edge] / n : 0.0;
-              }
-              for (int64_t t = 0; t < k; ++t) gi[t] += go * scale * d[t];
-            }
-          }
-          if (u && u[i] != 0) {
-            for (int64_t t = 0; t < k; ++t) d[t] = p[k * i + t] - r[t];
-            double scale;
-            if (squared) {
-              scale = 2 * u[i];
-            } else {
-              const double n = norm_value(d, k, false);
-              scale = n > 0 ? u[i] / n : 0.0;
-            }
-            for (int64_t t = 0; t < k; ++t) gi[t] += go * scale * d[t];
-          }
-        }
-      });
+      const double* eg = edge_grad.numel() > 0 ? edge_grad.data_ptr<double>() : nullptr;
+      const double* fg = face_grad.numel() > 0 ? face_grad.data_ptr<double>() : nullptr;
+      double* g = gP.data_ptr<double>();
+      switch (k) {
+        case 6: difference_norm_backward<6>(go, m, off, inc, eg, fg, g); break;
+        case 9: difference_norm_backward<9>(go, m, off, inc, eg, fg, g); break;
+        default: difference_norm_backward<3>(go, m, off, inc, eg, fg, g); break;
+      }
     }
     return {gP, at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor()};
   }
@@ -241,8 +254,8 @@ void check_f64(const at::Tensor& t, const char* fn, const char* arg) {
 at::Tensor difference_norm_loss(const at::Tensor& P, const FaceGraph& graph, const at::Tensor& pair_weights,
                                 const at::Tensor& reference, const at::Tensor& face_weights, RegNorm norm) {
   const char* fn = "difference_norm_loss";
-  DRAGD3D_CHECK(P.defined() && P.dim() == 2 && P.size(0) == graph.num_faces && P.size(1) <= 16,
-                "{}: P must have shape [{}, k<=16]", fn, graph.num_faces);
+  DRAGD3D_CHECK(P.defined() && P.dim() == 2 && P.size(0) == graph.num_faces && (P.size(1) == 3 || P.size(1) == 6 || P.size(1) == 9),
+                "{}: P must have shape [{}, 3|6|9]", fn, graph.num_faces);
   check_f64(P, fn, "P");
   if (pair_weights.defined()) {
     check_f64(pair_weights, fn, "pair_weights");

@@ -39,7 +39,7 @@ struct FaceGraph {
 FaceGraph face_graph(const Eigen::MatrixXi& F);
 
 /// Σ_e w_e·n(P_i − P_j) + Σ_f u_f·n(P_f − p_ref), n = ‖·‖ or ‖·‖² (see RegNorm); the building
-/// block of L_reg and L_bd. `P` [m, k] float64 (differentiable), `graph` over the same m faces,
+/// block of L_reg and L_bd. `P` [m, k] float64, k ∈ {3, 6, 9} (differentiable), `graph` over the same m faces,
 /// `pair_weights` [E] (undefined: no neighbour term), `reference` [k] and `face_weights` [m]
 /// (undefined: no identity term). Returns a 0-d tensor.
 /// \throw InvalidInput on shapes, dtypes or non-CPU tensors.
