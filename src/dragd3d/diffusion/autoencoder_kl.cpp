@@ -287,6 +287,10 @@ void AutoencoderKL::set_attention_backend(std::optional<AttentionBackend> backen
   diffusers::set_attention_backend_recursive(*impl_->module, backend);
 }
 
+void AutoencoderKL::set_channels_last(bool channels_last) {
+  diffusers::set_conv_weights_channels_last(*impl_->module, channels_last);
+}
+
 void AutoencoderKL::set_requires_grad(bool requires_grad) {
   for (auto& p : impl_->module->parameters()) p.requires_grad_(requires_grad);
 }

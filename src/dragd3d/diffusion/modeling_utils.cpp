@@ -48,6 +48,13 @@ void randomize_parameters(torch::nn::Module& module, uint64_t seed) {
   }
 }
 
+void set_conv_weights_channels_last(torch::nn::Module& module, bool channels_last) {
+  torch::NoGradGuard no_grad;
+  const auto format = channels_last ? at::MemoryFormat::ChannelsLast : at::MemoryFormat::Contiguous;
+  for (auto& p : module.parameters())
+    if (p.dim() == 4) p.set_data(p.data().contiguous(format));
+}
+
 ConfigFile::ConfigFile(const fs::path& path) : origin_(path.string()) {
   std::ifstream in(path);
   if (!in) throw ModelLoadError(fmt::format("{}: cannot open the component's config.json", origin_));

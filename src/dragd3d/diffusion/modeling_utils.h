@@ -28,6 +28,9 @@ void load_component_weights(torch::nn::Module& module, const std::filesystem::pa
 /// ≥2-D weights ~ N(0, 1/fan_in); norm weights 1 + N(0, 0.2²); biases and other 1-D ~ N(0, 0.1²).
 void randomize_parameters(torch::nn::Module& module, uint64_t seed);
 
+/// Converts every 4-D parameter to channels-last (or back to contiguous NCHW).
+void set_conv_weights_channels_last(torch::nn::Module& module, bool channels_last);
+
 /// config.json of a component, with errors that name the file and the field.
 class ConfigFile {
  public:

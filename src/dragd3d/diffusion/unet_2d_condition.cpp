@@ -333,6 +333,10 @@ void UNet2DConditionModel::set_attention_backend(std::optional<AttentionBackend>
   diffusers::set_attention_backend_recursive(*impl_->module, backend);
 }
 
+void UNet2DConditionModel::set_channels_last(bool channels_last) {
+  diffusers::set_conv_weights_channels_last(*impl_->module, channels_last);
+}
+
 void UNet2DConditionModel::set_requires_grad(bool requires_grad) {
   for (auto& p : impl_->module->parameters()) p.requires_grad_(requires_grad);
 }
