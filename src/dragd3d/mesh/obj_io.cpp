@@ -103,7 +103,7 @@ class MtlReader : public tinyobj::MaterialReader {
       return false;
     }
     for (Material& m : parse_mtl(p, mesh_detail::read_file_bytes(p))) {
-      tinyobj::material_t t;
+      tinyobj::material_t t{};  // value-initialised: tinyobjloader leaves texture options uninitialised
       t.name = m.name;
       (*map)[m.name] = static_cast<int>(tm->size());
       tm->push_back(t);
