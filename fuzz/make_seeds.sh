@@ -4,6 +4,7 @@ set -euo pipefail
 dir=${1:?usage: make_seeds.sh DIR}
 mkdir -p "$dir"/obj "$dir"/ply "$dir"/off "$dir"/gltf
 printf 'v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvn 0 0 1\ng a\nusemtl m\nf 1/1/1 2/2/1 3/3/1 4/1/1\nf -1 -2 -3\n' > "$dir"/obj/quad.obj
+printf 'newmtl m\nKd 1 0 0\nKa 0 0 0\nNs 10\nd 0.5\nillum 2\nTr 1\nmap_Kd -s 1 1 1 t.png\nmap_Kd t.png\nmtllib fuzz.mtl\nusemtl m\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/1\n' > "$dir"/obj/mtl.obj
 printf 'v 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 0 1 0 0 0 1\no x\nf 1//1 2//1 3//1\nvn 0 0 1\ns 1\nl 1 2\n' > "$dir"/obj/colour.obj
 printf 'ply\nformat ascii 1.0\ncomment c\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nproperty float s\nproperty float t\nelement face 1\nproperty list uchar int vertex_indices\nproperty list uchar float texcoord\nend_header\n0 0 0 255 0 0 0 0\n1 0 0 0 255 0 1 0\n0 1 0 0 0 255 0 1\n3 0 1 2 6 0 0 1 0 0 1\n' > "$dir"/ply/ascii.ply
 { printf 'ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n'
