@@ -133,6 +133,19 @@ TEST(UNet, BFloat16WeightsAndActivationsOnCpu) {
   EXPECT_LT(relative_error(y.to(torch::kFloat32), ref), 0.1);  // bfloat16 has 8 mantissa bits
 }
 
+TEST(UNet, ChannelsLastWeightsGiveTheSameResult) {
+  auto unet = UNet2DConditionModel::from_config(tiny_config(), 5);
+  torch::NoGradGuard no_grad;
+  auto x = torch::randn({2, 4, 16, 16});
+  auto ehs = torch::randn({2, 77, 32});
+  auto ref = unet.forward(x, torch::tensor({3, 600}), ehs);
+  unet.set_channels_last(true);
+  auto y = unet.forward(x.contiguous(at::MemoryFormat::ChannelsLast), torch::tensor({3, 600}), ehs);
+  EXPECT_LT(relative_error(y, ref), 1e-5);
+  unet.set_channels_last(false);
+  EXPECT_LT(relative_error(unet.forward(x, torch::tensor({3, 600}), ehs), ref), 1e-6);
+}
+
 TEST(UNet, ShapeErrorsNameTheArgument) {
   auto unet = UNet2DConditionModel::from_config(tiny_config(), 2);
   torch::NoGradGuard no_grad;

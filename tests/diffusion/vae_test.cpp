@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <tuple>
 #include <algorithm>
 #include <cstdio>
 #include <set>
@@ -141,6 +142,26 @@ TEST(Vae, FrozenWeightsStillGiveImageGradients) {
   for (const auto& p : vae.module().parameters()) EXPECT_FALSE(p.grad().defined());
   torch::NoGradGuard no_grad;
   EXPECT_EQ(vae.decode(d.mean).sizes(), x.sizes());
+}
+
+TEST(Vae, ChannelsLastWeightsGiveTheSameValuesAndImageGradients) {
+  auto vae = AutoencoderKL::from_config(tiny_vae(), 6);
+  vae.set_requires_grad(false);
+  auto x = torch::rand({1, 3, 32, 32}) * 2 - 1;
+  auto g = torch::randn({1, 4, 4, 4});
+  auto run = [&](bool cl) {
+    vae.set_channels_last(cl);
+    auto xi = (cl ? x.contiguous(at::MemoryFormat::ChannelsLast) : x).clone().requires_grad_(true);
+    auto mean = vae.encode(xi).mean;
+    (mean * g).sum().backward();
+    torch::NoGradGuard no_grad;
+    return std::make_tuple(mean.detach(), xi.grad(), vae.decode(g));
+  };
+  auto [m0, g0, d0] = run(false);
+  auto [m1, g1, d1] = run(true);
+  EXPECT_LT(relative_error(m1, m0), 1e-5);
+  EXPECT_LT(relative_error(g1, g0), 1e-5);
+  EXPECT_LT(relative_error(d1, d0), 1e-5);
 }
 
 }  // namespace
