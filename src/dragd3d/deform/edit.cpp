@@ -127,10 +127,12 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
     for (int64_t e = 0; e < E; ++e) rp[e] += sp[e];
     for (int64_t i = 0; i < m; ++i) rf[i] += sf[i];
   }
+  // All-zero identity weights (the default mode's c = d = 0) skip their pass entirely.
+  auto any = [](const std::vector<double>& v) { return std::any_of(v.begin(), v.end(), [](double x) { return x != 0; }); };
   rot_pair_w_ = vec_tensor(rp);
-  rot_face_w_ = vec_tensor(rf);
+  rot_face_w_ = any(rf) ? vec_tensor(rf) : at::Tensor();
   str_pair_w_ = vec_tensor(sp);
-  str_face_w_ = vec_tensor(sf);
+  str_face_w_ = any(sf) ? vec_tensor(sf) : at::Tensor();
 
   // L_bd data.
   const int64_t nb = static_cast<int64_t>(roi_.boundary_vertices.size());
