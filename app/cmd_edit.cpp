@@ -1,7 +1,7 @@
 // `dragd3d edit SPEC`: runs one DragD3D edit from an edit specification (DESIGN §3) and writes
 // the deformed mesh (input format, vertex order, UVs and materials kept), log.jsonl (one line per
-// iteration, then a final summary line) and spec.resolved.json (every default filled in) into
-// the output folder. Flags override the specification. Ctrl-C stops after the current iteration
+// iteration, then a final summary line), spec.resolved.json (every default filled in) and
+// before.png / after.png (canonical views) into the output folder. Flags override the specification. Ctrl-C stops after the current iteration
 // and writes the current result, marked partial (exit code 130).
 //
 // Geometry-only for now: the diffusion prior (prior "dds" / "sds") is not wired in yet, so a
@@ -27,6 +27,7 @@
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/render/contact_sheet.h"
 
 namespace dragd3d::app {
 namespace {
@@ -43,6 +44,7 @@ struct EditArgs {
   int iterations = 0;
   long long seed = 0;
   bool quiet = false;
+  bool renders = true;
   CLI::Option *o_prior = nullptr, *o_iterations = nullptr, *o_out = nullptr, *o_seed = nullptr,
               *o_boundary = nullptr, *o_mode = nullptr, *o_device = nullptr, *o_reg_norm = nullptr;
 };
@@ -146,6 +148,22 @@ class Progress {
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now(), last_{};
 };
 
+// before.png / after.png: the canonical views (front, side, back, top) of the input and of the
+// result, in the same normalised frame. Previews are secondary: a rendering failure is a warning.
+void write_previews(const Mesh& before, const Mesh& after, const Normalisation& n, const fs::path& out) {
+  try {
+    const std::vector<Camera> views = canonical_views("front,side,back,top", 384);
+    const Image b = contact_sheet(render_images(make_render_mesh(before, n), views, preview_options()), 4);
+    const Image c = contact_sheet(render_images(make_render_mesh(after, n), views, preview_options()), 4);
+    write_png(out / "before.png", b);
+    write_png(out / "after.png", c);
+  } catch (const IoError&) {
+    throw;
+  } catch (const std::exception& e) {
+    log::warn("before/after previews not written: {}", e.what());
+  }
+}
+
 int run_edit(const EditArgs& a) {
   const bool quiet = a.quiet || spdlog::get_level() > spdlog::level::info;
   EditSpec spec = parse_edit_spec(a.spec);
@@ -227,6 +245,7 @@ int run_edit(const EditArgs& a) {
   Mesh out_mesh = mesh;
   out_mesh.V = edit.vertices();
   write_mesh(out_mesh, spec.output / mesh.source_path.filename());
+  if (a.renders) write_previews(mesh, out_mesh, resolved.settings.normalisation, spec.output);
   write_text_atomic(spec.output / "spec.resolved.json", resolved_json.dump(1) + "\n");
   commit_temporary(log_tmp, log_path);
   cleanup.armed = false;
@@ -266,6 +285,7 @@ const Registrar registrar(10, [](CLI::App& parent) {
                                      "l2 | squared: the regulariser's norm (default: the spec's, else l2, the "
                                      "released code's)");
   sub->add_flag("-q,--quiet", args->quiet, "No progress output (errors only)");
+  sub->add_flag("!--no-renders", args->renders, "Do not write before.png / after.png (default: written)");
   return std::pair<CLI::App*, Action>{sub, [args] { return run_edit(*args); }};
 });
 

@@ -54,7 +54,7 @@ TEST(EditCli, ChairGeometryOnly2000Iterations) {
   const fs::path out = test::temp_dir("edit-chair") / "out";
   const auto r = edit(quote(chair_dir() / "edit.json") + " --prior none --out " + quote(out));
   ASSERT_EQ(r.exit_code, 0) << r.out;
-  for (const char* f : {"mesh.obj", "mesh.mtl", "log.jsonl", "spec.resolved.json"})
+  for (const char* f : {"mesh.obj", "mesh.mtl", "log.jsonl", "spec.resolved.json", "before.png", "after.png"})
     EXPECT_TRUE(fs::exists(out / f)) << f << "\n" << r.out;
   const auto log = read_log(out / "log.jsonl");
   ASSERT_EQ(log.size(), 2001u);
@@ -136,7 +136,12 @@ TEST(EditCli, InterruptWritesPartialResult) {
   const fs::path out = test::temp_dir("edit-sigint") / "out";
   const std::string cmd = quote(test::dragd3d_binary()) + " edit " + quote(chair_dir() / "edit.json") +
                           " --prior none --iterations 100000000 --quiet --out " + quote(out);
-  const auto r = test::run_command("(" + cmd + " & pid=$!; sleep 2; kill -INT $pid; wait $pid; echo exit=$?)");
+  // Background jobs of a non-interactive shell start with SIGINT ignored until dragd3d installs
+  // its handler, so the signal is sent once iterations are running (the log's temporary exists).
+  const std::string wait_running = "for i in $(seq 600); do ls " + quote(out) +
+                                   "/log.jsonl.tmp-* >/dev/null 2>&1 && break; sleep 0.1; done; sleep 0.5";
+  const auto r = test::run_command("(timeout 300 " + cmd + " & pid=$!; " + wait_running +
+                                   "; kill -INT $pid; wait $pid; echo exit=$?)");
   EXPECT_NE(r.out.find("exit=130"), std::string::npos) << r.out;
   const auto log = read_log(out / "log.jsonl");
   ASSERT_GE(log.size(), 2u);
