@@ -3,6 +3,14 @@
 // advances one iteration. Geometry-only (the paper's "without DDS" ablation) unless a prior term
 // is plugged in through EditSettings::prior.
 //
+// Losses (DESIGN §1.3): L_total = λ_user·L_user + L_reg + λ_bd·L_bd (+ the prior term).
+// L_reg's neighbour terms are weighted by (A_i + A_j)/2 and its identity terms by A_i, divided by
+// the ROI's total area (= averaged over faces and divided by the mean face area); the mask's
+// identity term is averaged over the masked faces. L_bd = MSE of the ROI boundary vertices +
+// mean over boundary faces of n(s_f − s_I) + n(r_f − r_I), with the same norm n as L_reg
+// (reg_norm). The free parameterisation regularises T with a + b (neighbours) and c + d (+ mask)
+// (identity), and its L_bd term is mean n(T_f − I): the reference's ablation leaves this open.
+//
 // Frames: everything is optimised in the normalised frame of DESIGN §1.6 ((v − center)·scale),
 // which is what the reference does and what the published weights were tuned in (the Jacobians
 // and the Laplacian are scale-invariant, but L_user and the vertex part of L_bd are not: they
