@@ -157,8 +157,12 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
     nrm = fn.index_select(0, face_id.reshape({-1})).reshape({B, H, W, 3});
   }
 
+  const bool all_textured =
+      mesh.texture.defined() && (!mesh.face_textured.defined() || mesh.face_textured.to(at::kBool).all().item<bool>());
   at::Tensor albedo;
-  if (use_vertex_colors) {
+  if (all_textured) {
+    // set below
+  } else if (use_vertex_colors) {
     albedo = interp.slice(3, interp.size(3) - 3, interp.size(3));
   } else {
     albedo = mesh.face_albedo.to(dtype).index_select(0, face_id.reshape({-1})).reshape({B, H, W, 3});
@@ -167,16 +171,12 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
     DRAGD3D_CHECK(mesh.UV.defined() && mesh.FUV.defined(), "render: mesh has a texture but no UV/FUV");
     const at::Tensor uv = interpolate(mesh.UV.to(dtype), r.rast, mesh.FUV.to(at::kLong));
     const at::Tensor tex = texture_sample(mesh.texture.to(dtype), uv, r.rast, options.wrap);
-    if (mesh.face_textured.defined()) {
-      const at::Tensor ft = mesh.face_textured.to(at::kBool);
-      if (ft.all().item<bool>()) {
-        albedo = tex;
-      } else {
-        const at::Tensor mask = ft.index_select(0, face_id.reshape({-1})).reshape({B, H, W, 1});
-        albedo = at::where(mask, tex, albedo);
-      }
-    } else {
+    if (all_textured) {
       albedo = tex;
+    } else {
+      const at::Tensor mask =
+          mesh.face_textured.to(at::kBool).index_select(0, face_id.reshape({-1})).reshape({B, H, W, 1});
+      albedo = at::where(mask, tex, albedo);
     }
   }
 
