@@ -129,6 +129,44 @@ TEST(RenderForward, TexturedQuadMatchesBilinearSamplingOfTheAnalyticUVs) {
   EXPECT_GT(checked, 600);
 }
 
+TEST(RenderForward, MixedTexturedAndMaterialFacesAndVertexColours) {
+  c10::AutoGradMode no_grad(false);
+  // Two side-by-side quads: the left one textured (constant 0.25 texture), the right one with a
+  // material colour (face_albedo); unlit, linear output, so each pixel is its albedo.
+  Eigen::MatrixXd V(6, 3);
+  V << -0.8, -0.4, 0, 0, -0.4, 0, 0, 0.4, 0, -0.8, 0.4, 0, 0.8, -0.4, 0, 0.8, 0.4, 0;
+  Eigen::MatrixXi F(4, 3);
+  F << 0, 1, 2, 0, 2, 3, 1, 4, 5, 1, 5, 2;
+  RenderMesh mesh = make_render_mesh(V, F, at::kDouble);
+  mesh.texture = at::full({2, 2, 3}, 0.25, at::kDouble);
+  mesh.UV = at::zeros({6, 2}, at::kDouble);
+  mesh.FUV = mesh.F.clone();
+  mesh.face_textured = at::tensor({1, 1, 0, 0}, at::kLong).to(at::kBool);
+  mesh.face_albedo.select(1, 0).fill_(0.9);
+  RenderOptions o;
+  o.ambient = 1.0;
+  o.light_power = 0.0;
+  o.srgb = false;
+  const Camera cam = test::front_camera(64);
+  RenderResult r = render_full(mesh, {cam}, o);
+  // World +x appears on the image's left with this camera (up = (0, −1, 0)).
+  const Eigen::Vector2d left = project_to_pixel(cam, Eigen::Vector3d(-0.4, 0, 0));
+  const Eigen::Vector2d right = project_to_pixel(cam, Eigen::Vector3d(0.4, 0, 0));
+  const auto px = [&](const Eigen::Vector2d& p, int c) {
+    return r.image[0][static_cast<int>(p.y())][static_cast<int>(p.x())][c].item<double>();
+  };
+  for (int c = 0; c < 3; ++c) EXPECT_NEAR(px(left, c), 0.25, 1e-12);
+  EXPECT_NEAR(px(right, 0), 0.9, 1e-12);
+  EXPECT_NEAR(px(right, 1), 0.5, 1e-12);
+  // Vertex colours (no texture): linear interpolation of the corners' colours.
+  mesh.texture = at::Tensor();
+  mesh.vertex_colors = at::zeros({6, 3}, at::kDouble);
+  mesh.vertex_colors.select(1, 2).fill_(0.6);
+  r = render_full(mesh, {cam}, o);
+  EXPECT_NEAR(px(right, 2), 0.6, 1e-12);
+  EXPECT_NEAR(px(right, 0), 0.0, 1e-12);
+}
+
 // Coverage of a white quad on black (linear output, unlit): the antialiased value of each pixel
 // approximates the area of the pixel square that the projected quad covers.
 struct CoverageStats {
