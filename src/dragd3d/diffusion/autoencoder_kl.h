@@ -80,7 +80,8 @@ class AutoencoderKL {
   c10::ScalarType dtype() const;
   void set_attention_backend(std::optional<AttentionBackend> backend);
   /// Stores the 4-D (conv) weights channels-last, so convolutions and their outputs run in NHWC
-  /// (oneDNN's native layout on the CPU: about 1.4× faster here, see bench/results-diffusion-unet.md).
+  /// (oneDNN's native layout on the CPU; no reliable gain measured on this machine, see
+  /// bench/results-diffusion-unet.md).
   /// Results equal the NCHW ones to rounding.
   void set_channels_last(bool channels_last);
   void set_requires_grad(bool requires_grad);

@@ -91,7 +91,8 @@ class UNet2DConditionModel {
   /// Attention kernel of every attention layer; nullopt: the process default.
   void set_attention_backend(std::optional<AttentionBackend> backend);
   /// Stores the 4-D (conv) weights channels-last, so convolutions and their outputs run in NHWC
-  /// (oneDNN's native layout on the CPU: about 1.4× faster here, see bench/results-diffusion-unet.md).
+  /// (oneDNN's native layout on the CPU; no reliable gain measured on this machine, see
+  /// bench/results-diffusion-unet.md).
   /// Results equal the NCHW ones to rounding.
   void set_channels_last(bool channels_last);
   /// requires_grad of every parameter (false for a frozen prior).
