@@ -79,8 +79,8 @@ void BM_CLIPTextEncoderSd21Base(benchmark::State& state) {
   state.counters["params_M"] = static_cast<double>(model.num_parameters()) / 1e6;
 }
 
-BENCHMARK(BM_GemmFloat32_2048)->Unit(benchmark::kMillisecond)->MinTime(2.0);
-BENCHMARK(BM_CLIPTextEncoderSd21Base)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(5.0);
+BENCHMARK(BM_GemmFloat32_2048)->Unit(benchmark::kMillisecond)->MinTime(2.0)->UseRealTime();
+BENCHMARK(BM_CLIPTextEncoderSd21Base)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
 
 }  // namespace
 
