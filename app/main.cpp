@@ -13,6 +13,7 @@
 #include "dragd3d/core/threads.h"
 
 int main(int argc, char** argv) {
+  dragd3d::configure_allocator();
   CLI::App cli{"dragd3d " DRAGD3D_VERSION
                ": drag points of a triangle mesh; the rest of the region follows, rigid parts stay "
                "rigid, and a Stable Diffusion prior keeps the object plausible (DragD3D)."};

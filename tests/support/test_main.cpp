@@ -6,6 +6,7 @@
 #include "dragd3d/core/threads.h"
 
 int main(int argc, char** argv) {
+  dragd3d::configure_allocator();
   ::testing::InitGoogleTest(&argc, argv);
   torch::set_num_threads(dragd3d::thread_count());
   return RUN_ALL_TESTS();

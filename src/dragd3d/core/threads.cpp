@@ -1,5 +1,7 @@
 #include "dragd3d/core/threads.h"
 
+#include <malloc.h>
+
 #include <cstdlib>
 #include <string>
 #include <thread>
@@ -18,6 +20,11 @@ int thread_count() {
   }
   const unsigned hw = std::thread::hardware_concurrency();
   return hw > 0 ? static_cast<int>(hw) : 1;
+}
+
+void configure_allocator() {
+  mallopt(M_MMAP_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
 }
 
 }  // namespace dragd3d

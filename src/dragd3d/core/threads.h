@@ -8,3 +8,13 @@ namespace dragd3d {
 int thread_count();
 
 }  // namespace dragd3d
+
+namespace dragd3d {
+
+/// Keeps freed large blocks in the process instead of returning each to the OS: glibc maps
+/// every allocation above 128 KiB (adaptively up to 32 MiB) with mmap, and the page faults of
+/// re-mapping per-iteration tensors were measured to cost more than rendering itself here.
+/// Call once at the start of main.
+void configure_allocator();
+
+}  // namespace dragd3d
