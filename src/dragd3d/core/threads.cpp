@@ -23,8 +23,9 @@ int thread_count() {
 }
 
 void configure_allocator() {
-  mallopt(M_MMAP_THRESHOLD, 1 << 30);
-  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  // 32 MiB is glibc's largest mmap threshold on 64-bit; larger blocks are still mapped.
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
 }
 
 }  // namespace dragd3d
