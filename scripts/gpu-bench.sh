@@ -12,7 +12,8 @@
 #   scripts/gpu-bench.sh --pack-deps DIR
 #                                      copy this machine's header-only deps (nlohmann/json, fmt)
 #                                      into DIR/include, for a GPU image that lacks them; then
-#                                      run with DRAGD3D_GPU_DEPS=DIR
+#                                      run with DRAGD3D_GPU_DEPS=DIR (default: .gpu-deps in the
+#                                      repository root, e.g. carried as an ignored folder)
 # Environment: BUILD_DIR (default build-gpu-bench), JOBS (default nproc), ITERS (default 5),
 #              DTYPES (default "bfloat16 float16"), ATTENTION (default auto = fused SDPA on CUDA),
 #              DRAGD3D_GPU_DEPS (extra include folder root), PYTHON (default python3).
@@ -30,7 +31,7 @@ while [ $# -gt 0 ]; do
       for d in nlohmann fmt; do
         if [ -d "/usr/include/$d" ]; then cp -r "/usr/include/$d" "$2/include/"; else echo "gpu-bench.sh: /usr/include/$d not found" >&2; exit 1; fi
       done
-      echo "gpu-bench.sh: packed nlohmann and fmt headers into $2/include (run with DRAGD3D_GPU_DEPS=$2)"
+      echo "gpu-bench.sh: packed nlohmann and fmt headers into $2/include (run with DRAGD3D_GPU_DEPS=$2, or pack into .gpu-deps)"
       exit 0 ;;
     -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
     *) echo "gpu-bench.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
@@ -68,13 +69,16 @@ fi
 
 # 2. Header-only dependencies: the system's, else PyTorch's bundled ones, else DRAGD3D_GPU_DEPS.
 mkdir -p "$build/shim/spdlog/fmt"
-find_header() {  # prints the include root holding $1, or nothing
-  for d in ${DRAGD3D_GPU_DEPS:+"$DRAGD3D_GPU_DEPS/include"} /usr/include /usr/local/include ${torch_inc:+"$torch_inc"}; do
-    if [ -f "$d/$1" ]; then echo "$d"; return; fi
+deps=${DRAGD3D_GPU_DEPS:-$root/.gpu-deps}
+find_header() {  # prints the first include root (of $2...) holding $1, or nothing
+  local h=$1; shift
+  for d in "$@"; do
+    if [ -n "$d" ] && [ -f "$d/$h" ]; then echo "$d"; return; fi
   done
 }
-json_root=$(find_header nlohmann/json.hpp)
-fmt_root=$(find_header fmt/format.h)
+json_root=$(find_header nlohmann/json.hpp /usr/include /usr/local/include "$deps/include" "$torch_inc")
+# fmt: PyTorch's bundled copy first, so that one fmt version is seen by torch's headers and ours.
+fmt_root=$(find_header fmt/format.h "$torch_inc" /usr/include /usr/local/include "$deps/include")
 [ -n "$json_root" ] || { echo "gpu-bench.sh: nlohmann/json.hpp not found; run 'scripts/gpu-bench.sh --pack-deps DIR' on a machine that has it and set DRAGD3D_GPU_DEPS=DIR" >&2; exit 1; }
 [ -n "$fmt_root" ] || { echo "gpu-bench.sh: fmt/format.h not found; see --pack-deps" >&2; exit 1; }
 # core/check.h includes <spdlog/fmt/fmt.h>; spdlog itself is not needed, so a shim maps it onto
