@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Runs the whole test suite: builds (Release) and runs every CTest test, then the mesh and
-# geometry suites again under AddressSanitizer + UndefinedBehaviorSanitizer.
+# Runs the whole test suite: builds (Release) and runs every CTest test, then the core, mesh
+# (readers, broken-file corpus) and geometry suites again under AddressSanitizer + UBSan.
 #   scripts/test.sh             everything
 #   scripts/test.sh --no-asan   skip the sanitizer pass
 set -euo pipefail
@@ -22,7 +22,7 @@ ctest --test-dir build --output-on-failure -j "$jobs"
 if [ "$asan" = 1 ]; then
   echo "==> AddressSanitizer + UBSan: core, mesh and geometry suites"
   cmake --preset asan >/dev/null
-  cmake --build build-asan --target core_tests mesh_tests geometry_tests e2e_tests dragd3d
+  cmake --build build-asan --target core_tests mesh_tests geometry_tests
   ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=print_stacktrace=1 \
-    ctest --test-dir build-asan --output-on-failure -j "$jobs" -L 'core|mesh|geometry|e2e' -LE slow
+    ctest --test-dir build-asan --output-on-failure -j "$jobs" -L 'core|mesh|geometry'
 fi
