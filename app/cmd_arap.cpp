@@ -39,20 +39,6 @@ struct ArapArgs {
   CLI::Option* o_out = nullptr;
 };
 
-void check_output_folder(const fs::path& out) {
-  std::error_code ec;
-  if (fs::exists(out, ec)) {
-    DRAGD3D_CHECK_AS(IoError, fs::is_directory(out, ec), "output = {}: exists and is not a folder", out.string());
-    DRAGD3D_CHECK_AS(IoError, ::access(out.c_str(), W_OK | X_OK) == 0, "output = {}: folder is not writable",
-                     out.string());
-    return;
-  }
-  fs::path p = fs::absolute(out).parent_path();
-  while (!p.empty() && !fs::exists(p, ec)) p = p.parent_path();
-  DRAGD3D_CHECK_AS(IoError, !p.empty() && fs::is_directory(p, ec) && ::access(p.c_str(), W_OK | X_OK) == 0,
-                   "output = {}: cannot create the folder ({} is not a writable folder)", out.string(), p.string());
-}
-
 Eigen::Vector3d surface_point(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, const SurfaceHandle& h) {
   Eigen::Vector3d p = Eigen::Vector3d::Zero();
   for (int k = 0; k < 3; ++k) p += h.barycentric[k] * V.row(F(h.face, k)).transpose();

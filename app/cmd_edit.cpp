@@ -49,23 +49,6 @@ struct EditArgs {
               *o_boundary = nullptr, *o_mode = nullptr, *o_device = nullptr, *o_reg_norm = nullptr;
 };
 
-// The output folder must be creatable and writable before any work is done.
-void check_output_folder(const fs::path& out) {
-  std::error_code ec;
-  if (fs::exists(out, ec)) {
-    DRAGD3D_CHECK_AS(IoError, fs::is_directory(out, ec), "output = {}: exists and is not a folder", out.string());
-    DRAGD3D_CHECK_AS(IoError, ::access(out.c_str(), W_OK | X_OK) == 0, "output = {}: folder is not writable",
-                     out.string());
-    return;
-  }
-  fs::path p = fs::absolute(out).parent_path();
-  while (!p.empty() && !fs::exists(p, ec)) p = p.parent_path();
-  DRAGD3D_CHECK_AS(IoError, !p.empty() && fs::is_directory(p, ec),
-                   "output = {}: cannot create the folder ({} is not a folder)", out.string(), p.string());
-  DRAGD3D_CHECK_AS(IoError, ::access(p.c_str(), W_OK | X_OK) == 0,
-                   "output = {}: cannot create the folder ({} is not writable)", out.string(), p.string());
-}
-
 // Removes what a failed run wrote: every file that appeared in the output folder after the
 // snapshot (temporary files, the mesh and its companions, the specification) and the folders it
 // created.

@@ -14,10 +14,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path golden() {
-  auto s = test::shared_dir();
-  return s.empty() ? fs::path() : s / "golden" / "sd";
-}
+fs::path golden() { return test::golden_sd_dir(); }
 
 TEST(NoiseSchedule, GoldenSchedulerCaseEpsAndV) {
   DRAGD3D_REQUIRE_DATA(golden(), "golden/sd");

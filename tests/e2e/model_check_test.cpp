@@ -12,10 +12,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-fs::path golden() {
-  auto s = test::shared_dir();
-  return s.empty() ? fs::path() : s / "golden" / "sd";
-}
+fs::path golden() { return test::golden_sd_dir(); }
 
 std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
 

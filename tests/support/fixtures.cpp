@@ -15,6 +15,11 @@ fs::path shared_dir() {
   return fs::exists(p) ? fs::weakly_canonical(p) : fs::path();
 }
 
+fs::path golden_sd_dir() {
+  const fs::path s = shared_dir();
+  return s.empty() ? fs::path() : s / "golden" / "sd";
+}
+
 fs::path cgal_mesh_dir() {
   fs::path p = fs::path(DRAGD3D_DATA_DIR) / "cgal" / "meshes";
   return fs::exists(p) ? p : fs::path();

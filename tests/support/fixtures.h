@@ -9,6 +9,8 @@ namespace dragd3d::test {
 
 /// ../shared beside the checkout (cases/ and golden/), or empty when absent.
 std::filesystem::path shared_dir();
+/// ../shared/golden/sd (the tiny Stable Diffusion models and their cases), or empty when absent.
+std::filesystem::path golden_sd_dir();
 /// The CGAL demo meshes the setup extracts (data/cgal/meshes), or empty when absent.
 std::filesystem::path cgal_mesh_dir();
 /// The dragd3d executable under test.
