@@ -267,7 +267,9 @@ const std::map<std::string, std::vector<std::string>>& edit_spec_key_sets() {
       {"",
        {"$schema", "description", "mesh", "prompt", "negative_prompt", "handles", "reference_view", "normalisation",
         "region", "rigid", "mode", "front_azimuth_deg", "weights", "reg_norm", "parameterisation", "boundary",
-        "prior", "model", "iterations", "seed", "device", "learning_rate", "lr_decay", "output"}},
+        "prior", "model", "views", "resolution", "guidance_scale", "grad_scale", "t_range", "dtype",
+        "vae_checkpointing", "iterations", "seed", "device", "learning_rate", "lr_decay", "preview_every",
+        "frame_every", "output"}},
       {"handles[]",
        {"vertex", "face", "barycentric", "screen", "target", "offset", "target_screen", "source_position",
         "resolved_from"}},
@@ -277,7 +279,7 @@ const std::map<std::string, std::vector<std::string>>& edit_spec_key_sets() {
       {"region.sphere", {"center", "radius"}},
       {"rigid", {"faces", "vertices", "sphere"}},
       {"rigid.sphere", {"center", "radius"}},
-      {"weights", {"user", "boundary", "a", "b", "c", "d", "rigid_b", "rigid_c", "overrides"}},
+      {"weights", {"user", "boundary", "prior", "a", "b", "c", "d", "rigid_b", "rigid_c", "overrides"}},
       {"weights.overrides[]", {"faces", "a", "b", "c", "d"}},
   };
   return sets;
@@ -291,6 +293,18 @@ void validate_edit_spec(const EditSpec& s) {
   if (!(s.device == "cpu" || s.device == "cuda" || s.device.rfind("cuda:", 0) == 0))
     r.fail("device", fmt::format(" = \"{}\": expected \"cpu\", \"cuda\" or \"cuda:N\"", s.device));
   if (s.handles.empty()) r.fail("handles", " must list at least one handle");
+  if (s.views < 1 || s.views > 64) r.fail("views", fmt::format(" = {}: expected 1 to 64 cameras", s.views));
+  if (s.resolution < 8 || s.resolution % 8 != 0 || s.resolution > 4096)
+    r.fail("resolution", fmt::format(" = {}: expected a multiple of 8 (the VAE's factor) up to 4096", s.resolution));
+  if (!(s.t_min >= 0 && s.t_min <= s.t_max && s.t_max <= 1))
+    r.fail("t_range", fmt::format(" = [{}, {}]: expected 0 <= t_min <= t_max <= 1", s.t_min, s.t_max));
+  if (!(s.guidance_scale >= 0)) r.fail("guidance_scale", fmt::format(" = {} must be >= 0", s.guidance_scale));
+  if (!(s.grad_scale >= 0)) r.fail("grad_scale", fmt::format(" = {} must be >= 0", s.grad_scale));
+  if (!(s.weight_prior >= 0)) r.fail("weights.prior", fmt::format(" = {} must be >= 0", s.weight_prior));
+  if (s.dtype != "float32" && s.dtype != "float16" && s.dtype != "bfloat16")
+    r.fail("dtype", fmt::format(" = \"{}\": expected \"float32\", \"float16\" or \"bfloat16\"", s.dtype));
+  if (s.preview_every < 0) r.fail("preview_every", " must be >= 0 (0: no previews)");
+  if (s.frame_every < 0) r.fail("frame_every", " must be >= 0 (0: no frames)");
   if (s.mesh.empty()) r.fail("mesh", " is required");
   if (s.output.empty()) r.fail("output", " must not be empty");
 }
@@ -365,6 +379,7 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
     r.keys(w, "weights", keys_of("weights"));
     if (w.contains("user")) s.weight_user = r.non_negative(w["user"], "weights.user");
     if (w.contains("boundary")) s.weight_boundary = r.non_negative(w["boundary"], "weights.boundary");
+    if (w.contains("prior")) s.weight_prior = r.non_negative(w["prior"], "weights.prior");
     if (w.contains("a")) s.weights.a = r.non_negative(w["a"], "weights.a");
     if (w.contains("b")) s.weights.b = r.non_negative(w["b"], "weights.b");
     if (w.contains("c")) s.weights.c = r.non_negative(w["c"], "weights.c");
@@ -396,6 +411,28 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
   if (j.contains("boundary")) s.boundary = parse_boundary(r, r.string(j["boundary"], "boundary"));
   if (j.contains("prior")) s.prior = r.string(j["prior"], "prior");
   if (j.contains("model")) s.model = r.string(j["model"], "model");
+  auto count = [&](const char* key, int64_t lo, int64_t hi) {
+    const int64_t k = r.integer(j[key], key);
+    if (k < lo || k > hi) r.fail(key, fmt::format(" = {}: expected an integer in [{}, {}]", k, lo, hi));
+    return static_cast<int>(k);
+  };
+  if (j.contains("views")) s.views = count("views", 1, 64);
+  if (j.contains("resolution")) s.resolution = count("resolution", 8, 4096);
+  if (j.contains("guidance_scale")) s.guidance_scale = r.non_negative(j["guidance_scale"], "guidance_scale");
+  if (j.contains("grad_scale")) s.grad_scale = r.non_negative(j["grad_scale"], "grad_scale");
+  if (j.contains("t_range")) {
+    const json& t = j["t_range"];
+    if (!t.is_array() || t.size() != 2) r.fail("t_range", " must be [t_min, t_max] (fractions of the training steps)");
+    s.t_min = r.number(t[0], "t_range[0]");
+    s.t_max = r.number(t[1], "t_range[1]");
+  }
+  if (j.contains("dtype")) s.dtype = r.string(j["dtype"], "dtype");
+  if (j.contains("vae_checkpointing")) {
+    if (!j["vae_checkpointing"].is_boolean()) r.fail("vae_checkpointing", " must be true or false");
+    s.vae_checkpointing = j["vae_checkpointing"].get<bool>();
+  }
+  if (j.contains("preview_every")) s.preview_every = count("preview_every", 0, 100000000);
+  if (j.contains("frame_every")) s.frame_every = count("frame_every", 0, 100000000);
   if (j.contains("iterations")) {
     const int64_t k = r.integer(j["iterations"], "iterations");
     if (k <= 0 || k > 100000000) r.fail("iterations", fmt::format(" = {} must be positive", k));
@@ -642,7 +679,7 @@ json resolved_spec_json(const EditSpec& spec, const ResolvedEdit& res) {
     if (o.d) x["d"] = *o.d;
     overrides.push_back(x);
   }
-  j["weights"] = {{"user", spec.weight_user}, {"boundary", spec.weight_boundary}, {"a", g.a}, {"b", g.b}, {"c", g.c},
+  j["weights"] = {{"user", spec.weight_user}, {"boundary", spec.weight_boundary}, {"prior", spec.weight_prior}, {"a", g.a}, {"b", g.b}, {"c", g.c},
                   {"d", g.d}, {"rigid_b", spec.weights.rigid_b}, {"rigid_c", spec.weights.rigid_c},
                   {"overrides", overrides}};
   j["reg_norm"] = to_string(spec.reg_norm);
@@ -650,11 +687,20 @@ json resolved_spec_json(const EditSpec& spec, const ResolvedEdit& res) {
   j["boundary"] = spec.boundary == BoundaryMode::Hard ? "hard" : "soft";
   j["prior"] = spec.prior;
   j["model"] = spec.model;
+  j["views"] = spec.views;
+  j["resolution"] = spec.resolution;
+  j["guidance_scale"] = spec.guidance_scale;
+  j["grad_scale"] = spec.grad_scale;
+  j["t_range"] = json::array({spec.t_min, spec.t_max});
+  j["dtype"] = spec.dtype;
+  j["vae_checkpointing"] = spec.vae_checkpointing;
   j["iterations"] = spec.iterations;
   j["seed"] = spec.seed;
   j["device"] = spec.device;
   j["learning_rate"] = spec.learning_rate;
   j["lr_decay"] = spec.lr_decay;
+  j["preview_every"] = spec.preview_every;
+  j["frame_every"] = spec.frame_every;
   j["output"] = fs::absolute(spec.output).lexically_normal().string();
   return j;
 }

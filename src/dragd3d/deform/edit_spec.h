@@ -83,8 +83,20 @@ struct EditSpec {
   RegNorm reg_norm = RegNorm::L2;
   Parameterisation parameterisation = Parameterisation::RotationStretch;
   BoundaryMode boundary = BoundaryMode::Soft;
+  double weight_prior = 1;    ///< weights.prior: scales the prior's gradient (0: geometry-only result)
   std::string prior = "dds";  ///< "dds", "sds" or "none"
   std::string model = "stabilityai/stable-diffusion-2-1-base";
+  // The diffusion prior (DESIGN §1.4–1.6).
+  int views = 4;                   ///< random cameras per iteration
+  int resolution = 512;            ///< training render size (a multiple of 8)
+  double guidance_scale = 100;     ///< classifier-free guidance
+  double grad_scale = 2e-5;        ///< DDS/SDS gradient scale
+  double t_min = 0.02, t_max = 0.98;  ///< t_range, fractions of the training timesteps
+  std::string dtype = "float32";   ///< network dtype: float32 (CPU, CUDA), float16 / bfloat16 (CUDA)
+  bool vae_checkpointing = false;  ///< recompute the VAE encoder in backward, one view at a time
+  // What the user sees.
+  int preview_every = 100;         ///< preview contact sheet every N iterations (0: none)
+  int frame_every = 0;             ///< frame sequence every N iterations (0: none)
   int iterations = 2000;
   std::uint64_t seed = 0;
   std::string device = "cpu";
