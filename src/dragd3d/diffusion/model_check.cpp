@@ -29,15 +29,15 @@ std::vector<CheckResult> check_case(const std::filesystem::path& model_dir, cons
                                                                         const SafeTensorsFile&)>>
       kinds = {{"text_encoder_", check_text_encoder_case}, {"scheduler_", check_scheduler_case},
                {"unet_", check_unet_case},                 {"vae_", check_vae_case},
-               {"pipeline_", check_pipeline_case}};
+               {"pipeline_", check_pipeline_case},         {"sds_step_", check_sds_step_case}};
   for (const auto& [prefix, fn] : kinds) {
     if (!starts(prefix)) continue;
     SafeTensorsFile c(case_file);
     return fn(model_dir, c);
   }
   throw InvalidInput(fmt::format(
-      "{}: unknown case kind (expected a name starting with tokenizer_, text_encoder_, unet_, vae_, scheduler_ or "
-      "pipeline_)",
+      "{}: unknown case kind (expected a name starting with tokenizer_, text_encoder_, unet_, vae_, scheduler_, "
+      "pipeline_ or sds_step_)",
       case_file.string()));
 }
 

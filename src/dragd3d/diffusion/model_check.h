@@ -31,6 +31,7 @@ std::vector<CheckResult> check_scheduler_case(const std::filesystem::path& model
 std::vector<CheckResult> check_unet_case(const std::filesystem::path& model_dir, const SafeTensorsFile& c);
 std::vector<CheckResult> check_vae_case(const std::filesystem::path& model_dir, const SafeTensorsFile& c);
 std::vector<CheckResult> check_pipeline_case(const std::filesystem::path& model_dir, const SafeTensorsFile& c);
+std::vector<CheckResult> check_sds_step_case(const std::filesystem::path& model_dir, const SafeTensorsFile& c);
 
 /// max|a − b| / max|b| over whole tensors (converted to float64). Shapes must match.
 double relative_error(const at::Tensor& actual, const at::Tensor& golden);
