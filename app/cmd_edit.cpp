@@ -1,7 +1,8 @@
 // `dragd3d edit SPEC`: runs one DragD3D edit from an edit specification (DESIGN §3) and writes
 // the deformed mesh (input format, vertex order, UVs and materials kept), log.jsonl (one line per
 // iteration, then a final summary line), spec.resolved.json (every default filled in) and
-// before.png / after.png (canonical views) into the output folder. Flags override the specification. Ctrl-C stops after the current iteration
+// the images and report.html of edit_outputs.h (previews, frames, edit.mp4, before/after) into the
+// output folder. Flags override the specification. Ctrl-C stops after the current iteration
 // and writes the current result, marked partial (exit code 130).
 //
 // Geometry-only for now: the diffusion prior (prior "dds" / "sds") is not wired in yet, so a
@@ -21,13 +22,13 @@
 #include <vector>
 
 #include "command.h"
+#include "edit_outputs.h"
 #include "dragd3d/core/atomic_file.h"
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/log.h"
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh_io.h"
-#include "dragd3d/render/contact_sheet.h"
 
 namespace dragd3d::app {
 namespace {
@@ -41,12 +42,13 @@ extern "C" void on_sigint(int) { g_interrupted.store(true); }
 struct EditArgs {
   std::string spec;
   std::string prior, out, boundary, mode, device, reg_norm;
-  int iterations = 0;
+  int iterations = 0, preview_every = 0, frame_every = 0;
   long long seed = 0;
   bool quiet = false;
-  bool renders = true;
+  bool renders = true, report = true;
   CLI::Option *o_prior = nullptr, *o_iterations = nullptr, *o_out = nullptr, *o_seed = nullptr,
               *o_boundary = nullptr, *o_mode = nullptr, *o_device = nullptr, *o_reg_norm = nullptr;
+  CLI::Option *o_preview_every = nullptr, *o_frame_every = nullptr;
 };
 
 // Removes what a failed run wrote: every file that appeared in the output folder after the
@@ -131,22 +133,6 @@ class Progress {
   std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now(), last_{};
 };
 
-// before.png / after.png: the canonical views (front, side, back, top) of the input and of the
-// result, in the same normalised frame. Previews are secondary: a rendering failure is a warning.
-void write_previews(const Mesh& before, const Mesh& after, const Normalisation& n, const fs::path& out) {
-  try {
-    const std::vector<Camera> views = canonical_views("front,side,back,top", 384);
-    const Image b = contact_sheet(render_images(make_render_mesh(before, n), views, preview_options()), 4);
-    const Image c = contact_sheet(render_images(make_render_mesh(after, n), views, preview_options()), 4);
-    write_png(out / "before.png", b);
-    write_png(out / "after.png", c);
-  } catch (const IoError&) {
-    throw;
-  } catch (const std::exception& e) {
-    log::warn("before/after previews not written: {}", e.what());
-  }
-}
-
 int run_edit(const EditArgs& a) {
   const bool quiet = a.quiet || spdlog::get_level() > spdlog::level::info;
   EditSpec spec = parse_edit_spec(a.spec);
@@ -164,6 +150,8 @@ int run_edit(const EditArgs& a) {
   if (a.o_mode->count()) spec.mode = spec.weights.mode = parse_deform_mode(a.mode, "--mode");
   if (a.o_device->count()) spec.device = a.device;
   if (a.o_reg_norm->count()) spec.reg_norm = parse_reg_norm(a.reg_norm, "--reg-norm");
+  if (a.o_preview_every->count()) spec.preview_every = a.preview_every;
+  if (a.o_frame_every->count()) spec.frame_every = a.frame_every;
   validate_edit_spec(spec);
   DRAGD3D_CHECK(spec.prior == "none",
                 "{}: prior = \"{}\": the diffusion prior is not available in `dragd3d edit` yet; pass --prior none "
@@ -197,13 +185,23 @@ int run_edit(const EditArgs& a) {
     ~Restore() { std::signal(SIGINT, handler); }
   } restore{previous == SIG_ERR ? SIG_DFL : previous};
 
+  EditOutputOptions output_options;
+  output_options.preview_every = spec.preview_every;
+  output_options.frame_every = spec.frame_every;
+  output_options.renders = a.renders;
+  output_options.report = a.report;
+  output_options.quiet = quiet;
+  EditOutputs outputs(spec.output, mesh, spec, resolved, edit, output_options);
+
   Progress progress(spec.iterations, quiet);
   bool partial = false;
   for (int it = 0; it < spec.iterations; ++it) {
     const LossTerms t = edit.step();
     DRAGD3D_CHECK_AS(SolverError, std::isfinite(t.total),
                      "iteration {}: the loss is not finite (try a smaller learning_rate)", it);
-    log << log_line(t).dump() << '\n';
+    const json line = log_line(t);
+    log << line.dump() << '\n';
+    outputs.on_iteration(edit, line);
     progress.update(t);
     if (g_interrupted.load() && it + 1 < spec.iterations) {
       partial = true;
@@ -228,8 +226,8 @@ int run_edit(const EditArgs& a) {
   Mesh out_mesh = mesh;
   out_mesh.V = edit.vertices();
   write_mesh(out_mesh, spec.output / mesh.source_path.filename());
-  if (a.renders) write_previews(mesh, out_mesh, resolved.settings.normalisation, spec.output);
   write_text_atomic(spec.output / "spec.resolved.json", resolved_json.dump(1) + "\n");
+  outputs.finish(edit, out_mesh, summary, resolved_json, partial);
   commit_temporary(log_tmp, log_path);
   cleanup.armed = false;
 
@@ -268,7 +266,16 @@ const Registrar registrar(10, [](CLI::App& parent) {
                                      "l2 | squared: the regulariser's norm (default: the spec's, else l2, the "
                                      "released code's)");
   sub->add_flag("-q,--quiet", args->quiet, "No progress output (errors only)");
-  sub->add_flag("!--no-renders", args->renders, "Do not write before.png / after.png (default: written)");
+  args->o_preview_every = sub->add_option("--preview-every", args->preview_every,
+                                          "Write previews/iter_N.png and preview.png every N iterations, 0: none "
+                                          "(default: the spec's, else 100)");
+  args->o_frame_every = sub->add_option("--frame-every", args->frame_every,
+                                        "Write frames/frame_N.png every N iterations and edit.mp4 at the end when "
+                                        "ffmpeg is on PATH, 0: none (default: the spec's, else 0)");
+  sub->add_flag("!--no-renders", args->renders,
+                "Write no images: no previews, frames, video, before.png / after.png / before_after.png "
+                "(default: written)");
+  sub->add_flag("!--no-report", args->report, "Do not write report.html (default: written)");
   return std::pair<CLI::App*, Action>{sub, [args] { return run_edit(*args); }};
 });
 
