@@ -178,8 +178,15 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   optimizer_ = std::make_unique<Adan>(list, AdanOptions(s.learning_rate));
 }
 
-Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior) {
+namespace {
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+}  // namespace
+
+Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, StageTimes* times) {
   const EditSettings& s = settings_;
+  const auto t0 = std::chrono::steady_clock::now();
   LossTensors f;
   const at::Tensor M = deformed_jacobians(p, J_);
   f.V = poisson_solve(solver_, M);
@@ -210,6 +217,7 @@ Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior) {
     f.boundary = torch::zeros({}, kF64);
   }
   f.total = s.lambda_user * f.user + f.reg + s.lambda_boundary * f.boundary;
+  if (times) times->poisson = ms_since(t0);
   if (with_prior && s.prior) {
     PriorInput in;
     in.iteration = iteration_;
@@ -217,6 +225,7 @@ Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior) {
     const at::Tensor base = s.device == "cpu" ? full_rest_n_ : full_rest_n_.to(torch::Device(s.device));
     const at::Tensor index = s.device == "cpu" ? vertex_to_full_ : vertex_to_full_.to(torch::Device(s.device));
     in.full_vertices = [base, index](const at::Tensor& roi) { return base.index_copy(0, index, roi); };
+    in.times = times;
     f.prior = s.prior(in);
     if (f.prior.defined()) f.total = f.total + f.prior.to(torch::kCPU, torch::kFloat64);
   }
@@ -242,12 +251,18 @@ LossTerms Edit::step() {
   const auto t0 = std::chrono::steady_clock::now();
   optimizer_->set_learning_rate(adan_learning_rate(settings_.learning_rate, iteration_, settings_.lr_decay));
   optimizer_->zero_grad();
-  LossTensors f = losses(params_, true);
+  StageTimes stages;
+  LossTensors f = losses(params_, true, &stages);
+  auto t1 = std::chrono::steady_clock::now();
   f.total.backward();
+  stages.backward = ms_since(t1);
   LossTerms t = terms_of(f);
+  t1 = std::chrono::steady_clock::now();
   optimizer_->step();
+  stages.optimiser = ms_since(t1);
   ++iteration_;
-  t.milliseconds = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  t.stages = stages;
+  t.milliseconds = ms_since(t0);
   return t;
 }
 

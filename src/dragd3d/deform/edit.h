@@ -45,6 +45,14 @@ struct SurfaceHandle {
   Eigen::Vector3d target = Eigen::Vector3d::Zero();
 };
 
+/// Wall time of each stage of one iteration, in milliseconds (0: the stage did not run). The
+/// prior fills render, vae_encode and unet; Edit::step the others. `backward` covers every
+/// backward pass (VAE encoder, renderer, Poisson adjoint); `poisson` the forward geometry
+/// (deformed Jacobians, Poisson solve, geometric losses).
+struct StageTimes {
+  double render = 0, vae_encode = 0, unet = 0, backward = 0, poisson = 0, optimiser = 0;
+};
+
 /// What a prior term receives each iteration (all in the normalised frame, differentiable).
 struct PriorInput {
   int64_t iteration = 0;
@@ -52,6 +60,8 @@ struct PriorInput {
   at::Tensor roi_vertices;
   /// Maps ROI vertices to the full normalised mesh [n, 3] (outside-ROI rows constant).
   std::function<at::Tensor(const at::Tensor&)> full_vertices;
+  /// Where the prior writes its stage times (may be null).
+  StageTimes* times = nullptr;
 };
 
 /// A differentiable extra loss (e.g. the diffusion prior of DESIGN §1.4) added to L_total as is.
@@ -82,6 +92,7 @@ struct LossTerms {
   double max_handle_error_pct = 0;  ///< % of the input's bounding-box diagonal
   double learning_rate = 0;
   double milliseconds = 0;          ///< wall time of the step
+  StageTimes stages;                ///< per-stage wall times of the step
 };
 
 class Edit {
@@ -132,7 +143,7 @@ class Edit {
   struct LossTensors {
     at::Tensor V, points, user, reg, boundary, prior, total;
   };
-  LossTensors losses(const DeformParameters& p, bool with_prior = true);
+  LossTensors losses(const DeformParameters& p, bool with_prior = true, StageTimes* times = nullptr);
 
  private:
   LossTerms terms_of(const LossTensors& f) const;

@@ -72,15 +72,17 @@ at::Tensor scaled_dot_product_attention(const at::Tensor& q, const at::Tensor& k
   auto qh = q.reshape({B, L, heads, D}).permute({0, 2, 1, 3}).reshape({B * heads, L, D});
   auto kh = k.reshape({B, S, heads, D}).permute({0, 2, 1, 3}).reshape({B * heads, S, D});
   auto vh = v.reshape({B, S, heads, D}).permute({0, 2, 1, 3}).reshape({B * heads, S, D});
+  // Upcasting means "at least float32": a float64 model (gradient checks) stays float64.
+  const auto upcast = dtype == torch::kFloat64 ? torch::kFloat64 : torch::kFloat32;
   if (upcast_attention) {
-    qh = qh.to(torch::kFloat32);
-    kh = kh.to(torch::kFloat32);
+    qh = qh.to(upcast);
+    kh = kh.to(upcast);
   }
   // get_attention_scores: upstream calls baddbmm(empty, q, kᵀ, beta=0, alpha=scale); with
   // Debian's torch 1.13 that lets NaNs from the uninitialised buffer through, so bmm then scale.
   auto scores = torch::bmm(qh, kh.transpose(1, 2));            // [B·H, L, S]
   scores.mul_(scale);
-  if (upcast_softmax) scores = scores.to(torch::kFloat32);
+  if (upcast_softmax) scores = scores.to(upcast);
   auto probs = torch::softmax(scores, -1).to(dtype);
   auto out = torch::bmm(probs, vh);                             // [B·H, L, D]
   // batch_to_head_dim: [B·H, L, D] → [B, L, H·D]

@@ -53,6 +53,14 @@ class RasterizeFunction : public torch::autograd::Function<RasterizeFunction> {
 
 }  // namespace
 
+bool rasterize_has_cuda() {
+#ifdef DRAGD3D_HAVE_CUDA
+  return true;
+#else
+  return false;
+#endif
+}
+
 at::Tensor rasterize(const at::Tensor& clip, const at::Tensor& tri, int height, int width) {
   detail::check_shape("rasterize", "clip", clip, {-1, -1, 4}, "[B, V, 4]");
   detail::check_floating("rasterize", "clip", clip);

@@ -24,6 +24,9 @@ namespace dragd3d {
 /// \throw InvalidInput on wrong shapes, dtypes, devices or an index out of range.
 at::Tensor rasterize(const at::Tensor& clip, const at::Tensor& tri, int height, int width);
 
+/// True when this build has the CUDA rasteriser (DRAGD3D_CUDA), so CUDA tensors render on the GPU.
+bool rasterize_has_cuda();
+
 /// Clip-space positions of `V` [n, 3] for each view: [B, n, 4] = [V, 1] · MVP_bᵀ, differentiable
 /// in V. `mvp` [B, 4, 4] of V's dtype (row-major world → clip matrices).
 at::Tensor transform_to_clip(const at::Tensor& V, const at::Tensor& mvp);

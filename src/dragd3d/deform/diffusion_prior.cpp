@@ -1,0 +1,233 @@
+#include "dragd3d/deform/diffusion_prior.h"
+
+#include <ATen/CPUGeneratorImpl.h>
+#include <torch/csrc/autograd/custom_function.h>
+#include <torch/cuda.h>
+#include <torch/custom_class.h>
+#include <torch/torch.h>
+
+#include <chrono>
+#include <functional>
+
+#include "dragd3d/core/check.h"
+#include "dragd3d/core/log.h"
+#include "dragd3d/diffusion/noise_schedule.h"
+#include "dragd3d/diffusion/pipeline.h"
+#include "dragd3d/mesh/mesh.h"
+#include "dragd3d/render/rasterize.h"
+
+namespace dragd3d {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+c10::ScalarType parse_dtype(const std::string& name) {
+  if (name == "float32") return torch::kFloat32;
+  if (name == "float16") return torch::kFloat16;
+  if (name == "bfloat16") return torch::kBFloat16;
+  if (name == "float64") return torch::kFloat64;
+  throw InvalidInput(fmt::format("dtype = \"{}\": expected float32, float16 or bfloat16", name));
+}
+
+RenderMesh to_device(RenderMesh m, const torch::Device& device) {
+  for (at::Tensor* t : {&m.V, &m.F, &m.UV, &m.FUV, &m.texture, &m.face_textured, &m.face_albedo, &m.vertex_colors,
+                        &m.neighbors})
+    if (t->defined()) *t = t->to(device);
+  return m;
+}
+
+// The encoder's latents z = scaling·(mean + std·eps) of images [B, 3, H, W] in [−1, 1].
+using EncodeFn = std::function<at::Tensor(const at::Tensor& x, const at::Tensor& eps)>;
+
+struct EncodeHolder : torch::CustomClassHolder {
+  EncodeFn encode;
+};
+const auto kEncodeHolderRegistration = torch::class_<EncodeHolder>("dragd3d", "VaeEncodeHolder");
+
+// Gradient checkpointing of the VAE encoder: forward without a graph, backward recomputes the
+// encoder one view at a time with autograd, so only one view's activations are ever held.
+class CheckpointedEncode : public torch::autograd::Function<CheckpointedEncode> {
+ public:
+  static at::Tensor forward(torch::autograd::AutogradContext* ctx, const at::Tensor& x, const at::Tensor& eps,
+                            const EncodeFn& encode) {
+    std::vector<at::Tensor> z;
+    {
+      torch::NoGradGuard no_grad;
+      for (int64_t b = 0; b < x.size(0); ++b) z.push_back(encode(x.slice(0, b, b + 1), eps.slice(0, b, b + 1)));
+    }
+    ctx->save_for_backward({x, eps});
+    auto holder = c10::make_intrusive<EncodeHolder>();
+    holder->encode = encode;
+    ctx->saved_data["encode"] = c10::IValue(holder);
+    return torch::cat(z);
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grad_out) {
+    const auto saved = ctx->get_saved_variables();
+    const auto holder = ctx->saved_data["encode"].toCustomClass<EncodeHolder>();
+    std::vector<at::Tensor> gx;
+    for (int64_t b = 0; b < saved[0].size(0); ++b) {
+      torch::AutoGradMode enable(true);
+      const at::Tensor xb = saved[0].slice(0, b, b + 1).detach().requires_grad_(true);
+      const at::Tensor zb = holder->encode(xb, saved[1].slice(0, b, b + 1));
+      gx.push_back(torch::autograd::grad({zb}, {xb}, {grad_out[0].slice(0, b, b + 1)})[0]);
+    }
+    return {torch::cat(gx), at::Tensor(), at::Tensor()};
+  }
+};
+
+void synchronize(const torch::Device& device) {
+  if (device.is_cuda()) torch::cuda::synchronize(device.index());
+}
+
+}  // namespace
+
+struct DiffusionPrior::Impl {
+  torch::Device device{torch::kCPU};
+  torch::Device render_device{torch::kCPU};
+  c10::ScalarType dtype = torch::kFloat32;
+  c10::ScalarType render_dtype = torch::kFloat32;
+  std::unique_ptr<StableDiffusionPipeline> pipe;
+  UNet2DConditionModel unet;
+  AutoencoderKL vae;
+  std::unique_ptr<NoiseSchedule> schedule;
+  ViewPromptEmbeddings embeddings;
+  RenderMesh reference;  // the undeformed mesh, normalised, on render_device
+  RandomViewSampler sampler;
+  at::Generator generator;
+  EncodeFn encode;
+
+  Impl(UNet2DConditionModel u, AutoencoderKL v, RandomViewSampler s, uint64_t seed)
+      : unet(std::move(u)), vae(std::move(v)), sampler(std::move(s)),
+        generator(at::make_generator<at::CPUGeneratorImpl>(seed)) {}
+};
+
+DiffusionPrior::~DiffusionPrior() = default;
+
+DiffusionPrior::DiffusionPrior(const Mesh& mesh, const Normalisation& normalisation, DiffusionPriorSettings settings)
+    : settings_(std::move(settings)) {
+  const DiffusionPriorSettings& s = settings_;
+  DRAGD3D_CHECK(s.resolution >= 8 && s.resolution % 8 == 0,
+                "resolution = {}: the VAE needs a multiple of 8", s.resolution);
+  DRAGD3D_CHECK(s.views >= 1, "views = {} must be at least 1", s.views);
+  DRAGD3D_CHECK(s.weight >= 0 && std::isfinite(s.weight), "weights.prior = {} must be >= 0", s.weight);
+  const c10::ScalarType dtype = parse_dtype(s.dtype);
+  torch::Device device(torch::kCPU);
+  if (s.device != "cpu") {
+    DRAGD3D_CHECK(s.device.rfind("cuda", 0) == 0, "device = \"{}\": expected \"cpu\" or \"cuda\"", s.device);
+    DRAGD3D_CHECK(torch::cuda::is_available(),
+                  "device = \"{}\": this LibTorch build has no CUDA or no GPU is visible; use --device cpu", s.device);
+    device = torch::Device(s.device);
+  }
+  DRAGD3D_CHECK(device.is_cuda() || dtype == torch::kFloat32 || dtype == torch::kFloat64,
+                "dtype = \"{}\": the CPU runs the network in float32 only; use --dtype float32, or --device cuda "
+                "for float16 / bfloat16",
+                s.dtype);
+  if (device.is_cuda() && (dtype == torch::kFloat16 || dtype == torch::kBFloat16)) {
+    // A GPU without native bfloat16 (before compute capability 8.0) fails here, not mid-run.
+    try {
+      const auto w = torch::ones({8, 8, 3, 3}, torch::TensorOptions().device(device).dtype(dtype));
+      (void)torch::conv2d(torch::ones({1, 8, 8, 8}, w.options()), w).sum().item<double>();
+    } catch (const c10::Error& e) {
+      throw InvalidInput(fmt::format("dtype = \"{}\" does not run on {} ({}); use --dtype float16 or float32",
+                                     s.dtype, s.device, std::string(e.what_without_backtrace()).substr(0, 200)));
+    }
+  }
+  if (s.prompt.empty())
+    log::warn("prompt is empty: the prior only sees \", front view\" etc.; give the object's name (e.g. \"an armchair\")");
+
+  auto pipe = std::make_unique<StableDiffusionPipeline>(StableDiffusionPipeline::from_pretrained(s.model_dir));
+  pipe->to(device, dtype);
+  RandomViewOptions cams = s.cameras;
+  cams.resolution = s.resolution;
+  impl_ = std::make_unique<Impl>(pipe->unet(), pipe->vae(), RandomViewSampler(s.seed, cams), s.seed ^ 0x9E3779B97F4A7C15ull);
+  Impl& m = *impl_;
+  m.device = device;
+  m.dtype = dtype;
+  m.render_device = device.is_cuda() && rasterize_has_cuda() ? device : torch::Device(torch::kCPU);
+  m.unet.set_requires_grad(false);
+  m.vae.set_requires_grad(false);
+  m.schedule = std::make_unique<NoiseSchedule>(
+      SchedulerConfig::from_json_file(s.model_dir / "scheduler" / "scheduler_config.json"));
+  m.embeddings = encode_view_prompts(pipe->tokenizer(), pipe->text_encoder(), s.prompt, s.negative_prompt);
+  m.pipe = std::move(pipe);
+  m.render_dtype = dtype == torch::kFloat64 ? torch::kFloat64 : torch::kFloat32;
+  m.reference = to_device(make_render_mesh(mesh, normalisation, m.render_dtype), m.render_device);
+  const double scaling = m.vae.scaling_factor();
+  AutoencoderKL vae = m.vae;
+  m.encode = [vae, scaling](const at::Tensor& x, const at::Tensor& eps) {
+    return vae.encode(x).sample(eps) * scaling;
+  };
+}
+
+PriorTerm DiffusionPrior::term() {
+  return [this](const PriorInput& in) { return (*this)(in); };
+}
+
+std::vector<int64_t> DiffusionPrior::latent_shape(int64_t cameras) const {
+  return {cameras, impl_->vae.config().latent_channels, settings_.resolution / 8, settings_.resolution / 8};
+}
+
+at::Tensor DiffusionPrior::latents(const at::Tensor& full_vertices, const std::vector<Camera>& cameras,
+                                   const at::Tensor& eps, StageTimes* times) {
+  const DiffusionPriorSettings& s = settings_;
+  Impl& m = *impl_;
+  auto t0 = Clock::now();
+  const at::Tensor V = full_vertices.to(m.render_device, m.render_dtype);
+  const at::Tensor image = render(m.reference.with_positions(V), cameras, s.render);  // [B, H, W, 3] sRGB
+  synchronize(m.render_device);
+  if (times) times->render += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  if (torch::GradMode::is_enabled()) last_.renders = image.detach().to(torch::kCPU, torch::kFloat32);
+  t0 = Clock::now();
+  const at::Tensor x = (image.permute({0, 3, 1, 2}) * 2 - 1).to(m.device, m.dtype).contiguous();  // [B, 3, H, W]
+  const at::Tensor e = eps.to(m.device, m.dtype);
+  const at::Tensor z = s.vae_checkpointing && x.requires_grad() ? CheckpointedEncode::apply(x, e, m.encode)
+                                                                : m.encode(x, e);
+  synchronize(m.device);
+  if (times) times->vae_encode += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  return z;
+}
+
+at::Tensor DiffusionPrior::operator()(const PriorInput& in) {
+  const DiffusionPriorSettings& s = settings_;
+  Impl& m = *impl_;
+  const int64_t B = s.views;
+
+  // 1. the same random cameras and one seeded posterior sample for the deformed (with autograd)
+  //    and the undeformed mesh (without), DESIGN §1.4 and §1.6
+  const std::vector<Camera> cameras = m.sampler.sample(s.views);
+  const at::Tensor eps = torch::randn(latent_shape(B), m.generator, torch::TensorOptions().dtype(torch::kFloat32));
+  const at::Tensor z = latents(in.full_vertices(in.roi_vertices), cameras, eps, in.times);
+  at::Tensor z_ref;
+  {
+    torch::NoGradGuard no_grad;
+    z_ref = latents(m.reference.V, cameras, eps, in.times);
+  }
+
+  // 2. timesteps, noise, Perp-Neg conditionings, one UNet batch, g
+  const auto t0 = Clock::now();
+  const at::Tensor t = sample_timesteps(B, m.schedule->num_train_timesteps(), s.guidance, m.generator);
+  const at::Tensor noise =
+      torch::randn(latent_shape(B), m.generator, torch::TensorOptions().dtype(torch::kFloat32)).to(m.device);
+  std::vector<PerpNegWeights> weights;
+  for (const Camera& c : cameras) weights.push_back(perp_neg_weights(c.azimuth_deg - s.front_azimuth_deg, s.perp_neg));
+  const PerpNegBatch batch = perp_neg_batch(m.embeddings, weights);
+  GuidanceOptions go = s.guidance;
+  go.skip_weight = s.perp_neg.skip_weight;
+  const GuidanceInputs gi{z.detach(), z_ref, noise, t, batch.text_embeddings, batch.weights};
+  const GuidanceResult r = score_distillation(m.unet, *m.schedule, gi, go);
+  const at::Tensor g = r.grad * s.weight;
+  synchronize(m.device);
+  if (in.times) in.times->unet += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+
+  last_.cameras = cameras;
+  last_.timesteps.assign(t.data_ptr<int64_t>(), t.data_ptr<int64_t>() + t.numel());
+  last_.unet_batch = r.unet_batch;
+  last_.grad_norm = g.norm().item<double>();
+  // 3. a loss whose gradient w.r.t. z is exactly weight·g
+  return inject_gradient(z, g);
+}
+
+}  // namespace dragd3d

@@ -1,0 +1,206 @@
+// The diffusion prior in the edit (deform/diffusion_prior.h) with the tiny-sd2 golden model: the
+// gradient the injection produces on the rotations and stretches against finite differences of
+// ⟨g, z(params)⟩ with g fixed (float64, a small sphere), the prior's gradient on the chair case
+// (finite, non-zero), a zero prior weight giving the geometry-only result bit for bit, and the
+// errors for a model path that does not exist and a dtype the CPU cannot run.
+#include "dragd3d/deform/diffusion_prior.h"
+
+#include <gtest/gtest.h>
+
+#include <torch/torch.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+
+#include "deform_test_util.h"
+#include "dragd3d/core/error.h"
+#include "dragd3d/deform/edit_spec.h"
+#include "dragd3d/mesh/mesh.h"
+#include "dragd3d/mesh/mesh_io.h"
+#include "support/fixtures.h"
+#include "support/mesh_gen.h"
+
+namespace dragd3d {
+namespace {
+
+std::filesystem::path tiny_sd2() {
+  const auto g = test::golden_sd_dir();
+  return g.empty() ? g : g / "models" / "tiny-sd2";
+}
+
+Mesh sphere(int levels) {
+  Mesh m;
+  test::sphere_mesh(levels, m.V, m.F);
+  return m;
+}
+
+// The upper half of a sphere as the region, one handle at the top pulled sideways.
+EditSettings cap_edit(const Mesh& m) {
+  EditSettings s;
+  s.normalisation = bounding_box_normalisation(m.V);
+  int top = -1;
+  double best = -1e9;
+  for (int f = 0; f < m.F.rows(); ++f) {
+    const Eigen::Vector3d c = (m.V.row(m.F(f, 0)) + m.V.row(m.F(f, 1)) + m.V.row(m.F(f, 2))).transpose() / 3.0;
+    if (c.y() > 0) s.region_faces.push_back(f);
+    if (c.y() > best) best = c.y(), top = f;
+  }
+  SurfaceHandle h;
+  h.face = top;
+  h.barycentric = Eigen::Vector3d(0.2, 0.3, 0.5);
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();
+  for (int c = 0; c < 3; ++c) p += h.barycentric[c] * m.V.row(m.F(top, c)).transpose();
+  h.target = p + Eigen::Vector3d(0.15, 0.1, 0);
+  s.handles.push_back(h);
+  return s;
+}
+
+DiffusionPriorSettings tiny_prior(int resolution, int views) {
+  DiffusionPriorSettings s;
+  s.model_dir = tiny_sd2();
+  s.prompt = "a cat";
+  s.resolution = resolution;
+  s.views = views;
+  return s;
+}
+
+TEST(DiffusionPrior, InjectedGradientMatchesFiniteDifferencesOfGDotZ) {
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const Mesh mesh = sphere(2);
+  const EditSettings es = cap_edit(mesh);
+  Edit edit(mesh.V, mesh.F, es);
+  DiffusionPriorSettings ps = tiny_prior(32, 2);
+  ps.dtype = "float64";  // the whole chain in float64 so central differences resolve it
+  DiffusionPrior prior(mesh, es.normalisation, ps);
+
+  std::vector<Camera> cameras = {canonical_view("front", 32), canonical_view("side", 32)};
+  cameras[1].elevation_deg = 40;
+  torch::manual_seed(3);
+  const at::Tensor eps = torch::randn(prior.latent_shape(2), torch::kFloat64);
+  const at::Tensor g = torch::randn(prior.latent_shape(2), torch::kFloat64);
+  const at::Tensor rest = torch::from_blob(const_cast<double*>(apply_normalisation(mesh.V, es.normalisation).eval().data()),
+                                           {3, mesh.V.rows()}, torch::kFloat64)
+                              .t()
+                              .contiguous();
+  std::vector<int64_t> to_full(edit.roi().vertex_to_full.begin(), edit.roi().vertex_to_full.end());
+  const at::Tensor index = torch::tensor(to_full, torch::kInt64);
+  auto z_of = [&](const DeformParameters& p) {
+    return prior.latents(rest.index_copy(0, index, edit.losses(p, false).V), cameras, eps);
+  };
+
+  const DeformParameters p0 = test::perturbed(edit.parameters(), 0.05, 11);
+  const at::Tensor x0 = test::flatten(p0).clone().requires_grad_(true);
+  inject_gradient(z_of(test::unflatten(x0, p0)), g).backward();
+  const at::Tensor analytic = x0.grad().clone();
+  ASSERT_TRUE(torch::isfinite(analytic).all().item<bool>());
+  ASSERT_GT(analytic.abs().max().item<double>(), 0);
+
+  torch::NoGradGuard no_grad;
+  auto f = [&](const at::Tensor& x) { return (z_of(test::unflatten(x, p0)) * g).sum().item<double>(); };
+  const double h = 1e-6;
+  const int64_t n = x0.numel();
+  double worst = 0, scale = analytic.abs().max().item<double>();
+  int checked = 0;
+  for (int64_t i = 0; i < n; i += std::max<int64_t>(1, n / 24)) {
+    at::Tensor xp = x0.detach().clone(), xm = x0.detach().clone();
+    xp[i] += h;
+    xm[i] -= h;
+    const double numeric = (f(xp) - f(xm)) / (2 * h);
+    worst = std::max(worst, std::abs(numeric - analytic[i].item<double>()));
+    ++checked;
+  }
+  std::printf("%d entries of %lld: max |analytic - numeric| / max|analytic| = %.2e\n", checked,
+              static_cast<long long>(n), worst / scale);
+  EXPECT_LE(worst / scale, 1e-5);
+}
+
+TEST(DiffusionPrior, ChairGradientReachesRotationsAndStretches) {
+  const auto chair = test::shared_dir().empty() ? std::filesystem::path() : test::shared_dir() / "cases" / "chair";
+  DRAGD3D_REQUIRE_DATA(chair / "edit.json", "chair case");
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const EditSpec spec = parse_edit_spec(chair / "edit.json");
+  const Mesh mesh = read_mesh(spec.mesh);
+  const ResolvedEdit res = resolve_edit_spec(spec, mesh);
+  DiffusionPriorSettings ps = tiny_prior(64, 4);
+  ps.prompt = spec.prompt;
+  DiffusionPrior prior(mesh, res.settings.normalisation, ps);
+  EditSettings es = res.settings;
+  es.prior = prior.term();
+  Edit edit(mesh.V, mesh.F, es);
+  for (int i = 0; i < 3; ++i) {
+    const LossTerms t = edit.step();
+    ASSERT_TRUE(std::isfinite(t.total));
+    EXPECT_GT(t.stages.render, 0);
+    EXPECT_GT(t.stages.vae_encode, 0);
+    EXPECT_GT(t.stages.unet, 0);
+    EXPECT_GT(t.stages.backward, 0);
+  }
+  EXPECT_EQ(prior.last().cameras.size(), 4u);
+  EXPECT_GT(prior.last().unet_batch, 8);  // at least uncond + positive for 4 views × 2 sides
+  // The prior's gradient alone, at the current (non-identity) parameters.
+  DeformParameters q = edit.parameters();
+  q.rotation = q.rotation.detach().clone().requires_grad_(true);
+  q.stretch = q.stretch.detach().clone().requires_grad_(true);
+  const Edit::LossTensors l = edit.losses(q, true);
+  ASSERT_TRUE(l.prior.defined());
+  l.prior.backward();
+  for (const auto& [name, t] : {std::pair<const char*, at::Tensor>{"rotation", q.rotation}, {"stretch", q.stretch}}) {
+    ASSERT_TRUE(t.grad().defined()) << name;
+    EXPECT_TRUE(torch::isfinite(t.grad()).all().item<bool>()) << name;
+    const double norm = t.grad().norm().item<double>();
+    std::printf("prior gradient on the %s parameters: norm %.3e over %lld faces\n", name, norm,
+                static_cast<long long>(t.size(0)));
+    EXPECT_GT(norm, 0) << name;
+  }
+}
+
+TEST(DiffusionPrior, ZeroWeightGivesTheGeometryOnlyResultBitForBit) {
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const Mesh mesh = sphere(2);
+  const EditSettings es = cap_edit(mesh);
+  Edit geometry(mesh.V, mesh.F, es);
+  DiffusionPriorSettings ps = tiny_prior(32, 2);
+  ps.weight = 0;
+  DiffusionPrior prior(mesh, es.normalisation, ps);
+  EditSettings with = es;
+  with.prior = prior.term();
+  Edit edit(mesh.V, mesh.F, with);
+  for (int i = 0; i < 5; ++i) {
+    geometry.step();
+    edit.step();
+  }
+  const Eigen::MatrixXd a = geometry.vertices(), b = edit.vertices();
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_EQ(std::memcmp(a.data(), b.data(), sizeof(double) * a.size()), 0);
+  EXPECT_GT(prior.last().unet_batch, 0);  // the prior did run
+  // And a positive weight changes the result.
+  ps.weight = 1e6;
+  DiffusionPrior strong(mesh, es.normalisation, ps);
+  with.prior = strong.term();
+  Edit moved(mesh.V, mesh.F, with);
+  for (int i = 0; i < 5; ++i) moved.step();
+  EXPECT_GT((moved.vertices() - a).cwiseAbs().maxCoeff(), 0);
+}
+
+TEST(DiffusionPrior, ClearErrorsForAMissingModelAndACpuHalfDtype) {
+  const Mesh mesh = sphere(1);
+  const Normalisation n = bounding_box_normalisation(mesh.V);
+  DiffusionPriorSettings ps = tiny_prior(32, 1);
+  ps.model_dir = test::temp_dir("no-such-model") / "missing";
+  EXPECT_THROW(DiffusionPrior(mesh, n, ps), ModelLoadError);
+  ps = tiny_prior(32, 1);
+  ps.dtype = "float16";
+  try {
+    DiffusionPrior p(mesh, n, ps);
+    FAIL() << "float16 on the CPU was accepted";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("float32"), std::string::npos) << e.what();
+  }
+  ps.dtype = "float32";
+  ps.resolution = 36;
+  EXPECT_THROW(DiffusionPrior(mesh, n, ps), InvalidInput);
+}
+
+}  // namespace
+}  // namespace dragd3d
