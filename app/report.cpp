@@ -221,7 +221,6 @@ std::string summary_table(const ReportData& d) {
   for (const auto& [k, label] : keys)
     if (sm.contains(k) && sm[k].is_number()) row(label, number(sm[k].get<double>()));
   if (sm.contains("partial") && sm["partial"].is_boolean()) row("interrupted", sm["partial"].get<bool>() ? "yes" : "no");
-  if (d.wall_seconds >= 0) row("wall time", fmt::format("{:.2f} s", d.wall_seconds));
   s += "</table>\n";
   return s;
 }

@@ -175,6 +175,20 @@ TEST_F(EditOutputs, PreviewsFramesVideoAndReport) {
   EXPECT_NE(html.find("preview / frame image (mean of 4,"), std::string::npos);  // frame 0, then 3 shared renders
 }
 
+TEST_F(EditOutputs, RealFfmpegMakesAnH264Mp4) {
+  const auto which = test::run_command("command -v ffmpeg");
+  if (which.exit_code != 0) GTEST_SKIP() << "skipped: ffmpeg is not on PATH";
+  const fs::path ffmpeg_dir = fs::path(which.out.substr(0, which.out.find('\n'))).parent_path();
+  const fs::path out = dir_ / "out";
+  const auto r = edit("--iterations 6 --preview-every 0 --frame-every 2 --quiet --out " + quote(out), ffmpeg_dir);
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const std::string mp4 = read_text(out / "edit.mp4");
+  ASSERT_GT(mp4.size(), 1000u) << r.out;
+  EXPECT_EQ(mp4.substr(4, 4), "ftyp");                 // an ISO media file
+  EXPECT_NE(mp4.find("avc1"), std::string::npos);      // H.264
+  for (const fs::path& p : files_in(out)) EXPECT_EQ(p.filename().string().find(".tmp-"), std::string::npos) << p;
+}
+
 TEST_F(EditOutputs, NoFfmpegOnPathKeepsFramesAndSaysHow) {
   const fs::path out = dir_ / "out";
   const auto r = edit("--iterations 12 --preview-every 0 --frame-every 5 --out " + quote(out), dir_ / "empty-bin");
