@@ -5,8 +5,9 @@
 // output folder. Flags override the specification. Ctrl-C stops after the current iteration
 // and writes the current result, marked partial (exit code 130).
 //
-// Geometry-only for now: the diffusion prior (prior "dds" / "sds") is not wired in yet, so a
-// specification asking for it is an error that says to pass --prior none.
+// With prior "dds" (default) or "sds" the model (a diffusers folder, or an id found in the local
+// Hugging Face cache; never downloaded) is loaded before anything is written, so a wrong path or
+// dtype fails without leaving files; "none" is the geometry-only edit.
 #include <unistd.h>
 
 #include <atomic>
@@ -21,13 +22,17 @@
 #include <string>
 #include <vector>
 
+#include <c10/util/Exception.h>
+
 #include "command.h"
 #include "edit_outputs.h"
 #include "dragd3d/core/atomic_file.h"
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/log.h"
+#include "dragd3d/deform/diffusion_prior.h"
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
+#include "dragd3d/diffusion/model_dir.h"
 #include "dragd3d/mesh/mesh_io.h"
 
 namespace dragd3d::app {
@@ -42,13 +47,20 @@ extern "C" void on_sigint(int) { g_interrupted.store(true); }
 struct EditArgs {
   std::string spec;
   std::string prior, out, boundary, mode, device, reg_norm;
-  int iterations = 0, preview_every = 0, frame_every = 0;
+  std::string model, negative, dtype;
+  int iterations = 0, preview_every = 0, frame_every = 0, views = 0, res = 0;
+  double guidance_scale = 0, grad_scale = 0, prior_weight = 0;
+  std::vector<double> t_range;
+  bool vae_checkpointing = false;
   long long seed = 0;
   bool quiet = false;
   bool renders = true, report = true;
   CLI::Option *o_prior = nullptr, *o_iterations = nullptr, *o_out = nullptr, *o_seed = nullptr,
               *o_boundary = nullptr, *o_mode = nullptr, *o_device = nullptr, *o_reg_norm = nullptr;
   CLI::Option *o_preview_every = nullptr, *o_frame_every = nullptr;
+  CLI::Option *o_model = nullptr, *o_negative = nullptr, *o_dtype = nullptr, *o_views = nullptr, *o_res = nullptr,
+              *o_guidance_scale = nullptr, *o_grad_scale = nullptr, *o_prior_weight = nullptr, *o_t_range = nullptr,
+              *o_vae_checkpointing = nullptr;
 };
 
 // Removes what a failed run wrote: every file that appeared in the output folder after the
@@ -85,8 +97,8 @@ std::vector<fs::path> create_folders(const fs::path& out) {
   return {missing.rbegin(), missing.rend()};
 }
 
-json log_line(const LossTerms& t) {
-  return json{{"iteration", t.iteration},
+json log_line(const LossTerms& t, const DiffusionPrior* prior = nullptr) {
+  json line{{"iteration", t.iteration},
               {"loss", t.total},
               {"user", t.user},
               {"reg", t.reg},
@@ -96,6 +108,55 @@ json log_line(const LossTerms& t) {
               {"max_handle_error_pct", t.max_handle_error_pct},
               {"lr", t.learning_rate},
               {"ms", t.milliseconds}};
+  const StageTimes& st = t.stages;
+  json stages{{"poisson", st.poisson}, {"backward", st.backward}, {"optimiser", st.optimiser}};
+  if (prior) {
+    stages["render"] = st.render;
+    stages["vae_encode"] = st.vae_encode;
+    stages["unet"] = st.unet;
+    line["prior_grad_norm"] = prior->last().grad_norm;
+    line["unet_batch"] = prior->last().unet_batch;
+    line["timesteps"] = prior->last().timesteps;
+  }
+  line["stages"] = stages;
+  return line;
+}
+
+bool is_out_of_memory(const std::string& what) {
+  return what.find("out of memory") != std::string::npos || what.find("not enough memory") != std::string::npos;
+}
+
+// The prior's settings from the specification (model resolved on disk, never downloaded).
+std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mesh, const Normalisation& n,
+                                           bool quiet) {
+  DiffusionPriorSettings ps;
+  try {
+    ps.model_dir = resolve_model_dir(spec.model);
+  } catch (const ModelLoadError& e) {
+    throw ModelLoadError(fmt::format("{}: {}", spec.name, e.what()));
+  }
+  ps.prompt = spec.prompt;
+  ps.negative_prompt = spec.negative_prompt;
+  ps.guidance.mode = parse_score_distillation(spec.prior);
+  ps.guidance.guidance_scale = spec.guidance_scale;
+  ps.guidance.grad_scale = spec.grad_scale;
+  ps.guidance.t_min = spec.t_min;
+  ps.guidance.t_max = spec.t_max;
+  ps.weight = spec.weight_prior;
+  ps.views = spec.views;
+  ps.resolution = spec.resolution;
+  ps.front_azimuth_deg = spec.front_azimuth_deg;
+  ps.device = spec.device;
+  ps.dtype = spec.dtype;
+  ps.vae_checkpointing = spec.vae_checkpointing;
+  ps.seed = spec.seed;
+  DiffusionPrior::check_settings(ps);
+  if (!quiet) {
+    const std::string where = ps.model_dir.string() == spec.model ? "" : " from " + ps.model_dir.string();
+    std::printf("loading %s%s (%s, %s)\n", spec.model.c_str(), where.c_str(), spec.device.c_str(), spec.dtype.c_str());
+    std::fflush(stdout);
+  }
+  return std::make_unique<DiffusionPrior>(mesh, n, ps);
 }
 
 class Progress {
@@ -152,17 +213,29 @@ int run_edit(const EditArgs& a) {
   if (a.o_reg_norm->count()) spec.reg_norm = parse_reg_norm(a.reg_norm, "--reg-norm");
   if (a.o_preview_every->count()) spec.preview_every = a.preview_every;
   if (a.o_frame_every->count()) spec.frame_every = a.frame_every;
+  if (a.o_model->count()) spec.model = a.model;
+  if (a.o_negative->count()) spec.negative_prompt = a.negative;
+  if (a.o_dtype->count()) spec.dtype = a.dtype;
+  if (a.o_views->count()) spec.views = a.views;
+  if (a.o_res->count()) spec.resolution = a.res;
+  if (a.o_guidance_scale->count()) spec.guidance_scale = a.guidance_scale;
+  if (a.o_grad_scale->count()) spec.grad_scale = a.grad_scale;
+  if (a.o_prior_weight->count()) spec.weight_prior = a.prior_weight;
+  if (a.o_t_range->count()) spec.t_min = a.t_range.at(0), spec.t_max = a.t_range.at(1);
+  if (a.o_vae_checkpointing->count()) spec.vae_checkpointing = a.vae_checkpointing;
   validate_edit_spec(spec);
-  DRAGD3D_CHECK(spec.prior == "none",
-                "{}: prior = \"{}\": the diffusion prior is not available in `dragd3d edit` yet; pass --prior none "
-                "for a geometry-only edit",
-                spec.name, spec.prior);
   check_output_folder(spec.output);
 
   const Mesh mesh = read_mesh(spec.mesh);
   const ResolvedEdit resolved = resolve_edit_spec(spec, mesh);
   const json resolved_json = resolved_spec_json(spec, resolved);
-  Edit edit(mesh.V, mesh.F, resolved.settings);
+  std::unique_ptr<DiffusionPrior> prior;
+  EditSettings settings = resolved.settings;
+  if (spec.prior != "none") {
+    prior = make_prior(spec, mesh, settings.normalisation, quiet);
+    settings.prior = prior->term();
+  }
+  Edit edit(mesh.V, mesh.F, settings);
   if (!quiet)
     std::printf("dragd3d edit: %s, %d vertices, %d faces; region %lld faces (%zu boundary vertices), %zu handle(s), "
                 "%d iterations\n",
@@ -196,10 +269,21 @@ int run_edit(const EditArgs& a) {
   Progress progress(spec.iterations, quiet);
   bool partial = false;
   for (int it = 0; it < spec.iterations; ++it) {
-    const LossTerms t = edit.step();
+    LossTerms t;
+    try {
+      t = edit.step();
+    } catch (const c10::Error& e) {
+      const std::string what = e.what_without_backtrace();
+      if (is_out_of_memory(what))
+        throw Error(fmt::format(
+            "iteration {}: out of memory on {} ({} views at {}²); try --vae-checkpointing, fewer --views, a smaller "
+            "--res, or --dtype float16 / bfloat16 on CUDA",
+            it, spec.device, spec.views, spec.resolution));
+      throw Error(fmt::format("iteration {}: {}", it, what.substr(0, what.find('\n'))));
+    }
     DRAGD3D_CHECK_AS(SolverError, std::isfinite(t.total),
                      "iteration {}: the loss is not finite (try a smaller learning_rate)", it);
-    const json line = log_line(t);
+    const json line = log_line(t, prior.get());
     log << line.dump() << '\n';
     outputs.on_iteration(edit, line);
     progress.update(t);
@@ -213,6 +297,7 @@ int run_edit(const EditArgs& a) {
   const int flips = edit.flipped_faces();
   json summary = log_line(final_terms);
   summary.erase("ms");
+  summary.erase("stages");
   summary["final"] = true;
   summary["partial"] = partial;
   summary["iterations_done"] = edit.iteration();
@@ -245,8 +330,33 @@ const Registrar registrar(10, [](CLI::App& parent) {
       "edit", "Run a DragD3D edit from an edit specification (JSON, see README); flags override the spec");
   sub->add_option("spec", args->spec, "The edit specification (JSON; paths inside are relative to it)")->required();
   args->o_prior = sub->add_option("--prior", args->prior,
-                                  "dds | sds | none (default: the spec's, else dds). Only none (geometry-only) "
-                                  "is available yet");
+                                  "dds | sds | none: the diffusion prior (Delta Denoising Score, Score "
+                                  "Distillation Sampling) or a geometry-only edit (default: the spec's, else dds)");
+  args->o_model = sub->add_option("--model", args->model,
+                                  "Stable Diffusion weights: a diffusers folder on disk, or ORG/NAME found in the "
+                                  "local Hugging Face cache; nothing is downloaded (default: the spec's, else "
+                                  "stabilityai/stable-diffusion-2-1-base)");
+  args->o_negative = sub->add_option("--negative", args->negative, "Negative prompt (default: the spec's, else \"\")");
+  args->o_views = sub->add_option("--views", args->views, "Random cameras per iteration (default: the spec's, else 4)");
+  args->o_res = sub->add_option("--res", args->res,
+                                "Training render size, a multiple of 8 (default: the spec's, else 512)");
+  args->o_guidance_scale = sub->add_option("--guidance-scale", args->guidance_scale,
+                                           "Classifier-free guidance scale (default: the spec's, else 100)");
+  args->o_grad_scale = sub->add_option("--grad-scale", args->grad_scale,
+                                       "Scale of the DDS/SDS gradient (default: the spec's, else 2e-5)");
+  args->o_t_range = sub->add_option("--t-range", args->t_range,
+                                    "Timestep range as two fractions of the training steps, e.g. --t-range 0.02 "
+                                    "0.98 (default: the spec's, else 0.02 0.98)")
+                        ->expected(2);
+  args->o_prior_weight = sub->add_option("--prior-weight", args->prior_weight,
+                                         "Weight of the prior's gradient; 0 gives the geometry-only result "
+                                         "(default: the spec's weights.prior, else 1)");
+  args->o_dtype = sub->add_option("--dtype", args->dtype,
+                                  "float32 | float16 | bfloat16: the network's dtype; half types need CUDA "
+                                  "(default: the spec's, else float32)");
+  args->o_vae_checkpointing = sub->add_flag("--vae-checkpointing", args->vae_checkpointing,
+                                            "Save memory on small GPUs: recompute the VAE encoder during backward, "
+                                            "one view at a time (slower)");
   args->o_iterations =
       sub->add_option("--iterations", args->iterations, "Optimisation iterations (default: the spec's, else 2000)");
   args->o_out = sub->add_option("--out", args->out,
@@ -260,8 +370,8 @@ const Registrar registrar(10, [](CLI::App& parent) {
                                  "default | stretch | rotation: the regulariser weights' table (default: the "
                                  "spec's, else default)");
   args->o_device = sub->add_option("--device", args->device,
-                                   "cpu | cuda | cuda:N for the prior (default: the spec's, else cpu); the "
-                                   "geometry runs on the CPU");
+                                   "cpu | cuda | cuda:N for the prior's network (and the renderer when built "
+                                   "with CUDA) (default: the spec's, else cpu); the geometry runs on the CPU");
   args->o_reg_norm = sub->add_option("--reg-norm", args->reg_norm,
                                      "l2 | squared: the regulariser's norm (default: the spec's, else l2, the "
                                      "released code's)");

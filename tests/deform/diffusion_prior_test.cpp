@@ -115,6 +115,33 @@ TEST(DiffusionPrior, InjectedGradientMatchesFiniteDifferencesOfGDotZ) {
   EXPECT_LE(worst / scale, 1e-5);
 }
 
+TEST(DiffusionPrior, VaeCheckpointingGivesTheSameLatentsAndGradient) {
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const Mesh mesh = sphere(2);
+  const Normalisation n = bounding_box_normalisation(mesh.V);
+  const std::vector<Camera> cameras = {canonical_view("front", 32), canonical_view("back", 32), canonical_view("top", 32)};
+  torch::manual_seed(5);
+  at::Tensor grads[2], zs[2];
+  for (int ck = 0; ck < 2; ++ck) {
+    DiffusionPriorSettings ps = tiny_prior(32, 3);
+    ps.vae_checkpointing = ck == 1;
+    DiffusionPrior prior(mesh, n, ps);
+    const at::Tensor eps = torch::ones(prior.latent_shape(3));
+    const at::Tensor g = torch::linspace(-1, 1, eps.numel()).reshape(eps.sizes());
+    const at::Tensor V = torch::from_blob(const_cast<double*>(apply_normalisation(mesh.V, n).eval().data()),
+                                          {3, mesh.V.rows()}, torch::kFloat64)
+                             .t()
+                             .contiguous()
+                             .requires_grad_(true);
+    zs[ck] = prior.latents(V, cameras, eps);
+    inject_gradient(zs[ck], g).backward();
+    grads[ck] = V.grad();
+  }
+  EXPECT_TRUE(torch::allclose(zs[0], zs[1], 1e-5, 1e-6));
+  ASSERT_GT(grads[0].abs().max().item<double>(), 0);
+  EXPECT_LE((grads[0] - grads[1]).abs().max().item<double>(), 1e-5 * grads[0].abs().max().item<double>());
+}
+
 TEST(DiffusionPrior, ChairGradientReachesRotationsAndStretches) {
   const auto chair = test::shared_dir().empty() ? std::filesystem::path() : test::shared_dir() / "cases" / "chair";
   DRAGD3D_REQUIRE_DATA(chair / "edit.json", "chair case");

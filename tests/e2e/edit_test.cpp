@@ -120,8 +120,8 @@ TEST(EditCli, SameSpecAndSeedGiveByteIdenticalOutputs) {
                            quote(dir / "out");
   ASSERT_EQ(edit(args).exit_code, 0);
   const std::string mesh1 = read_text(dir / "out" / "mesh.obj"), spec1 = read_text(dir / "out" / "spec.resolved.json");
-  auto strip_ms = [](std::vector<json> log) {
-    for (auto& l : log) l.erase("ms");
+  auto strip_ms = [](std::vector<json> log) {  // wall times differ between runs
+    for (auto& l : log) l.erase("ms"), l.erase("stages");
     return log;
   };
   const auto log1 = strip_ms(read_log(dir / "out" / "log.jsonl"));
@@ -252,12 +252,24 @@ TEST_F(BadSpec, IterationsNotPositive) {
   expect_error(spec_with(kGoodHandle, R"(, "iterations": 0)"), "iterations = 0 must be positive");
   expect_error(spec_with(kGoodHandle), "iterations = -3 must be positive", "--iterations -3");
 }
-TEST_F(BadSpec, PriorWithoutFlag) {
-  std::ofstream(dir_ / "spec.json") << spec_with(kGoodHandle);
+TEST_F(BadSpec, PriorFields) {
+  expect_error(spec_with(kGoodHandle, R"(, "views": 0)"), "views = 0: expected an integer in [1, 64]");
+  expect_error(spec_with(kGoodHandle, R"(, "resolution": 36)"), "resolution = 36: expected a multiple of 8");
+  expect_error(spec_with(kGoodHandle, R"(, "t_range": [0.9, 0.1])"), "t_range = [0.9, 0.1]");
+  expect_error(spec_with(kGoodHandle, R"(, "t_range": 0.5)"), "t_range must be [t_min, t_max]");
+  expect_error(spec_with(kGoodHandle, R"(, "dtype": "float8")"), "dtype = \"float8\"");
+  expect_error(spec_with(kGoodHandle, R"(, "weights": {"prior": -1})"), "weights.prior");
+  expect_error(spec_with(kGoodHandle), "t_range = [0.5, 0.2]", "--t-range 0.5 0.2");
+}
+TEST_F(BadSpec, PriorWithAModelThatIsNotOnDisk) {
+  // The default prior (dds) with a model id that no local cache holds: the error says how to point
+  // at weights on disk, before anything is written.
+  std::ofstream(dir_ / "spec.json") << spec_with(kGoodHandle, R"(, "model": "nobody/no-such-model")");
   const auto r = edit(quote(dir_ / "spec.json") + " --out " + quote(dir_ / "out"));
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.out.find("prior = \"dds\""), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("--prior none"), std::string::npos) << r.out;
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
+  EXPECT_NE(r.out.find("spec.json: model 'nobody/no-such-model'"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("--model /path/to/diffusers-folder"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(dir_ / "out"));
 }
 

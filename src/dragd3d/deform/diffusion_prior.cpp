@@ -106,35 +106,40 @@ struct DiffusionPrior::Impl {
 
 DiffusionPrior::~DiffusionPrior() = default;
 
-DiffusionPrior::DiffusionPrior(const Mesh& mesh, const Normalisation& normalisation, DiffusionPriorSettings settings)
-    : settings_(std::move(settings)) {
-  const DiffusionPriorSettings& s = settings_;
+void DiffusionPrior::check_settings(const DiffusionPriorSettings& s) {
   DRAGD3D_CHECK(s.resolution >= 8 && s.resolution % 8 == 0,
                 "resolution = {}: the VAE needs a multiple of 8", s.resolution);
   DRAGD3D_CHECK(s.views >= 1, "views = {} must be at least 1", s.views);
   DRAGD3D_CHECK(s.weight >= 0 && std::isfinite(s.weight), "weights.prior = {} must be >= 0", s.weight);
   const c10::ScalarType dtype = parse_dtype(s.dtype);
-  torch::Device device(torch::kCPU);
-  if (s.device != "cpu") {
+  const bool cuda = s.device != "cpu";
+  if (cuda) {
     DRAGD3D_CHECK(s.device.rfind("cuda", 0) == 0, "device = \"{}\": expected \"cpu\" or \"cuda\"", s.device);
     DRAGD3D_CHECK(torch::cuda::is_available(),
                   "device = \"{}\": this LibTorch build has no CUDA or no GPU is visible; use --device cpu", s.device);
-    device = torch::Device(s.device);
   }
-  DRAGD3D_CHECK(device.is_cuda() || dtype == torch::kFloat32 || dtype == torch::kFloat64,
+  DRAGD3D_CHECK(cuda || dtype == torch::kFloat32 || dtype == torch::kFloat64,
                 "dtype = \"{}\": the CPU runs the network in float32 only; use --dtype float32, or --device cuda "
                 "for float16 / bfloat16",
                 s.dtype);
-  if (device.is_cuda() && (dtype == torch::kFloat16 || dtype == torch::kBFloat16)) {
+  if (cuda && (dtype == torch::kFloat16 || dtype == torch::kBFloat16)) {
     // A GPU without native bfloat16 (before compute capability 8.0) fails here, not mid-run.
     try {
-      const auto w = torch::ones({8, 8, 3, 3}, torch::TensorOptions().device(device).dtype(dtype));
+      const auto w = torch::ones({8, 8, 3, 3}, torch::TensorOptions().device(torch::Device(s.device)).dtype(dtype));
       (void)torch::conv2d(torch::ones({1, 8, 8, 8}, w.options()), w).sum().item<double>();
     } catch (const c10::Error& e) {
       throw InvalidInput(fmt::format("dtype = \"{}\" does not run on {} ({}); use --dtype float16 or float32",
                                      s.dtype, s.device, std::string(e.what_without_backtrace()).substr(0, 200)));
     }
   }
+}
+
+DiffusionPrior::DiffusionPrior(const Mesh& mesh, const Normalisation& normalisation, DiffusionPriorSettings settings)
+    : settings_(std::move(settings)) {
+  const DiffusionPriorSettings& s = settings_;
+  check_settings(s);
+  const c10::ScalarType dtype = parse_dtype(s.dtype);
+  const torch::Device device = s.device == "cpu" ? torch::Device(torch::kCPU) : torch::Device(s.device);
   if (s.prompt.empty())
     log::warn("prompt is empty: the prior only sees \", front view\" etc.; give the object's name (e.g. \"an armchair\")");
 

@@ -58,6 +58,10 @@ class DiffusionPrior {
   /// the device cannot run, a resolution that is not a multiple of 8, or an unknown device.
   DiffusionPrior(const Mesh& mesh, const Normalisation& normalisation, DiffusionPriorSettings settings);
   ~DiffusionPrior();
+
+  /// The checks the constructor makes before loading anything (dtype against device, device,
+  /// resolution, views, weight), so a caller can fail fast. \throw InvalidInput.
+  static void check_settings(const DiffusionPriorSettings& settings);
   DiffusionPrior(const DiffusionPrior&) = delete;
   DiffusionPrior& operator=(const DiffusionPrior&) = delete;
 

@@ -1,0 +1,126 @@
+// Per-stage cost of one DragD3D iteration with the diffusion prior on the CPU (deform/
+// diffusion_prior.h), with the tiny-sd2 golden model on the chair case: render (deformed +
+// reference), VAE encode (both), UNet (one batch) + guidance, backward (VAE encoder, renderer,
+// Poisson adjoint), forward geometry (Poisson) and Adan, as milliseconds and as a ratio to the
+// geometry-only iteration measured in the same run. 4 views, at 64² and 256² renders. The tiny
+// model makes the network cheap, so this shows what the renderer and the plumbing cost; the full
+// SD 2.1-base figure needs a GPU (scripts/gpu-bench.sh).
+//
+//   ./build/bench/prior_bench --benchmark_counters_tabular=true
+#include <benchmark/benchmark.h>
+#include <torch/torch.h>
+
+#include <chrono>
+#include <filesystem>
+#include <memory>
+
+#include "dragd3d/core/threads.h"
+#include "dragd3d/deform/diffusion_prior.h"
+#include "dragd3d/deform/edit.h"
+#include "dragd3d/deform/edit_spec.h"
+#include "dragd3d/mesh/mesh_io.h"
+
+namespace fs = std::filesystem;
+using namespace dragd3d;
+
+namespace {
+
+struct Chair {
+  EditSpec spec;
+  Mesh mesh;
+  ResolvedEdit resolved;
+};
+
+const Chair* chair() {
+  static const std::unique_ptr<Chair> c = [] {
+    const fs::path spec = fs::path(DRAGD3D_SHARED_DIR) / "cases" / "chair" / "edit.json";
+    if (!fs::exists(spec)) return std::unique_ptr<Chair>();
+    auto c = std::make_unique<Chair>();
+    c->spec = parse_edit_spec(spec);
+    c->mesh = read_mesh(c->spec.mesh);
+    c->resolved = resolve_edit_spec(c->spec, c->mesh);
+    return c;
+  }();
+  return c.get();
+}
+
+double time_steps(Edit& edit, benchmark::State* state, StageTimes* sum, int64_t* count) {
+  for (int i = 0; i < 2; ++i) edit.step();  // warm-up
+  const auto t0 = std::chrono::steady_clock::now();
+  int64_t n = 0;
+  auto once = [&] {
+    const LossTerms t = edit.step();
+    benchmark::DoNotOptimize(t.total);
+    if (sum) {
+      sum->render += t.stages.render;
+      sum->vae_encode += t.stages.vae_encode;
+      sum->unet += t.stages.unet;
+      sum->backward += t.stages.backward;
+      sum->poisson += t.stages.poisson;
+      sum->optimiser += t.stages.optimiser;
+    }
+    ++n;
+  };
+  if (state) {
+    for (auto _ : *state) once();
+  } else {
+    for (int i = 0; i < 20; ++i) once();
+  }
+  if (count) *count = n;
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / std::max<int64_t>(n, 1);
+}
+
+void BM_PriorIteration(benchmark::State& state) {
+  const Chair* c = chair();
+  const fs::path model = fs::path(DRAGD3D_SHARED_DIR) / "golden" / "sd" / "models" / "tiny-sd2";
+  if (!c || !fs::exists(model)) {
+    state.SkipWithError("the chair case or the tiny-sd2 model is missing (../shared)");
+    return;
+  }
+  // Baseline in the same run: the geometry-only iteration on the same ROI.
+  Edit geometry(c->mesh.V, c->mesh.F, c->resolved.settings);
+  const double geometry_ms = time_steps(geometry, nullptr, nullptr, nullptr);
+
+  DiffusionPriorSettings ps;
+  ps.model_dir = model;
+  ps.prompt = c->spec.prompt;
+  ps.views = 4;
+  ps.resolution = static_cast<int>(state.range(0));
+  ps.vae_checkpointing = state.range(1) != 0;
+  DiffusionPrior prior(c->mesh, c->resolved.settings.normalisation, ps);
+  EditSettings es = c->resolved.settings;
+  es.prior = prior.term();
+  Edit edit(c->mesh.V, c->mesh.F, es);
+  StageTimes sum;
+  int64_t n = 0;
+  const double step_ms = time_steps(edit, &state, &sum, &n);
+  const double k = 1.0 / static_cast<double>(std::max<int64_t>(n, 1));
+  state.counters["render_ms"] = sum.render * k;
+  state.counters["vae_enc_ms"] = sum.vae_encode * k;
+  state.counters["unet_ms"] = sum.unet * k;
+  state.counters["backward_ms"] = sum.backward * k;
+  state.counters["poisson_ms"] = sum.poisson * k;
+  state.counters["adan_ms"] = sum.optimiser * k;
+  state.counters["step_ms"] = step_ms;
+  state.counters["geometry_ms"] = geometry_ms;
+  state.counters["step_over_geometry"] = step_ms / geometry_ms;
+  state.counters["unet_batch"] = static_cast<double>(prior.last().unet_batch);
+  state.counters["threads"] = at::get_num_threads();
+}
+
+}  // namespace
+
+BENCHMARK(BM_PriorIteration)
+    ->ArgNames({"res", "ckpt"})
+    ->Args({64, 0})
+    ->Args({256, 0})
+    ->Args({256, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(3.0);
+
+int main(int argc, char** argv) {
+  at::set_num_threads(thread_count());
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  return 0;
+}

@@ -1,0 +1,142 @@
+// `dragd3d edit --prior dds|sds` end to end with the tiny-sd2 golden model: the chair case at 64²
+// runs, writes every output, logs the prior's stages and gradient; a zero prior weight writes the
+// geometry-only mesh byte for byte; and the prior's bad inputs (a model folder that is not one, a
+// dtype the CPU cannot run, an empty prompt) give one clear line or a warning.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "support/fixtures.h"
+
+namespace dragd3d {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+std::string quote(const fs::path& p) { return "'" + p.string() + "'"; }
+
+std::string read_text(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+std::vector<json> read_log(const fs::path& p) {
+  std::vector<json> lines;
+  std::ifstream in(p);
+  for (std::string line; std::getline(in, line);) lines.push_back(json::parse(line));
+  return lines;
+}
+
+test::CommandResult edit(const std::string& args) {
+  return test::run_command(quote(test::dragd3d_binary()) + " edit " + args);
+}
+
+fs::path chair_spec() {
+  return test::shared_dir().empty() ? fs::path() : test::shared_dir() / "cases" / "chair" / "edit.json";
+}
+fs::path tiny_sd2() {
+  return test::golden_sd_dir().empty() ? fs::path() : test::golden_sd_dir() / "models" / "tiny-sd2";
+}
+
+TEST(EditPrior, ChairDdsTwentyIterationsWritesEverythingAndLogsThePrior) {
+  DRAGD3D_REQUIRE_DATA(chair_spec(), "chair case");
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const fs::path out = test::temp_dir("edit-prior-chair") / "out";
+  const auto r = edit(quote(chair_spec()) + " --prior dds --model " + quote(tiny_sd2()) +
+                      " --res 64 --iterations 20 --preview-every 10 --out " + quote(out));
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  for (const char* f : {"mesh.obj", "log.jsonl", "spec.resolved.json", "before.png", "after.png", "before_after.png",
+                        "preview.png", "previews/iter_000010.png", "previews/iter_000020.png", "report.html"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+  const auto log = read_log(out / "log.jsonl");
+  ASSERT_EQ(log.size(), 21u);
+  int with_gradient = 0;
+  for (int i = 0; i < 20; ++i) {
+    const json& l = log[i];
+    ASSERT_TRUE(l.contains("stages")) << l.dump();
+    for (const char* stage : {"render", "vae_encode", "unet", "backward", "poisson", "optimiser"})
+      EXPECT_GT(l["stages"][stage].get<double>(), 0) << stage << " at " << i;
+    EXPECT_EQ(l["timesteps"].size(), 4u);
+    for (const auto& t : l["timesteps"]) EXPECT_TRUE(t.get<int>() >= 20 && t.get<int>() <= 980) << t;
+    // 4 views × 2 sides × (uncond + positive) at least, all 32 at most.
+    EXPECT_GE(l["unet_batch"].get<int>(), 16);
+    EXPECT_LE(l["unet_batch"].get<int>(), 32);
+    const double gn = l["prior_grad_norm"].get<double>();
+    EXPECT_TRUE(std::isfinite(gn));
+    if (gn > 0) ++with_gradient;
+  }
+  EXPECT_EQ(with_gradient, 20);
+  EXPECT_TRUE(log.back()["final"].get<bool>());
+  EXPECT_LT(log.back()["max_handle_error"].get<double>(), log.front()["max_handle_error"].get<double>());
+  const json spec = json::parse(read_text(out / "spec.resolved.json"));
+  EXPECT_EQ(spec["prior"], "dds");
+  EXPECT_EQ(spec["resolution"], 64);
+  EXPECT_EQ(spec["views"], 4);
+  EXPECT_EQ(spec["model"], tiny_sd2().string());
+  const std::string report = read_text(out / "report.html");
+  EXPECT_NE(report.find("vae_encode"), std::string::npos);
+  EXPECT_NE(report.find("unet"), std::string::npos);
+  EXPECT_NE(report.find("<svg"), std::string::npos);
+}
+
+TEST(EditPrior, ZeroPriorWeightWritesTheGeometryOnlyMeshByteForByte) {
+  DRAGD3D_REQUIRE_DATA(chair_spec(), "chair case");
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const fs::path dir = test::temp_dir("edit-prior-zero");
+  const std::string common = quote(chair_spec()) + " --iterations 15 --quiet --no-renders --no-report ";
+  ASSERT_EQ(edit(common + "--prior none --out " + quote(dir / "none")).exit_code, 0);
+  const auto r = edit(common + "--prior dds --prior-weight 0 --res 32 --views 2 --model " + quote(tiny_sd2()) +
+                      " --out " + quote(dir / "zero"));
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_EQ(read_text(dir / "zero" / "mesh.obj"), read_text(dir / "none" / "mesh.obj"));
+  EXPECT_GT(read_log(dir / "zero" / "log.jsonl")[3]["unet_batch"].get<int>(), 0);  // the prior did run
+  // A positive weight does change the result (the same 15 iterations).
+  ASSERT_EQ(edit(common + "--prior sds --prior-weight 1 --grad-scale 1 --res 32 --views 2 --model " +
+                 quote(tiny_sd2()) + " --out " + quote(dir / "one"))
+                .exit_code,
+            0);
+  EXPECT_NE(read_text(dir / "one" / "mesh.obj"), read_text(dir / "none" / "mesh.obj"));
+}
+
+TEST(EditPrior, BadInputsGiveOneClearLine) {
+  DRAGD3D_REQUIRE_DATA(chair_spec(), "chair case");
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const fs::path dir = test::temp_dir("edit-prior-bad");
+  auto expect_error = [&](const std::string& args, const std::string& text) {
+    const auto r = edit(quote(chair_spec()) + " --iterations 2 " + args + " --out " + quote(dir / "out"));
+    EXPECT_EQ(r.exit_code, 1) << r.out;
+    EXPECT_EQ(r.out.rfind("dragd3d: error: ", 0), 0u) << r.out;
+    EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
+    EXPECT_NE(r.out.find(text), std::string::npos) << "expected '" << text << "' in: " << r.out;
+    EXPECT_FALSE(fs::exists(dir / "out")) << r.out;
+  };
+  expect_error("--model " + quote(dir / "missing"), "model '" + (dir / "missing").string() + "': no such folder");
+  expect_error("--model nobody/nothing", "--model /path/to/diffusers-folder");
+  expect_error("--model " + quote(tiny_sd2()) + " --dtype float16 --res 32", "dtype = \"float16\": the CPU runs");
+  expect_error("--model " + quote(tiny_sd2()) + " --device cuda --res 32", "device = \"cuda\"");
+  // A folder that exists but is not a diffusers model: the loading line, then the error.
+  fs::create_directories(dir / "not-a-model");
+  const auto nm = edit(quote(chair_spec()) + " --iterations 2 --model " + quote(dir / "not-a-model") + " --out " +
+                       quote(dir / "out"));
+  EXPECT_EQ(nm.exit_code, 1);
+  EXPECT_NE(nm.out.find("dragd3d: error: " + (dir / "not-a-model" / "tokenizer").string() + ": missing the tokenizer/"),
+            std::string::npos)
+      << nm.out;
+  EXPECT_FALSE(fs::exists(dir / "out"));
+  // An empty prompt: a warning, and the edit runs.
+  std::ofstream(dir / "empty.json") << R"({"mesh": ")" << (chair_spec().parent_path() / "mesh.obj").string()
+                                    << R"(", "prompt": "", "handles": [{"vertex": 10, "offset": [0, 0.05, 0]}]})";
+  const auto r = edit(quote(dir / "empty.json") + " --iterations 2 --res 32 --views 1 --no-renders --model " +
+                      quote(tiny_sd2()) + " --out " + quote(dir / "empty"));
+  EXPECT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("prompt is empty"), std::string::npos) << r.out;
+}
+
+}  // namespace
+}  // namespace dragd3d
