@@ -17,6 +17,7 @@
 
 #include "dragd3d/render/image_io.h"
 #include "report.h"
+#include "edit_cli_util.h"
 #include "support/fixtures.h"
 #include "support/mesh_gen.h"
 
@@ -25,15 +26,10 @@ namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-
-std::string quote(const fs::path& p) { return "'" + p.string() + "'"; }
-
-std::string read_text(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using test::edit;
+using test::quote;
+using test::read_log;
+using test::read_text;
 
 std::vector<fs::path> files_in(const fs::path& dir) {
   std::vector<fs::path> out;

@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "dragd3d/mesh/mesh_io.h"
+#include "edit_cli_util.h"
 #include "support/fixtures.h"
 
 namespace dragd3d {
@@ -18,26 +19,10 @@ namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
-
-std::string quote(const fs::path& p) { return "'" + p.string() + "'"; }
-
-std::string read_text(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-std::vector<json> read_log(const fs::path& p) {
-  std::vector<json> lines;
-  std::ifstream in(p);
-  for (std::string line; std::getline(in, line);) lines.push_back(json::parse(line));
-  return lines;
-}
-
-test::CommandResult edit(const std::string& args) {
-  return test::run_command(quote(test::dragd3d_binary()) + " edit " + args);
-}
+using test::edit;
+using test::quote;
+using test::read_log;
+using test::read_text;
 
 fs::path chair_dir() { return test::shared_dir().empty() ? fs::path() : test::shared_dir() / "cases" / "chair"; }
 
