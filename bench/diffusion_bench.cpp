@@ -37,6 +37,8 @@
 #include <string>
 
 #include "dragd3d/diffusion/autoencoder_kl.h"
+#include "dragd3d/diffusion/guidance.h"
+#include "dragd3d/diffusion/noise_schedule.h"
 #include "dragd3d/diffusion/unet_2d_condition.h"
 
 #if defined(DRAGD3D_BENCH_CUDA)
@@ -275,6 +277,67 @@ Result bench_vae_encoder(const std::string& name, int64_t size, bool backward) {
   return r;
 }
 
+// Stage means of the last prior-step case (timed calls only), printed after the summary table.
+std::vector<std::pair<std::string, double>> g_stage_ms;
+std::string g_stage_case;
+
+// The network half of one DragD3D iteration with the diffusion prior (DESIGN §1.4): `views`
+// renders of size² (random images stand in for the deformed and the reference renders) through
+// the VAE encoder — with autograd for the deformed ones, without for the reference — one UNet call
+// on every sample (views × 2 sides × (1 + 3) Perp-Neg conditionings, no negative skipped: 32
+// samples for 4 views, the largest batch an iteration can need), DDS guidance, and the backward of
+// the injected gradient through the encoder to the images. The renderer, the Poisson solve and
+// Adan run on the CPU in dragd3d (prior_bench and deform_bench time them).
+Result bench_prior_step(const std::string& name, int64_t views, int64_t size) {
+  auto& v = vae();
+  auto& u = unet();
+  const dragd3d::NoiseSchedule schedule(dragd3d::SchedulerConfig::stable_diffusion());
+  constexpr int64_t K = 3;
+  auto x = layout(torch::rand({views, 3, size, size}, opts()) * 2 - 1);
+  auto x_ref = layout(torch::rand({views, 3, size, size}, opts()) * 2 - 1);
+  const auto f32 = torch::TensorOptions().device(g.device).dtype(torch::kFloat32);
+  auto eps = torch::randn({views, 4, size / 8, size / 8}, opts());
+  auto noise = torch::randn({views, 4, size / 8, size / 8}, f32);
+  auto emb = torch::randn({(1 + K) * views, 77, 1024}, opts());
+  auto weights = torch::full({K * views}, -1.0f);
+  weights.slice(0, 0, views).fill_(1.0f);
+  auto t = torch::randint(20, 981, {views}, torch::TensorOptions().dtype(torch::kInt64));
+  double vae_fwd = 0, unet_ms = 0, vae_bwd = 0;
+  int calls = 0;
+  int64_t batch = 0;
+  using Clock = std::chrono::steady_clock;
+  auto ms = [](Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); };
+  auto r = measure(name, [&] {
+    const auto t0 = Clock::now();
+    auto xi = x.detach().requires_grad_(true);
+    auto z = v.encode(xi).sample(eps) * v.scaling_factor();
+    at::Tensor z_ref;
+    {
+      torch::NoGradGuard no_grad;
+      z_ref = v.encode(x_ref).sample(eps) * v.scaling_factor();
+    }
+    sync();
+    const auto t1 = Clock::now();
+    const dragd3d::GuidanceInputs in{z.detach(), z_ref, noise, t, emb, weights};
+    const auto res = dragd3d::score_distillation(u, schedule, in, dragd3d::GuidanceOptions{});
+    sync();
+    const auto t2 = Clock::now();
+    dragd3d::inject_gradient(z, res.grad).backward();
+    sync();
+    const auto t3 = Clock::now();
+    batch = res.unet_batch;
+    if (calls++ == 0 && g.iters > 0) return;  // the counting warm-up call is not a stage time
+    vae_fwd += ms(t0, t1), unet_ms += ms(t1, t2), vae_bwd += ms(t2, t3);
+  });
+  const double n = std::max(1, g.iters);
+  g_stage_case = name + " (UNet batch " + std::to_string(batch) + ")";
+  g_stage_ms = {{"VAE encoder forward (deformed + reference)", vae_fwd / n},
+                {"UNet (one batch) + DDS guidance", unet_ms / n},
+                {"VAE encoder backward (injected gradient)", vae_bwd / n},
+                {"total", (vae_fwd + unet_ms + vae_bwd) / n}};
+  return r;
+}
+
 bool take_flag(const char* arg, const char* name, std::string& value) {
   const size_t n = std::strlen(name);
   if (std::strncmp(arg, name, n) == 0 && arg[n] == '=') {
@@ -333,6 +396,11 @@ int main(int argc, char** argv) {
       cases.emplace_back(std::string(bwd ? "VAE_encoder_forward_backward/" : "VAE_encoder_forward/") +
                              std::to_string(size),
                          [=](const std::string& n) { return bench_vae_encoder(n, size, bwd); });
+  // One iteration's network work: 4 views at 512² on a GPU; a small smoke case otherwise.
+  for (const auto& [views, size] : g.device.is_cuda() ? std::vector<std::pair<int64_t, int64_t>>{{4, 512}}
+                                                      : std::vector<std::pair<int64_t, int64_t>>{{1, 64}})
+    cases.emplace_back("Prior_step/" + std::to_string(views) + "x" + std::to_string(size),
+                       [=](const std::string& n) { return bench_prior_step(n, views, size); });
 
 #if DRAGD3D_HAVE_GBENCH
   for (const auto& [name, fn] : cases) {
@@ -387,6 +455,10 @@ int main(int argc, char** argv) {
                 r.peak_rss);
     if (g.device.is_cuda()) std::printf(" | %.2f", r.peak_dev);
     std::printf(" |\n");
+  }
+  if (!g_stage_ms.empty()) {
+    std::printf("\n| stage of %s | ms |\n|---|---:|\n", g_stage_case.c_str());
+    for (const auto& [stage, v] : g_stage_ms) std::printf("| %s | %.1f |\n", stage.c_str(), v);
   }
   return 0;
 }

@@ -2,7 +2,9 @@
 # GPU benchmark of the SD 2.1-base UNet and VAE encoder (random weights): builds ONLY what
 # bench/diffusion_bench.cpp needs against the CUDA LibTorch inside the Python PyTorch install
 # (python3 -c 'import torch; print(torch.utils.cmake_prefix_path)'), in its own build folder, then
-# runs the benchmark in bfloat16 and float16 on the first CUDA GPU and prints a table last.
+# runs the benchmark in bfloat16 and float16 on the first CUDA GPU and prints a table last, then
+# the stage table of one DragD3D iteration's network work (Prior_step/4x512: 4 views at 512²,
+# VAE encoder forward + backward, one UNet batch of all 32 samples, DDS guidance).
 # Unattended; about 2–4 minutes on one GPU (build included).
 #
 #   scripts/gpu-bench.sh               build + run on CUDA
@@ -105,7 +107,9 @@ add_executable(diffusion_bench
   \${src}/core/atomic_file.cpp
   \${src}/diffusion/attention.cpp \${src}/diffusion/autoencoder_kl.cpp \${src}/diffusion/embeddings.cpp
   \${src}/diffusion/modeling_utils.cpp \${src}/diffusion/resnet.cpp \${src}/diffusion/unet_2d_blocks.cpp
-  \${src}/diffusion/unet_2d_condition.cpp \${src}/diffusion/safetensors.cpp \${src}/diffusion/state_dict.cpp)
+  \${src}/diffusion/unet_2d_condition.cpp \${src}/diffusion/safetensors.cpp \${src}/diffusion/state_dict.cpp
+  \${src}/diffusion/guidance.cpp \${src}/diffusion/perp_neg.cpp \${src}/diffusion/noise_schedule.cpp
+  \${src}/diffusion/clip_tokenizer.cpp \${src}/diffusion/clip_text_model.cpp)
 target_include_directories(diffusion_bench PRIVATE "$root/src" "$build/shim")
 target_include_directories(diffusion_bench SYSTEM PRIVATE "$json_root" "$fmt_root")
 target_compile_definitions(diffusion_bench PRIVATE FMT_HEADER_ONLY=1 DRAGD3D_HAVE_GBENCH=0)
@@ -146,6 +150,8 @@ if [ "$mode" = dry ]; then
   say "dry run: CPU smoke case"
   "$bench" --device=cpu --dtype=float32 --iters=1 --filter=VAE_encoder_forward/256 --threads="${THREADS:-2}" | tee "$build/dry-run.txt"
   tail -4 "$build/dry-run.txt" | grep -q "VAE_encoder_forward/256" || { echo "gpu-bench.sh: dry run printed no result" >&2; exit 1; }
+  "$bench" --device=cpu --dtype=float32 --iters=1 --filter=Prior_step/1x64 --threads="${THREADS:-2}" | tee -a "$build/dry-run.txt"
+  grep -q "stage of Prior_step/1x64" "$build/dry-run.txt" || { echo "gpu-bench.sh: the prior-step case printed no stage table" >&2; exit 1; }
   say "dry run OK"
   exit 0
 fi
@@ -160,5 +166,5 @@ echo
 echo "## diffusion_bench on $(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 || echo CUDA)"
 for t in "${tables[@]}"; do
   echo
-  sed -n '/^| benchmark/,$p' "$t"
+  sed -n '/^| benchmark/,$p' "$t"  # the summary table, then the prior step's stage table
 done
