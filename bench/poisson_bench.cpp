@@ -1,7 +1,8 @@
 // Poisson solve benchmarks (issue: foundation). For ~3k, ~10k, ~100k and ~500k faces: the
 // factorisation, one iteration (forward + adjoint, 3 right-hand sides each), and two raw CHOLMOD
-// solves as the baseline the iteration is compared against (counter "ratio_to_2_raw").
-//   build/bench/poisson_bench --benchmark_counters_tabular=true
+// solves as the baseline the iteration is compared against (counter "ratio_to_2_raw", wall time).
+//   build/bench/poisson_bench --benchmark_counters_tabular=true   (DRAGD3D_THREADS=1 for one thread)
+#include <ATen/Parallel.h>
 #include <benchmark/benchmark.h>
 
 #include <time.h>
@@ -9,6 +10,7 @@
 #include <filesystem>
 #include <map>
 
+#include "dragd3d/core/threads.h"
 #include "dragd3d/geometry/poisson.h"
 #include "dragd3d/mesh/mesh_io.h"
 #include "support/mesh_gen.h"
@@ -26,11 +28,12 @@ const std::map<int, Case> kCases = {{3, {"elk.off", 0}},
                                     {100, {"refined_elephant.off", 0}},
                                     {500, {"man.off", 2}}};
 
-// This thread's CPU time: the solves are single-threaded, and on a shared 2-core machine wall
-// time mostly measures the other processes.
-double thread_seconds() {
+// Wall time: the face loops of an iteration run on up to two threads, so this thread's CPU time
+// would not see their other half. The two raw solves (single-threaded CHOLMOD) are timed the
+// same way in the same loop, so both share whatever else runs on the machine.
+double wall_seconds() {
   timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  clock_gettime(CLOCK_MONOTONIC, &ts);
   return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
@@ -73,15 +76,15 @@ void BM_PoissonIteration(benchmark::State& state) {
   const Eigen::MatrixXd b = dV;
   double t_iter = 0, t_raw = 0;
   for (auto _ : state) {
-    const double t0 = thread_seconds();
+    const double t0 = wall_seconds();
     solver.solve(M.data(), X.data());
     solver.solve_adjoint(dV.data(), X.data(), gM.data());
     benchmark::DoNotOptimize(gM.data());
-    const double t1 = thread_seconds();
+    const double t1 = wall_seconds();
     const Eigen::MatrixXd x1 = solver.solve_raw(b);
     const Eigen::MatrixXd x2 = solver.solve_raw(x1);
     benchmark::DoNotOptimize(x2.data());
-    const double t2 = thread_seconds();
+    const double t2 = wall_seconds();
     t_iter += t1 - t0;
     t_raw += t2 - t1;
     state.SetIterationTime(t1 - t0);
@@ -90,10 +93,18 @@ void BM_PoissonIteration(benchmark::State& state) {
   state.counters["iter_ms"] = 1e3 * t_iter / n;
   state.counters["2raw_ms"] = 1e3 * t_raw / n;
   state.counters["ratio_to_2_raw"] = t_iter / t_raw;
+  state.counters["threads"] = at::get_num_threads();
 }
 
 }  // namespace
 
 BENCHMARK(BM_PoissonFactor)->Arg(3)->Arg(10)->Arg(100)->Arg(500)->Unit(benchmark::kMillisecond)->MinTime(0.5);
 BENCHMARK(BM_PoissonIteration)->Arg(3)->Arg(10)->Arg(100)->Arg(500)->Unit(benchmark::kMillisecond)->UseManualTime()->MinTime(0.5);
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  at::set_num_threads(dragd3d::thread_count());  // as the CLI: DRAGD3D_THREADS or the hardware's count
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -1,8 +1,10 @@
 // The Poisson solve on real meshes: the mesh's own Jacobians give back V (soft and hard), a
 // global rotation Q gives Q·V and a uniform scale s gives s·V up to translation, at scales 1,
-// 1e8 and 1e-8; CHOLMOD agrees with Eigen's LDLᵀ; failures explain themselves.
+// 1e8 and 1e-8; CHOLMOD agrees with Eigen's LDLᵀ; the two-range face loops are the adjoint of
+// each other and do not depend on the thread count; failures explain themselves.
 #include "dragd3d/geometry/poisson.h"
 
+#include <ATen/Parallel.h>
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
@@ -121,6 +123,44 @@ TEST(Poisson, SoftKeepsTheAnchorBoundingBoxCentre) {
     lo0 = lo0.cwiseMin(V.row(a)), hi0 = hi0.cwiseMax(V.row(a));
   }
   EXPECT_LE(((lo + hi) - (lo0 + hi0)).norm(), 1e-12);
+}
+
+// From 2048 faces on the face loops run as two face ranges (two threads when available). The
+// solve is affine in M within one arg-max pattern of the re-centring and positively homogeneous
+// about S(0), so the adjoint must satisfy ⟨dℓ/dM, M⟩ = ⟨dV, S(M) − S(0)⟩; and one or two
+// threads must give bit-identical results.
+TEST(Poisson, SplitFaceLoopsAreAdjointAndThreadIndependent) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::sphere_mesh(5, V, F);
+  ASSERT_GE(F.rows(), 4096);
+  std::vector<int> cap;  // Dirichlet vertices for the hard mode
+  for (int v = 0; v < V.rows(); ++v)
+    if (V(v, 2) < -0.8 * V.col(2).cwiseAbs().maxCoeff()) cap.push_back(v);
+  ASSERT_FALSE(cap.empty());
+  const int threads_before = at::get_num_threads();
+  for (const PoissonOptions& options :
+       {PoissonOptions{BoundaryMode::Soft, {}}, PoissonOptions{BoundaryMode::Soft, cap},
+        PoissonOptions{BoundaryMode::Hard, cap}}) {
+    const PoissonSolver solver(V, F, options);
+    const JacobianStack M = solver.rest_jacobians() + 0.3 * JacobianStack::Random(3 * F.rows(), 3);
+    const Eigen::MatrixXd dV = Eigen::MatrixXd::Random(V.rows(), 3);
+    Eigen::MatrixXd X[2];
+    JacobianStack dM[2];
+    for (int t : {1, 2}) {
+      at::set_num_threads(t);
+      X[t - 1] = solver.solve(M);
+      dM[t - 1] = solver.solve_adjoint(dV, X[t - 1]);
+    }
+    at::set_num_threads(threads_before);
+    EXPECT_TRUE(X[0] == X[1]);
+    EXPECT_TRUE(dM[0] == dM[1]);
+    const Eigen::MatrixXd X0 = solver.solve(JacobianStack::Zero(3 * F.rows(), 3));
+    const double lhs = (dM[0].array() * M.array()).sum();
+    const double rhs = (dV.array() * (X[0] - X0).array()).sum();
+    EXPECT_LE(std::abs(lhs - rhs), 1e-10 * std::abs(rhs)) << "boundary " << static_cast<int>(options.boundary)
+                                                          << ", " << options.anchor_vertices.size() << " anchors";
+  }
 }
 
 TEST(Poisson, SeveralComponentsIsAnExplainedSolverError) {

@@ -1,8 +1,10 @@
 #include "dragd3d/geometry/poisson.h"
 
+#include <ATen/Parallel.h>
 #include <cholmod.h>
 
 #include <algorithm>
+#include <cstring>
 #include <mutex>
 #include <numeric>
 
@@ -11,6 +13,22 @@
 namespace dragd3d {
 
 namespace {
+
+// Two doubles in one SSE2 / NEON register (GCC/Clang vector extension; a scalar operand is
+// broadcast). Loads and stores go through memcpy: unaligned, no aliasing questions.
+using Pair = double __attribute__((vector_size(16)));
+inline Pair load2(const double* p) {
+  Pair v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+inline void store2(double* p, Pair v) { std::memcpy(p, &v, sizeof v); }
+
+// The face loops run as this many fixed face ranges (at most that many threads), each forward
+// range into its own accumulator: the sums, and so the results, do not depend on the thread count.
+// Below kSplitFaces one range (a fork/join costs more than the loop).
+constexpr int kFaceRanges = 2;
+constexpr Eigen::Index kSplitFaces = 2048;
 
 // Component id (0, 1, ...) of each vertex, over shared faces; unreferenced vertices get their own.
 std::vector<int> vertex_components(const Eigen::MatrixXi& F, int n) {
@@ -41,13 +59,24 @@ struct PoissonSolver::Impl {
   SparseMatrixd G;           // ∇, 3m×n
   // The per-iteration products ∇ᵀA·W and A∇·g run as per-face loops over these (no 3m×3
   // temporaries: at 500k faces their page faults alone cost more than the triangular solves).
-  std::vector<double> face_grad;  // 9 per face: A_f·∇φ_i on face f, component k at 9f + 3i + k
+  // Σ_i ∇φ_i = 0 on every face, so corner 0's gradient is not stored; the pairs (corner 1,
+  // corner 2) of each component are one SIMD register.
+  std::vector<double> face_grad;  // 6 per face: A_f·∇φ_i, component k at 6f + 2k + (i−1), i = 1, 2
+  std::vector<int> face_vertices;  // 3 per face, row-major copy of F (contiguous reads)
   Eigen::VectorXd mass;      // diag(A), 3m
   SparseMatrixd L;           // ∇ᵀA∇, n×n
   JacobianStack J0;
   std::vector<int> free_to_full;   // reduced index → vertex
   std::vector<int> full_to_free;   // vertex → reduced index, -1 when pinned / Dirichlet
-  std::vector<int> face_free;      // 3 per face: full_to_free of its corners (contiguous reads)
+  std::vector<int> fixed_list;     // pinned / Dirichlet vertices, increasing
+  // Vertex-major [n, 3] scratch of the face loops (one cache line per corner instead of one per
+  // coordinate in CHOLMOD's column-major buffers): the forward's ∇ᵀA·M accumulators (one per
+  // face range), and the adjoint's solution copy (fixed rows stay zero).
+  std::vector<double> acc, yv;
+  int face_ranges = 1;
+  Eigen::Index face_range_begin(int c) const { return F.rows() * c / face_ranges; }
+  bool anchors_all = false;        // Soft with every vertex as an anchor (the re-centring loops
+                                   // then run over the solution's columns directly)
   Eigen::MatrixXd X_fixed;         // positions of the fixed vertices (Hard)
   Eigen::MatrixXd hard_bias;       // −L_fb·X_fixed, added to the free right-hand side (Hard)
   std::vector<int> anchors;        // vertices whose bounding box centre is kept (Soft)
@@ -76,6 +105,48 @@ struct PoissonSolver::Impl {
     return static_cast<double*>(B->x);
   }
 
+  // acc[v] += (∇ᵀA·M)_v over faces [f_begin, f_end) (acc vertex-major [n, 3]). Σ_i ∇φ_i = 0 on
+  // every face, so corner 0's share is minus the other two's.
+  void accumulate_rhs(const double* M, Eigen::Index f_begin, Eigen::Index f_end, double* acc) const {
+    const int* fv = face_vertices.data();
+    for (Eigen::Index f = f_begin; f < f_end; ++f) {
+      const double* Mf = M + 9 * f;
+      const double* g = face_grad.data() + 6 * f;
+      const Pair g0 = load2(g), g1 = load2(g + 2), g2 = load2(g + 4);
+      double* a0 = acc + 3 * fv[3 * f];
+      double* a1 = acc + 3 * fv[3 * f + 1];
+      double* a2 = acc + 3 * fv[3 * f + 2];
+      for (int r = 0; r < 3; ++r) {
+        const Pair c = Mf[3 * r] * g0 + Mf[3 * r + 1] * g1 + Mf[3 * r + 2] * g2;  // row r · (A∇φ₁, A∇φ₂)
+        a0[r] -= c[0] + c[1];
+        a1[r] += c[0];
+        a2[r] += c[1];
+      }
+    }
+  }
+
+  // dM_f for faces [f_begin, f_end) from the adjoint solution yv (vertex-major [n, 3]).
+  // rhs = ∇ᵀA·M  ⇒  dℓ/dM_f = A_f Σ_i (dℓ/drhs)_{v_i} ⊗ ∇φ_i, and with Σ_i ∇φ_i = 0:
+  // dℓ/dM_f = (y₁ − y₀) ⊗ A∇φ₁ + (y₂ − y₀) ⊗ A∇φ₂.
+  void face_adjoint(Eigen::Index f_begin, Eigen::Index f_end, double* dM) const {
+    const int* fv = face_vertices.data();
+    const double* y = yv.data();
+    for (Eigen::Index f = f_begin; f < f_end; ++f) {
+      double* out = dM + 9 * f;
+      const double* g = face_grad.data() + 6 * f;
+      const Pair g0 = load2(g), g1 = load2(g + 2), g2 = load2(g + 4);
+      const Pair p1 = {g0[0], g1[0]}, p2 = {g0[1], g1[1]};  // components 0, 1 of A∇φ₁, A∇φ₂
+      const double* y0 = y + 3 * fv[3 * f];
+      const double* y1 = y + 3 * fv[3 * f + 1];
+      const double* y2 = y + 3 * fv[3 * f + 2];
+      for (int r = 0; r < 3; ++r) {
+        const double d1 = y1[r] - y0[r], d2 = y2[r] - y0[r];
+        store2(out + 3 * r, d1 * p1 + d2 * p2);
+        out[3 * r + 2] = d1 * g2[0] + d2 * g2[1];
+      }
+    }
+  }
+
   // X = L_r⁻¹ B in place of CHOLMOD's reused buffers (column-major n_free×3); returns X's data.
   const double* reduced_solve() {
     const int ok = cholmod_solve2(CHOLMOD_A, factor, B, nullptr, &X, nullptr, &Y, &E, &common);
@@ -94,12 +165,15 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   s.G = gradient_operator(V, F);
   s.mass = mass_matrix_diagonal(V, F);
   const Eigen::Index m = F.rows();
-  s.face_grad.assign(9 * m, 0.0);
+  s.face_grad.assign(6 * m, 0.0);
+  s.face_vertices.resize(3 * static_cast<size_t>(m));
+  for (Eigen::Index f = 0; f < m; ++f)
+    for (int c = 0; c < 3; ++c) s.face_vertices[3 * f + c] = F(f, c);
   for (int col = 0; col < s.G.outerSize(); ++col)
     for (SparseMatrixd::InnerIterator it(s.G, col); it; ++it) {
       const Eigen::Index f = it.row() / 3, k = it.row() % 3;
-      for (int i = 0; i < 3; ++i)
-        if (F(f, i) == col) s.face_grad[9 * f + 3 * i + k] += s.mass[3 * f] * it.value();
+      for (int i = 1; i < 3; ++i)
+        if (F(f, i) == col) s.face_grad[6 * f + 2 * k + (i - 1)] += s.mass[3 * f] * it.value();
     }
   s.L = cotangent_laplacian(V, F);
   s.J0 = face_jacobians(s.G, V);
@@ -150,7 +224,7 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
     s.anchor_centre = 0.5 * (lo + hi);
   }
   s.full_to_free.assign(n, -1);
-  std::vector<int> fixed_list;
+  std::vector<int>& fixed_list = s.fixed_list;
   for (int v = 0; v < n; ++v) {
     if (fixed[v]) {
       fixed_list.push_back(v);
@@ -160,9 +234,10 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
     }
   }
   DRAGD3D_CHECK(s.n_free() > 0, "PoissonSolver: every vertex is fixed; nothing to solve");
-  s.face_free.resize(3 * static_cast<size_t>(F.rows()));
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int c = 0; c < 3; ++c) s.face_free[3 * f + c] = s.full_to_free[F(f, c)];
+  s.anchors_all = s.options.boundary == BoundaryMode::Soft && static_cast<int>(s.anchors.size()) == n;
+  s.face_ranges = F.rows() >= kSplitFaces ? kFaceRanges : 1;
+  s.acc.assign(3 * static_cast<size_t>(n) * s.face_ranges, 0.0);
+  s.yv.assign(3 * static_cast<size_t>(n), 0.0);
   std::vector<int> fixed_index(n, -1);
   for (size_t i = 0; i < fixed_list.size(); ++i) fixed_index[fixed_list[i]] = static_cast<int>(i);
 
@@ -224,100 +299,138 @@ const JacobianStack& PoissonSolver::rest_jacobians() const { return impl_->J0; }
 
 void PoissonSolver::solve(const double* M, double* V_out) const {
   Impl& s = *impl_;
-  const Eigen::Index m = s.F.rows();
   const int nf = s.n_free(), n = s.n();
+  const bool hard = s.options.boundary == BoundaryMode::Hard;
   std::lock_guard<std::mutex> lock(s.mutex);
-  // Right-hand side ∇ᵀA·M: vertex v_i of face f gets M_f · (A_f∇φ_i).
-  double* b = s.rhs_buffer();
-  if (s.options.boundary == BoundaryMode::Hard) {
-    for (int r = 0; r < 3; ++r) std::copy(s.hard_bias.col(r).data(), s.hard_bias.col(r).data() + nf, b + r * nf);
-  } else {
-    std::fill(b, b + 3 * nf, 0.0);
-  }
-  // Σ_i ∇φ_i = 0 on every face, so corner 0's share is minus the other two's.
-  for (Eigen::Index f = 0; f < m; ++f) {
-    const double* Mf = M + 9 * f;
-    const double* g = s.face_grad.data() + 9 * f;
-    double c1[3], c2[3];
-    for (int r = 0; r < 3; ++r) {
-      c1[r] = Mf[3 * r] * g[3] + Mf[3 * r + 1] * g[4] + Mf[3 * r + 2] * g[5];
-      c2[r] = Mf[3 * r] * g[6] + Mf[3 * r + 1] * g[7] + Mf[3 * r + 2] * g[8];
+  // Right-hand side ∇ᵀA·M: vertex v_i of face f gets M_f · (A_f∇φ_i), accumulated vertex-major
+  // over all vertices (the fixed ones' sums are dropped below).
+  const size_t stride = 3 * static_cast<size_t>(n);  // one accumulator
+  at::parallel_for(0, s.face_ranges, 1, [&](int64_t c_begin, int64_t c_end) {
+    for (int64_t c = c_begin; c < c_end; ++c) {
+      double* acc = s.acc.data() + c * stride;
+      std::fill(acc, acc + stride, 0.0);
+      if (hard && c == 0)
+        for (int i = 0; i < nf; ++i)
+          for (int r = 0; r < 3; ++r) acc[3 * s.free_to_full[i] + r] = s.hard_bias(i, r);
+      const int ci = static_cast<int>(c);
+      s.accumulate_rhs(M, s.face_range_begin(ci), s.face_range_begin(ci + 1), acc);
     }
-    const int f0 = s.face_free[3 * f], f1 = s.face_free[3 * f + 1], f2 = s.face_free[3 * f + 2];
-    for (int r = 0; r < 3; ++r) {
-      double* br = b + r * nf;
-      if (f0 >= 0) br[f0] -= c1[r] + c2[r];
-      if (f1 >= 0) br[f1] += c1[r];
-      if (f2 >= 0) br[f2] += c2[r];
+  });
+  double* b = s.rhs_buffer();
+  const double* acc = s.acc.data();
+  if (s.face_ranges == 1) {
+    for (int i = 0; i < nf; ++i) {
+      const double* a = acc + 3 * s.free_to_full[i];
+      b[i] = a[0];
+      b[nf + i] = a[1];
+      b[2 * nf + i] = a[2];
+    }
+  } else {
+    static_assert(kFaceRanges == 2);
+    for (int i = 0; i < nf; ++i) {
+      const double* a = acc + 3 * s.free_to_full[i];
+      const double* a2 = a + stride;
+      b[i] = a[0] + a2[0];
+      b[nf + i] = a[1] + a2[1];
+      b[2 * nf + i] = a[2] + a2[2];
     }
   }
   const double* x = s.reduced_solve();
-  int j = 0;
-  for (int v = 0; v < n; ++v) {
-    const int fi = s.full_to_free[v];
-    for (int r = 0; r < 3; ++r)
-      V_out[3 * v + r] = fi >= 0 ? x[r * nf + fi] : s.options.boundary == BoundaryMode::Hard ? s.X_fixed(j, r) : 0.0;
-    if (fi < 0) ++j;
-  }
-  if (s.options.boundary == BoundaryMode::Hard) return;
-  double lo[3], hi[3], shift[3];
-  for (int r = 0; r < 3; ++r) lo[r] = hi[r] = V_out[3 * s.anchors[0] + r];
-  for (int a : s.anchors)
-    for (int r = 0; r < 3; ++r) {
-      lo[r] = std::min(lo[r], V_out[3 * a + r]);
-      hi[r] = std::max(hi[r], V_out[3 * a + r]);
+  // Soft: translate so that the anchors' bounding-box centre is the rest one. The pinned
+  // vertices solve to 0 before the shift.
+  double shift[3] = {0, 0, 0};
+  if (!hard) {
+    double lo[3], hi[3];
+    if (s.anchors_all) {
+      for (int r = 0; r < 3; ++r) {
+        const double* xr = x + static_cast<size_t>(r) * nf;
+        double l = 0.0, h = 0.0;  // the pinned vertex
+        for (int i = 0; i < nf; ++i) {
+          l = std::min(l, xr[i]);
+          h = std::max(h, xr[i]);
+        }
+        lo[r] = l;
+        hi[r] = h;
+      }
+    } else {
+      for (int r = 0; r < 3; ++r) {
+        const int fi = s.full_to_free[s.anchors[0]];
+        lo[r] = hi[r] = fi >= 0 ? x[r * nf + fi] : 0.0;
+      }
+      for (int a : s.anchors) {
+        const int fi = s.full_to_free[a];
+        for (int r = 0; r < 3; ++r) {
+          const double v = fi >= 0 ? x[r * nf + fi] : 0.0;
+          lo[r] = std::min(lo[r], v);
+          hi[r] = std::max(hi[r], v);
+        }
+      }
     }
-  for (int r = 0; r < 3; ++r) shift[r] = s.anchor_centre[r] - 0.5 * (lo[r] + hi[r]);
-  for (int v = 0; v < n; ++v)
-    for (int r = 0; r < 3; ++r) V_out[3 * v + r] += shift[r];
+    for (int r = 0; r < 3; ++r) shift[r] = s.anchor_centre[r] - 0.5 * (lo[r] + hi[r]);
+  }
+  for (int i = 0; i < nf; ++i) {
+    double* out = V_out + 3 * s.free_to_full[i];
+    for (int r = 0; r < 3; ++r) out[r] = x[r * nf + i] + shift[r];
+  }
+  for (size_t j = 0; j < s.fixed_list.size(); ++j)
+    for (int r = 0; r < 3; ++r)
+      V_out[3 * s.fixed_list[j] + r] = hard ? s.X_fixed(static_cast<Eigen::Index>(j), r) : shift[r];
 }
 
 void PoissonSolver::solve_adjoint(const double* dV, const double* V_solved, double* dM) const {
   Impl& s = *impl_;
-  const Eigen::Index m = s.F.rows();
   const int nf = s.n_free(), n = s.n();
   std::lock_guard<std::mutex> lock(s.mutex);
   double* b = s.rhs_buffer();
-  for (int v = 0; v < n; ++v) {
-    const int fi = s.full_to_free[v];
-    if (fi >= 0)
-      for (int r = 0; r < 3; ++r) b[r * nf + fi] = dV[3 * v + r];
+  for (int i = 0; i < nf; ++i) {
+    const double* g = dV + 3 * s.free_to_full[i];
+    b[i] = g[0];
+    b[nf + i] = g[1];
+    b[2 * nf + i] = g[2];
   }
   if (s.options.boundary == BoundaryMode::Soft) {
     // Re-centring V = x − (max_a x + min_a x)/2 + c₀: the first arg-max / arg-min anchor of each
     // coordinate carries −½ of the total gradient (a subgradient at ties).
     double total[3] = {0, 0, 0}, vmax[3], vmin[3];
     int amax[3], amin[3];
-    for (int v = 0; v < n; ++v)
-      for (int r = 0; r < 3; ++r) total[r] += dV[3 * v + r];
     for (int r = 0; r < 3; ++r) {
       amax[r] = amin[r] = s.anchors[0];
       vmax[r] = vmin[r] = V_solved[3 * s.anchors[0] + r];
     }
-    for (int a : s.anchors)
-      for (int r = 0; r < 3; ++r) {
-        const double x = V_solved[3 * a + r];
-        if (x > vmax[r]) vmax[r] = x, amax[r] = a;
-        if (x < vmin[r]) vmin[r] = x, amin[r] = a;
-      }
+    if (s.anchors_all) {
+      for (int v = 0; v < n; ++v)
+        for (int r = 0; r < 3; ++r) {
+          total[r] += dV[3 * v + r];
+          const double x = V_solved[3 * v + r];
+          if (x > vmax[r]) vmax[r] = x, amax[r] = v;
+          if (x < vmin[r]) vmin[r] = x, amin[r] = v;
+        }
+    } else {
+      for (int v = 0; v < n; ++v)
+        for (int r = 0; r < 3; ++r) total[r] += dV[3 * v + r];
+      for (int a : s.anchors)
+        for (int r = 0; r < 3; ++r) {
+          const double x = V_solved[3 * a + r];
+          if (x > vmax[r]) vmax[r] = x, amax[r] = a;
+          if (x < vmin[r]) vmin[r] = x, amin[r] = a;
+        }
+    }
     for (int r = 0; r < 3; ++r)
       for (int a : {amax[r], amin[r]})
         if (s.full_to_free[a] >= 0) b[r * nf + s.full_to_free[a]] -= 0.5 * total[r];
   }
   const double* y = s.reduced_solve();  // L symmetric: the adjoint is one more solve
-  // rhs = ∇ᵀA·M  ⇒  dℓ/dM_f = A_f Σ_i (dℓ/drhs)_{v_i} ⊗ ∇φ_i.
-  // With Σ_i ∇φ_i = 0: dℓ/dM_f = (y₁ − y₀) ⊗ A∇φ₁ + (y₂ − y₀) ⊗ A∇φ₂ (fixed vertices have y = 0).
-  for (Eigen::Index f = 0; f < m; ++f) {
-    double* out = dM + 9 * f;
-    const double* g = s.face_grad.data() + 9 * f;
-    const int f0 = s.face_free[3 * f], f1 = s.face_free[3 * f + 1], f2 = s.face_free[3 * f + 2];
-    for (int r = 0; r < 3; ++r) {
-      const double* yr = y + r * nf;
-      const double y0 = f0 >= 0 ? yr[f0] : 0.0;
-      const double d1 = (f1 >= 0 ? yr[f1] : 0.0) - y0, d2 = (f2 >= 0 ? yr[f2] : 0.0) - y0;
-      for (int k = 0; k < 3; ++k) out[3 * r + k] = d1 * g[3 + k] + d2 * g[6 + k];
-    }
+  double* yv = s.yv.data();              // vertex-major copy; fixed vertices keep y = 0
+  for (int i = 0; i < nf; ++i) {
+    double* o = yv + 3 * s.free_to_full[i];
+    o[0] = y[i];
+    o[1] = y[nf + i];
+    o[2] = y[2 * nf + i];
   }
+  at::parallel_for(0, s.face_ranges, 1, [&](int64_t c_begin, int64_t c_end) {
+    s.face_adjoint(s.face_range_begin(static_cast<int>(c_begin)), s.face_range_begin(static_cast<int>(c_end)),
+                   dM);
+  });
 }
 
 Eigen::MatrixXd PoissonSolver::solve(const JacobianStack& M) const {
