@@ -123,7 +123,9 @@ json log_line(const LossTerms& t, const DiffusionPrior* prior = nullptr) {
 }
 
 bool is_out_of_memory(const std::string& what) {
-  return what.find("out of memory") != std::string::npos || what.find("not enough memory") != std::string::npos;
+  for (const char* m : {"out of memory", "not enough memory", "can't allocate memory", "Cannot allocate memory"})
+    if (what.find(m) != std::string::npos) return true;
+  return false;
 }
 
 // The prior's settings from the specification (model resolved on disk, never downloaded).

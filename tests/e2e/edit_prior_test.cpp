@@ -1,7 +1,7 @@
 // `dragd3d edit --prior dds|sds` end to end with the tiny-sd2 golden model: the chair case at 64²
 // runs, writes every output, logs the prior's stages and gradient; a zero prior weight writes the
 // geometry-only mesh byte for byte; and the prior's bad inputs (a model folder that is not one, a
-// dtype the CPU cannot run, an empty prompt) give one clear line or a warning.
+// dtype the CPU cannot run, running out of memory, an empty prompt) give one clear line or a warning.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -105,6 +105,17 @@ TEST(EditPrior, BadInputsGiveOneClearLine) {
   expect_error("--model nobody/nothing", "--model /path/to/diffusers-folder");
   expect_error("--model " + quote(tiny_sd2()) + " --dtype float16 --res 32", "dtype = \"float16\": the CPU runs");
   expect_error("--model " + quote(tiny_sd2()) + " --device cuda --res 32", "device = \"cuda\"");
+  // Out of memory (here: the CPU allocator under a 2 GB address-space limit, 4 views at 2048²)
+  // names the memory options and leaves nothing behind.
+  const auto oom = test::run_command("ulimit -v 2000000 && " + quote(test::dragd3d_binary()) + " edit " +
+                                     quote(chair_spec()) + " --iterations 2 --no-renders --res 2048 --views 4 --model " +
+                                     quote(tiny_sd2()) + " --out " + quote(dir / "out"));
+  EXPECT_EQ(oom.exit_code, 1) << oom.out;
+  EXPECT_NE(oom.out.find("dragd3d: error: iteration 0: out of memory on cpu (4 views at 2048²); try "
+                         "--vae-checkpointing, fewer --views, a smaller --res"),
+            std::string::npos)
+      << oom.out;
+  EXPECT_FALSE(fs::exists(dir / "out"));
   // A folder that exists but is not a diffusers model: the loading line, then the error.
   fs::create_directories(dir / "not-a-model");
   const auto nm = edit(quote(chair_spec()) + " --iterations 2 --model " + quote(dir / "not-a-model") + " --out " +
