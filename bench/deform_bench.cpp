@@ -1,7 +1,8 @@
 // Per-iteration cost of the geometry-only DragD3D edit (deform/edit.h), as a ratio to one Poisson
 // forward + adjoint solve on the same ROI measured in the same run (the floor an iteration cannot
 // go below). Meshes: the chair case (ROI 2349 faces), ChineseDragon-10kv (whole mesh, ~20k
-// faces) and refined_elephant (whole mesh, ~89k faces). Figures: bench/results-deform.md.
+// faces) and refined_elephant (whole mesh, ~89k faces). Figures: BENCHMARKS.md, "Geometry-only edit:
+// per-iteration cost".
 //
 //   ./build/bench/deform_bench --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
@@ -84,10 +85,14 @@ void run(benchmark::State& state, const std::unique_ptr<Case>& c) {
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / reps;
   for (int i = 0; i < 5; ++i) edit.step();  // warm-up
   int64_t steps = 0;
+  StageTimes sum;
   t0 = std::chrono::steady_clock::now();
   for (auto _ : state) {
     const LossTerms t = edit.step();
     benchmark::DoNotOptimize(t.total);
+    sum.poisson += t.stages.poisson;
+    sum.backward += t.stages.backward;
+    sum.optimiser += t.stages.optimiser;
     ++steps;
   }
   const double step_ms =
@@ -95,6 +100,11 @@ void run(benchmark::State& state, const std::unique_ptr<Case>& c) {
   state.counters["roi_faces"] = static_cast<double>(edit.roi().F.rows());
   state.counters["poisson_fwd_adj_ms"] = poisson_ms;
   state.counters["step_ms"] = step_ms;
+  // The step's stages: forward (Jacobians, Poisson solve, losses), backward, Adan.
+  const double per = 1.0 / static_cast<double>(std::max<int64_t>(steps, 1));
+  state.counters["fwd_ms"] = sum.poisson * per;
+  state.counters["bwd_ms"] = sum.backward * per;
+  state.counters["adan_ms"] = sum.optimiser * per;
   state.counters["step_over_poisson"] = step_ms / poisson_ms;
   state.counters["it_per_s"] = 1000.0 / step_ms;
   state.counters["threads"] = at::get_num_threads();
@@ -119,6 +129,7 @@ BENCHMARK(BM_EditStep_Chair)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_EditStep_ChineseDragon10kv)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_EditStep_RefinedElephant)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 int main(int argc, char** argv) {
+  configure_allocator();                 // as the CLI (app/main.cpp): no mmap/page-fault churn per step
   at::set_num_threads(thread_count());  // as the CLI: DRAGD3D_THREADS or the hardware's count
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();

@@ -49,6 +49,50 @@ TEST(Rotation6d, BackwardMatchesFiniteDifferences) {
   }
 }
 
+// The cached reverse mode (the frame built once in the forward) equals the uncached one bit for bit.
+TEST(Rotation6d, CachedMatchesUncached) {
+  const double r6[6] = {0.3, -1.2, 0.7, 2.0, 0.1, -0.4};
+  Eigen::Matrix3d G;
+  G << 0.1, -0.5, 0.3, 0.7, 0.2, -0.9, -0.4, 0.6, 0.8;
+  double cache[kRotation6dCacheSize];
+  const Eigen::Matrix3d R = rotation_from_6d(r6, cache);
+  EXPECT_EQ(R, rotation_from_6d(r6));
+  double g_cached[6], g_plain[6];
+  rotation_from_6d_backward_cached(r6, cache, G, g_cached);
+  rotation_from_6d_backward(r6, G, g_plain);
+  for (int k = 0; k < 6; ++k) EXPECT_EQ(g_cached[k], g_plain[k]) << "component " << k;
+}
+
+// The fused kernel's gradients equal the per-face chain rule through the public uncached
+// functions bit for bit (what the kernel computed before it cached the frame and S·J).
+TEST(DeformedJacobians, BackwardMatchesUncachedChainRule) {
+  torch::manual_seed(8);
+  const int m = 300;  // > the kernel's grain: several parallel chunks
+  const at::Tensor J = torch::randn({m, 3, 3}, kF64);
+  const at::Tensor G = torch::randn({m, 3, 3}, kF64);
+  const at::Tensor r = torch::randn({m, 6}, kF64).set_requires_grad(true);
+  const at::Tensor s = torch::randn({m, 6}, kF64).set_requires_grad(true);
+  deformed_jacobians(r, s, J).backward(G);
+  using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+  const double* pr = r.data_ptr<double>();
+  const double* ps = s.data_ptr<double>();
+  for (int i = 0; i < m; ++i) {
+    const Eigen::Matrix3d Ri = rotation_from_6d(pr + 6 * i), Si = stretch_from_6d(ps + 6 * i);
+    const Eigen::Map<const RowMat3> Ji(J.data_ptr<double>() + 9 * i), Gi(G.data_ptr<double>() + 9 * i);
+    const Eigen::Matrix3d P = Si * Ji;
+    const Eigen::Matrix3d GR = Gi * P.transpose();
+    const Eigen::Matrix3d GP = Ri.transpose() * Gi;
+    const Eigen::Matrix3d GS = GP * Ji.transpose();
+    double gr[6], gs[6];
+    rotation_from_6d_backward(pr + 6 * i, GR, gr);
+    stretch_from_6d_backward(GS, gs);
+    for (int k = 0; k < 6; ++k) {
+      ASSERT_EQ(r.grad()[i][k].item<double>(), gr[k]) << "face " << i << " rotation " << k;
+      ASSERT_EQ(s.grad()[i][k].item<double>(), gs[k]) << "face " << i << " stretch " << k;
+    }
+  }
+}
+
 TEST(DeformedJacobians, IdentityParametersGiveRestJacobians) {
   torch::manual_seed(1);
   const at::Tensor J = torch::randn({7, 3, 3}, kF64);

@@ -3,6 +3,8 @@
 #include <ATen/Parallel.h>
 #include <torch/torch.h>
 
+#include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 
 namespace dragd3d {
@@ -10,6 +12,12 @@ namespace dragd3d {
 Adan::Adan(std::vector<torch::Tensor> params, AdanOptions defaults)
     : torch::optim::Optimizer({torch::optim::OptimizerParamGroup(std::move(params))},
                               std::make_unique<AdanOptions>(defaults)) {}
+
+void Adan::zero_grad() {
+  for (auto& group : param_groups())
+    for (auto& p : group.params())
+      if (p.grad().defined()) p.mutable_grad().reset();
+}
 
 void Adan::set_learning_rate(double lr) {
   for (auto& group : param_groups()) static_cast<AdanOptions&>(group.options()).lr(lr);
@@ -55,18 +63,23 @@ torch::Tensor Adan::step(LossClosure closure) {
         double* pg = s.previous_grad.data_ptr<double>();
         const double inv_bc1 = 1 / bc1, b2_over_bc2 = b2 / bc2, inv_sqrt_bc3 = 1 / sqrt_bc3,
                      inv_decay = 1 / (1 + lr * wd);
-        at::parallel_for(0, p.numel(), 4096, [&](int64_t begin, int64_t end) {
-        for (int64_t i = begin; i < end; ++i) {
-          const double gi = gr[i], diff = gi - pg[i];
-          m[i] = b1 * m[i] + (1 - b1) * gi;
-          v[i] = b2 * v[i] + (1 - b2) * diff;
-          const double u = gi + b2 * diff;
-          n[i] = b3 * n[i] + (1 - b3) * u * u;
-          const double denom = std::sqrt(n[i]) * inv_sqrt_bc3 + eps;
-          const double update = (m[i] * inv_bc1 + v[i] * b2_over_bc2) / denom;
-          th[i] = (th[i] - lr * update) * inv_decay;
-          pg[i] = gi;
-        }
+        // Eigen array expressions: the same operations in the same order as the scalar update
+        // (bit-identical), but vectorised (a scalar std::sqrt cannot be, under math-errno), in
+        // blocks that stay in L1 across the five passes.
+        using Arr = Eigen::Map<Eigen::ArrayXd>;
+        using CArr = Eigen::Map<const Eigen::ArrayXd>;
+        at::parallel_for(0, p.numel(), 8192, [&](int64_t begin, int64_t end) {
+          constexpr int64_t kBlock = 512;
+          for (int64_t s0 = begin; s0 < end; s0 += kBlock) {
+            const Eigen::Index len = static_cast<Eigen::Index>(std::min(kBlock, end - s0));
+            const CArr G(gr + s0, len);
+            Arr M(m + s0, len), V(v + s0, len), N(n + s0, len), TH(th + s0, len), PG(pg + s0, len);
+            M = b1 * M + (1 - b1) * G;
+            V = b2 * V + (1 - b2) * (G - PG);
+            N = b3 * N + (1 - b3) * (G + b2 * (G - PG)) * (G + b2 * (G - PG));
+            TH = (TH - lr * ((M * inv_bc1 + V * b2_over_bc2) / (N.sqrt() * inv_sqrt_bc3 + eps))) * inv_decay;
+            PG = G;
+          }
         });
       } else {
         const torch::Tensor diff = g - s.previous_grad;

@@ -41,6 +41,12 @@ class Adan : public torch::optim::Optimizer {
   /// (with grad enabled) and its loss returned.
   torch::Tensor step(LossClosure closure = nullptr) override;
 
+  /// Drops every parameter's gradient (undefined, as PyTorch's zero_grad(set_to_none=True)): the
+  /// next backward then hands its gradient over instead of adding it to a zeroed buffer (one
+  /// memset and one add per parameter less per iteration; the same values). Hides the base
+  /// class's zero_grad, which zero-fills.
+  void zero_grad();
+
   /// Sets the learning rate of every parameter group.
   void set_learning_rate(double lr);
 

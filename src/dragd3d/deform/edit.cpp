@@ -201,8 +201,8 @@ Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, Stage
   if (free) {
     f.reg = difference_norm_loss(p.free, graph_, rot_pair_w_, kFreeI, rot_face_w_, s.reg_norm);
   } else {
-    f.reg = difference_norm_loss(p.rotation, graph_, rot_pair_w_, kRotI, rot_face_w_, s.reg_norm) +
-            difference_norm_loss(p.stretch, graph_, str_pair_w_, kStrI, str_face_w_, s.reg_norm);
+    f.reg = difference_norm_loss(p.rotation, {rot_pair_w_, kRotI, rot_face_w_}, p.stretch,
+                                 {str_pair_w_, kStrI, str_face_w_}, graph_, s.reg_norm);
   }
   if (bd_vertices_.numel() > 0) {
     f.boundary = (f.V.index_select(0, bd_vertices_) - bd_rest_).square().mean();

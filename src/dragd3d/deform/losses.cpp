@@ -206,6 +206,185 @@ class DifferenceNormLossFn : public torch::autograd::Function<DifferenceNormLoss
   }
 };
 
+// Two parameter blocks A, B ([m, K] each) over the same graph in one pass. The forward keeps one
+// derivative scale per edge and block ([E, 2]: dn/dd = scale·d with d = P_i − P_j) and per face
+// and block ([m, 2], d = P_f − p_ref) instead of K-vectors: the backward recomputes d from the
+// parameters it gathers anyway (the same subtraction, so the same bits) and the forward writes
+// 1/K of the memory. Each block's total is accumulated exactly as difference_norm_forward does
+// (edges in order, then faces in order), so the pair equals two single calls bit for bit.
+struct Block {
+  const double* p;  // [m, K]
+  const double* w;  // [E] or null
+  const double* r;  // [K] or null (with u)
+  const double* u;  // [m] or null
+};
+
+// n(d)·w and the scale of its derivative (dn/dd·w = scale·d; see norm_and_grad).
+template <int K>
+inline double norm_and_scale(const double* d, double w, bool squared, double& scale) {
+  double s = 0;
+  for (int t = 0; t < K; ++t) s += d[t] * d[t];
+  if (squared) {
+    scale = 2 * w;
+    return w * s;
+  }
+  const double n = std::sqrt(s);
+  scale = n > 0 ? w / n : 0.0;  // torch.norm's subgradient 0 at 0
+  return w * n;
+}
+
+template <int K>
+void pair_forward(const Block& A, const Block& B, int64_t m, const int64_t* pp, int64_t E, bool squared, double* es,
+                  double* fs, double& total_a, double& total_b) {
+  const int64_t rows = std::max(E, m);
+  std::vector<double> va(rows), vb(rows);
+  total_a = total_b = 0;
+  if (A.w || B.w) {
+    at::parallel_for(0, E, kGrain, [&](int64_t b, int64_t e) {
+      double d[K];
+      for (int64_t i = b; i < e; ++i) {
+        const int64_t fi = pp[2 * i], fj = pp[2 * i + 1];
+        es[2 * i] = es[2 * i + 1] = 0;
+        if (A.w) {
+          for (int t = 0; t < K; ++t) d[t] = A.p[K * fi + t] - A.p[K * fj + t];
+          va[i] = norm_and_scale<K>(d, A.w[i], squared, es[2 * i]);
+        }
+        if (B.w) {
+          for (int t = 0; t < K; ++t) d[t] = B.p[K * fi + t] - B.p[K * fj + t];
+          vb[i] = norm_and_scale<K>(d, B.w[i], squared, es[2 * i + 1]);
+        }
+      }
+    });
+    if (A.w)
+      for (int64_t i = 0; i < E; ++i) total_a += va[i];  // fixed order: reproducible
+    if (B.w)
+      for (int64_t i = 0; i < E; ++i) total_b += vb[i];
+  }
+  if (A.u || B.u) {
+    at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+      double d[K];
+      for (int64_t i = b; i < e; ++i) {
+        for (int h = 0; h < 2; ++h) {
+          const Block& X = h == 0 ? A : B;
+          double& val = h == 0 ? va[i] : vb[i];
+          fs[2 * i + h] = 0;
+          val = 0;
+          if (!X.u || X.u[i] == 0) continue;
+          for (int t = 0; t < K; ++t) d[t] = X.p[K * i + t] - X.r[t];
+          val = norm_and_scale<K>(d, X.u[i], squared, fs[2 * i + h]);
+        }
+      }
+    });
+    if (A.u)
+      for (int64_t i = 0; i < m; ++i) total_a += va[i];
+    if (B.u)
+      for (int64_t i = 0; i < m; ++i) total_b += vb[i];
+  }
+}
+
+// Per face: its identity term's derivative, then ± each incident edge's, in CSR order (as
+// difference_norm_backward), times `go`.
+template <int K>
+void pair_backward(double go, const Block& A, const Block& B, int64_t m, const int64_t* pp, const int64_t* off,
+                   const int64_t* inc, const double* es, const double* fs, double* ga, double* gb) {
+  at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+    for (int64_t i = b; i < e; ++i) {
+      double acc_a[K], acc_b[K];
+      if (fs) {
+        const double sa = fs[2 * i], sb = fs[2 * i + 1];
+        for (int t = 0; t < K; ++t) {
+          acc_a[t] = A.u ? sa * (A.p[K * i + t] - A.r[t]) : 0.0;
+          acc_b[t] = B.u ? sb * (B.p[K * i + t] - B.r[t]) : 0.0;
+        }
+      } else {
+        for (int t = 0; t < K; ++t) acc_a[t] = acc_b[t] = 0.0;
+      }
+      if (es)
+        for (int64_t q = off[i]; q < off[i + 1]; ++q) {
+          const int64_t code = inc[q];
+          const int64_t edge = (code > 0 ? code : -code) - 1;
+          const int64_t fi = pp[2 * edge], fj = pp[2 * edge + 1];
+          const double sa = es[2 * edge], sb = es[2 * edge + 1];
+          const double *ai = A.p + K * fi, *aj = A.p + K * fj, *bi = B.p + K * fi, *bj = B.p + K * fj;
+          if (code > 0) {
+            for (int t = 0; t < K; ++t) acc_a[t] += sa * (ai[t] - aj[t]);
+            for (int t = 0; t < K; ++t) acc_b[t] += sb * (bi[t] - bj[t]);
+          } else {
+            for (int t = 0; t < K; ++t) acc_a[t] -= sa * (ai[t] - aj[t]);
+            for (int t = 0; t < K; ++t) acc_b[t] -= sb * (bi[t] - bj[t]);
+          }
+        }
+      for (int t = 0; t < K; ++t) {
+        ga[K * i + t] = go * acc_a[t];
+        gb[K * i + t] = go * acc_b[t];
+      }
+    }
+  });
+}
+
+class DifferenceNormPairFn : public torch::autograd::Function<DifferenceNormPairFn> {
+ public:
+  static at::Tensor forward(AutogradContext* ctx, const at::Tensor& A, const at::Tensor& B, const at::Tensor& pairs,
+                            const at::Tensor& offsets, const at::Tensor& incidence, const at::Tensor& wa,
+                            const at::Tensor& ra, const at::Tensor& ua, const at::Tensor& wb, const at::Tensor& rb,
+                            const at::Tensor& ub, bool squared) {
+    const at::Tensor Ac = A.contiguous(), Bc = B.contiguous();
+    const int64_t m = Ac.size(0), k = Ac.size(1), E = pairs.size(0);
+    const bool has_pairs = wa.numel() > 0 || wb.numel() > 0, has_faces = ua.numel() > 0 || ub.numel() > 0;
+    const at::Tensor none = torch::empty({0}, Ac.options());
+    at::Tensor es = has_pairs ? torch::empty({E, 2}, Ac.options()) : none;
+    at::Tensor fs = has_faces ? torch::empty({m, 2}, Ac.options()) : none;
+    const Block ba{Ac.data_ptr<double>(), ptr(wa), ptr(ra), ptr(ua)};
+    const Block bb{Bc.data_ptr<double>(), ptr(wb), ptr(rb), ptr(ub)};
+    const int64_t* pp = has_pairs ? pairs.data_ptr<int64_t>() : nullptr;
+    double ta = 0, tb = 0;
+    switch (k) {
+      case 6: pair_forward<6>(ba, bb, m, pp, E, squared, ptr(es), ptr(fs), ta, tb); break;
+      case 9: pair_forward<9>(ba, bb, m, pp, E, squared, ptr(es), ptr(fs), ta, tb); break;
+      case 3: pair_forward<3>(ba, bb, m, pp, E, squared, ptr(es), ptr(fs), ta, tb); break;
+      default: throw InvalidInput(fmt::format("difference_norm_loss: A and B must have 3, 6 or 9 columns, got {}", k));
+    }
+    ctx->save_for_backward({Ac, Bc, pairs, offsets, incidence, ra, ua, rb, ub, es, fs});
+    return torch::tensor(ta + tb, Ac.options());
+  }
+
+  static tensor_list backward(AutogradContext* ctx, tensor_list grads) {
+    const auto s = ctx->get_saved_variables();
+    const at::Tensor &Ac = s[0], &Bc = s[1], &pairs = s[2], &offsets = s[3], &incidence = s[4];
+    const at::Tensor &es = s[9], &fs = s[10];
+    const int64_t m = Ac.size(0), k = Ac.size(1);
+    const double go = grads[0].defined() ? grads[0].item<double>() : 0.0;
+    at::Tensor ga, gb;
+    if (go == 0) {
+      ga = torch::zeros_like(Ac);
+      gb = torch::zeros_like(Bc);
+    } else {
+      ga = torch::empty_like(Ac);
+      gb = torch::empty_like(Bc);
+      const Block ba{Ac.data_ptr<double>(), nullptr, ptr(s[5]), ptr(s[6])};
+      const Block bb{Bc.data_ptr<double>(), nullptr, ptr(s[7]), ptr(s[8])};
+      const int64_t* pp = pairs.numel() > 0 ? pairs.data_ptr<int64_t>() : nullptr;
+      const int64_t* off = offsets.data_ptr<int64_t>();
+      const int64_t* inc = incidence.numel() > 0 ? incidence.data_ptr<int64_t>() : nullptr;
+      double* pa = ga.data_ptr<double>();
+      double* pb = gb.data_ptr<double>();
+      switch (k) {
+        case 6: pair_backward<6>(go, ba, bb, m, pp, off, inc, ptr(es), ptr(fs), pa, pb); break;
+        case 9: pair_backward<9>(go, ba, bb, m, pp, off, inc, ptr(es), ptr(fs), pa, pb); break;
+        default: pair_backward<3>(go, ba, bb, m, pp, off, inc, ptr(es), ptr(fs), pa, pb); break;
+      }
+    }
+    tensor_list out(12);
+    out[0] = ga;
+    out[1] = gb;
+    return out;
+  }
+
+ private:
+  static const double* ptr(const at::Tensor& t) { return t.numel() > 0 ? t.data_ptr<double>() : nullptr; }
+  static double* ptr(at::Tensor& t) { return t.numel() > 0 ? t.data_ptr<double>() : nullptr; }
+};
+
 class HandlePointsFn : public torch::autograd::Function<HandlePointsFn> {
  public:
   static at::Tensor forward(AutogradContext* ctx, const at::Tensor& V, const at::Tensor& corners,
@@ -251,25 +430,33 @@ void check_f64(const at::Tensor& t, const char* fn, const char* arg) {
 
 }  // namespace
 
-at::Tensor difference_norm_loss(const at::Tensor& P, const FaceGraph& graph, const at::Tensor& pair_weights,
-                                const at::Tensor& reference, const at::Tensor& face_weights, RegNorm norm) {
+namespace {
+void check_terms(const at::Tensor& P, const FaceGraph& graph, const at::Tensor& pair_weights,
+                 const at::Tensor& reference, const at::Tensor& face_weights, const char* name) {
   const char* fn = "difference_norm_loss";
-  DRAGD3D_CHECK(P.defined() && P.dim() == 2 && P.size(0) == graph.num_faces && (P.size(1) == 3 || P.size(1) == 6 || P.size(1) == 9),
-                "{}: P must have shape [{}, 3|6|9]", fn, graph.num_faces);
-  check_f64(P, fn, "P");
+  DRAGD3D_CHECK(P.defined() && P.dim() == 2 && P.size(0) == graph.num_faces &&
+                    (P.size(1) == 3 || P.size(1) == 6 || P.size(1) == 9),
+                "{}: {} must have shape [{}, 3|6|9]", fn, name, graph.num_faces);
+  check_f64(P, fn, name);
   if (pair_weights.defined()) {
     check_f64(pair_weights, fn, "pair_weights");
     DRAGD3D_CHECK(pair_weights.dim() == 1 && pair_weights.size(0) == graph.num_pairs(),
-                  "{}: pair_weights must have shape [{}]", fn, graph.num_pairs());
+                  "{}: pair_weights of {} must have shape [{}]", fn, name, graph.num_pairs());
   }
   if (face_weights.defined()) {
     check_f64(face_weights, fn, "face_weights");
     check_f64(reference, fn, "reference");
     DRAGD3D_CHECK(face_weights.dim() == 1 && face_weights.size(0) == graph.num_faces,
-                  "{}: face_weights must have shape [{}]", fn, graph.num_faces);
-    DRAGD3D_CHECK(reference.dim() == 1 && reference.size(0) == P.size(1), "{}: reference must have shape [{}]", fn,
-                  P.size(1));
+                  "{}: face_weights of {} must have shape [{}]", fn, name, graph.num_faces);
+    DRAGD3D_CHECK(reference.dim() == 1 && reference.size(0) == P.size(1), "{}: reference of {} must have shape [{}]",
+                  fn, name, P.size(1));
   }
+}
+}  // namespace
+
+at::Tensor difference_norm_loss(const at::Tensor& P, const FaceGraph& graph, const at::Tensor& pair_weights,
+                                const at::Tensor& reference, const at::Tensor& face_weights, RegNorm norm) {
+  check_terms(P, graph, pair_weights, reference, face_weights, "P");
   // Absent terms travel as empty tensors: autograd functions reject undefined tensor inputs.
   const at::Tensor none = torch::empty({0}, P.options());
   return DifferenceNormLossFn::apply(P, graph.pairs, graph.offsets, graph.incidence,
@@ -277,6 +464,20 @@ at::Tensor difference_norm_loss(const at::Tensor& P, const FaceGraph& graph, con
                                      face_weights.defined() ? reference.contiguous() : none,
                                      face_weights.defined() ? face_weights.contiguous() : none,
                                      norm == RegNorm::Squared);
+}
+
+at::Tensor difference_norm_loss(const at::Tensor& A, const DifferenceTerms& a, const at::Tensor& B,
+                                const DifferenceTerms& b, const FaceGraph& graph, RegNorm norm) {
+  check_terms(A, graph, a.pair_weights, a.reference, a.face_weights, "A");
+  check_terms(B, graph, b.pair_weights, b.reference, b.face_weights, "B");
+  DRAGD3D_CHECK(A.size(1) == B.size(1), "difference_norm_loss: A and B must have the same columns, got {} and {}",
+                A.size(1), B.size(1));
+  const at::Tensor none = torch::empty({0}, A.options());
+  auto pw = [&](const DifferenceTerms& t) { return t.pair_weights.defined() ? t.pair_weights.contiguous() : none; };
+  auto ref = [&](const DifferenceTerms& t) { return t.face_weights.defined() ? t.reference.contiguous() : none; };
+  auto fw = [&](const DifferenceTerms& t) { return t.face_weights.defined() ? t.face_weights.contiguous() : none; };
+  return DifferenceNormPairFn::apply(A, B, graph.pairs, graph.offsets, graph.incidence, pw(a), ref(a), fw(a), pw(b),
+                                     ref(b), fw(b), norm == RegNorm::Squared);
 }
 
 at::Tensor handle_points(const at::Tensor& V, const at::Tensor& corners, const at::Tensor& barycentric) {

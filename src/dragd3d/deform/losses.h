@@ -46,6 +46,21 @@ FaceGraph face_graph(const Eigen::MatrixXi& F);
 at::Tensor difference_norm_loss(const at::Tensor& P, const FaceGraph& graph, const at::Tensor& pair_weights,
                                 const at::Tensor& reference, const at::Tensor& face_weights, RegNorm norm);
 
+/// The weights of one parameter block's terms in difference_norm_loss: `pair_weights` [E]
+/// (undefined: no neighbour term), `reference` [k] and `face_weights` [m] (undefined: no
+/// identity term).
+struct DifferenceTerms {
+  at::Tensor pair_weights, reference, face_weights;
+};
+
+/// difference_norm_loss(A, graph, a…) + difference_norm_loss(B, graph, b…) in one pass over the
+/// edges and faces (and one CSR gather in the backward): L_reg of the rotation-stretch
+/// parameterisation, A = rotation and B = stretch. `A`, `B` [m, k] float64 with the same k ∈ {3,
+/// 6, 9}. Bit-identical to the sum of the two calls, value and gradients. Returns a 0-d tensor.
+/// \throw InvalidInput as difference_norm_loss.
+at::Tensor difference_norm_loss(const at::Tensor& A, const DifferenceTerms& a, const at::Tensor& B,
+                                const DifferenceTerms& b, const FaceGraph& graph, RegNorm norm);
+
 /// Tracked surface points Σ_c β_kc V[corner_kc]: `V` [n, 3] float64 (differentiable),
 /// `corners` [h, 3] int64 (vertex indices into V), `barycentric` [h, 3] float64. Returns [h, 3].
 at::Tensor handle_points(const at::Tensor& V, const at::Tensor& corners, const at::Tensor& barycentric);

@@ -64,55 +64,64 @@ void check_jacobians(const at::Tensor& J, const char* fn) {
 
 constexpr int64_t kGrain = 256;
 
+// Per face, the forward keeps what the backward needs: the 6-D frame's cache (R, |a|, |x × b|)
+// and P = S·J, so the backward rebuilds neither (no square roots or divisions twice).
+constexpr int kCache = kRotation6dCacheSize + 9;
+
 class DeformedJacobiansFn : public torch::autograd::Function<DeformedJacobiansFn> {
  public:
   static at::Tensor forward(AutogradContext* ctx, const at::Tensor& r6, const at::Tensor& s6, const at::Tensor& J) {
     const at::Tensor rc = r6.contiguous(), sc = s6.contiguous(), Jc = J.contiguous();
     const int64_t m = rc.size(0);
     at::Tensor M = torch::empty({m, 3, 3}, rc.options());
+    at::Tensor cache = torch::empty({m, kCache}, rc.options());
     const double* r = rc.data_ptr<double>();
     const double* s = sc.data_ptr<double>();
     const double* j = Jc.data_ptr<double>();
     double* out = M.data_ptr<double>();
+    double* pc = cache.data_ptr<double>();
     at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
       for (int64_t i = b; i < e; ++i) {
-        const Mat3 R = rotation_from_6d(r + 6 * i);
+        double* ci = pc + kCache * i;
+        const Mat3 R = rotation_from_6d(r + 6 * i, ci);
         const Mat3 S = stretch_from_6d(s + 6 * i);
         Eigen::Map<const RowMat3> Ji(j + 9 * i);
+        Eigen::Map<Mat3> Pi(ci + kRotation6dCacheSize);  // column-major, as the Mat3 it replaces
+        Pi = S * Ji;
         Eigen::Map<RowMat3> Mi(out + 9 * i);
-        Mi.noalias() = R * (S * Ji);
+        Mi.noalias() = R * Pi;
       }
     });
-    ctx->save_for_backward({rc, sc, Jc});
+    ctx->save_for_backward({rc, Jc, cache});
     return M;
   }
 
   static tensor_list backward(AutogradContext* ctx, tensor_list grads) {
     const auto saved = ctx->get_saved_variables();
     const at::Tensor& rc = saved[0];
-    const at::Tensor& sc = saved[1];
-    const at::Tensor& Jc = saved[2];
-    if (!grads[0].defined()) return {torch::zeros_like(rc), torch::zeros_like(sc), at::Tensor()};
+    const at::Tensor& Jc = saved[1];
+    const at::Tensor& cache = saved[2];
+    if (!grads[0].defined()) return {torch::zeros_like(rc), torch::zeros_like(rc), at::Tensor()};
     const at::Tensor gM = grads[0].contiguous();
     const int64_t m = rc.size(0);
-    at::Tensor gr = torch::empty_like(rc), gs = torch::empty_like(sc);
+    at::Tensor gr = torch::empty_like(rc), gs = torch::empty_like(rc);
     const double* r = rc.data_ptr<double>();
-    const double* s = sc.data_ptr<double>();
     const double* j = Jc.data_ptr<double>();
+    const double* pc = cache.data_ptr<double>();
     const double* g = gM.data_ptr<double>();
     double* pgr = gr.data_ptr<double>();
     double* pgs = gs.data_ptr<double>();
     at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
       for (int64_t i = b; i < e; ++i) {
-        const Mat3 R = rotation_from_6d(r + 6 * i);
-        const Mat3 S = stretch_from_6d(s + 6 * i);
+        const double* ci = pc + kCache * i;
+        Eigen::Map<const Mat3> R(ci);
+        Eigen::Map<const Mat3> P(ci + kRotation6dCacheSize);
         Eigen::Map<const RowMat3> Ji(j + 9 * i);
         Eigen::Map<const RowMat3> Gi(g + 9 * i);
-        const Mat3 P = S * Ji;
         const Mat3 GR = Gi * P.transpose();
         const Mat3 GP = R.transpose() * Gi;
         const Mat3 GS = GP * Ji.transpose();
-        rotation_from_6d_backward(r + 6 * i, GR, pgr + 6 * i);
+        rotation_from_6d_backward_cached(r + 6 * i, ci, GR, pgr + 6 * i);
         stretch_from_6d_backward(GS, pgs + 6 * i);
       }
     });

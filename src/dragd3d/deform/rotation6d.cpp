@@ -33,24 +33,51 @@ Eigen::Matrix3d rotation_from_6d(const double* r6) {
   return R;
 }
 
-void rotation_from_6d_backward(const double* r6, const Eigen::Matrix3d& G, double* g6) {
-  const Frame f = frame_from_6d(r6);
+namespace {
+// The reverse mode of the construction, from the forward's x, z, |a|, |w|.
+void frame_backward(const Eigen::Vector3d& x, const Eigen::Vector3d& z, double na, double nw, const double* r6,
+                    const Eigen::Matrix3d& G, double* g6) {
   const Eigen::Vector3d b(r6[3], r6[4], r6[5]);
   const Eigen::Vector3d gy = G.col(1);
   // y = z × x:  dℓ = dz·(x × g_y) + dx·(g_y × z)
-  Eigen::Vector3d gz = G.col(2) + f.x.cross(gy);
-  Eigen::Vector3d gx = G.col(0) + gy.cross(f.z);
+  Eigen::Vector3d gz = G.col(2) + x.cross(gy);
+  Eigen::Vector3d gx = G.col(0) + gy.cross(z);
   // z = w/|w|
-  const Eigen::Vector3d gw = (gz - f.z * f.z.dot(gz)) / f.nw;
+  const Eigen::Vector3d gw = (gz - z * z.dot(gz)) / nw;
   // w = x × b:  dℓ = dx·(b × g_w) + db·(g_w × x)
   gx += b.cross(gw);
-  const Eigen::Vector3d gb = gw.cross(f.x);
+  const Eigen::Vector3d gb = gw.cross(x);
   // x = a/|a|
-  const Eigen::Vector3d ga = (gx - f.x * f.x.dot(gx)) / f.na;
+  const Eigen::Vector3d ga = (gx - x * x.dot(gx)) / na;
   for (int k = 0; k < 3; ++k) {
     g6[k] = ga[k];
     g6[3 + k] = gb[k];
   }
+}
+}  // namespace
+
+void rotation_from_6d_backward(const double* r6, const Eigen::Matrix3d& G, double* g6) {
+  const Frame f = frame_from_6d(r6);
+  frame_backward(f.x, f.z, f.na, f.nw, r6, G, g6);
+}
+
+Eigen::Matrix3d rotation_from_6d(const double* r6, double* cache) {
+  const Frame f = frame_from_6d(r6);
+  Eigen::Matrix3d R;
+  R.col(0) = f.x;
+  R.col(1) = f.y;
+  R.col(2) = f.z;
+  Eigen::Map<Eigen::Matrix3d> C(cache);
+  C = R;
+  cache[9] = f.na;
+  cache[10] = f.nw;
+  return R;
+}
+
+void rotation_from_6d_backward_cached(const double* r6, const double* cache, const Eigen::Matrix3d& G, double* g6) {
+  const Eigen::Vector3d x(cache[0], cache[1], cache[2]);
+  const Eigen::Vector3d z(cache[6], cache[7], cache[8]);
+  frame_backward(x, z, cache[9], cache[10], r6, G, g6);
 }
 
 Eigen::Matrix3d stretch_from_6d(const double* s) {

@@ -20,6 +20,19 @@ Eigen::Matrix3d rotation_from_6d(const double* r6);
 /// overwritten).
 void rotation_from_6d_backward(const double* r6, const Eigen::Matrix3d& G, double* g6);
 
+/// What the reverse mode needs of one forward evaluation, so a fused kernel builds the frame once
+/// per face and iteration: R (column-major, i.e. the columns x, y, z; 9 values) followed by |a| and
+/// |x × b| (11 values).
+inline constexpr int kRotation6dCacheSize = 11;
+
+/// rotation_from_6d that also writes the cache (`cache`: kRotation6dCacheSize values). Returns R,
+/// bit-identical to rotation_from_6d.
+Eigen::Matrix3d rotation_from_6d(const double* r6, double* cache);
+
+/// rotation_from_6d_backward from a cache written by rotation_from_6d(r6, cache); bit-identical
+/// to the uncached form.
+void rotation_from_6d_backward_cached(const double* r6, const double* cache, const Eigen::Matrix3d& G, double* g6);
+
 /// Symmetric S from s6 = (s00 s01 s02 s11 s12 s22). Identity: (1,0,0,1,0,1).
 Eigen::Matrix3d stretch_from_6d(const double* s6);
 
