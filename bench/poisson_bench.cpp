@@ -74,6 +74,12 @@ void BM_PoissonIteration(benchmark::State& state) {
   Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> X(V.rows(), 3);
   dragd3d::JacobianStack gM(M.rows(), 3);
   const Eigen::MatrixXd b = dV;
+  // One untimed round first, as in an optimisation loop that runs thousands: the first touch of
+  // the output pages and of CHOLMOD's solve workspace (page faults, 40 MB of dM at 560k faces)
+  // is not per-iteration work, and with 3 timed rounds at 560k it dominated the figure.
+  solver.solve(M.data(), X.data());
+  solver.solve_adjoint(dV.data(), X.data(), gM.data());
+  benchmark::DoNotOptimize(solver.solve_raw(solver.solve_raw(b)).data());
   double t_iter = 0, t_raw = 0;
   for (auto _ : state) {
     const double t0 = wall_seconds();

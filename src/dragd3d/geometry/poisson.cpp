@@ -344,13 +344,17 @@ void PoissonSolver::solve(const double* M, double* V_out) const {
     if (s.anchors_all) {
       for (int r = 0; r < 3; ++r) {
         const double* xr = x + static_cast<size_t>(r) * nf;
-        double l = 0.0, h = 0.0;  // the pinned vertex
-        for (int i = 0; i < nf; ++i) {
-          l = std::min(l, xr[i]);
-          h = std::max(h, xr[i]);
+        double l0 = 0.0, h0 = 0.0, l1 = 0.0, h1 = 0.0;  // the pinned vertex; two chains each
+        int i = 0;
+        for (; i + 1 < nf; i += 2) {
+          l0 = std::min(l0, xr[i]);
+          h0 = std::max(h0, xr[i]);
+          l1 = std::min(l1, xr[i + 1]);
+          h1 = std::max(h1, xr[i + 1]);
         }
-        lo[r] = l;
-        hi[r] = h;
+        if (i < nf) l0 = std::min(l0, xr[i]), h0 = std::max(h0, xr[i]);
+        lo[r] = std::min(l0, l1);
+        hi[r] = std::max(h0, h1);
       }
     } else {
       for (int r = 0; r < 3; ++r) {
@@ -381,17 +385,25 @@ void PoissonSolver::solve_adjoint(const double* dV, const double* V_solved, doub
   Impl& s = *impl_;
   const int nf = s.n_free(), n = s.n();
   std::lock_guard<std::mutex> lock(s.mutex);
+  const bool soft = s.options.boundary == BoundaryMode::Soft;
+  // Σ_v dV in vertex order (Soft pins vertex 0 only, and the free vertices come in order).
+  double total[3] = {0, 0, 0};
+  if (soft)
+    for (int r = 0; r < 3; ++r) total[r] = dV[r];
   double* b = s.rhs_buffer();
   for (int i = 0; i < nf; ++i) {
     const double* g = dV + 3 * s.free_to_full[i];
     b[i] = g[0];
     b[nf + i] = g[1];
     b[2 * nf + i] = g[2];
+    total[0] += g[0];
+    total[1] += g[1];
+    total[2] += g[2];
   }
-  if (s.options.boundary == BoundaryMode::Soft) {
+  if (soft) {
     // Re-centring V = x − (max_a x + min_a x)/2 + c₀: the first arg-max / arg-min anchor of each
     // coordinate carries −½ of the total gradient (a subgradient at ties).
-    double total[3] = {0, 0, 0}, vmax[3], vmin[3];
+    double vmax[3], vmin[3];
     int amax[3], amin[3];
     for (int r = 0; r < 3; ++r) {
       amax[r] = amin[r] = s.anchors[0];
@@ -400,14 +412,11 @@ void PoissonSolver::solve_adjoint(const double* dV, const double* V_solved, doub
     if (s.anchors_all) {
       for (int v = 0; v < n; ++v)
         for (int r = 0; r < 3; ++r) {
-          total[r] += dV[3 * v + r];
           const double x = V_solved[3 * v + r];
           if (x > vmax[r]) vmax[r] = x, amax[r] = v;
           if (x < vmin[r]) vmin[r] = x, amin[r] = v;
         }
     } else {
-      for (int v = 0; v < n; ++v)
-        for (int r = 0; r < 3; ++r) total[r] += dV[3 * v + r];
       for (int a : s.anchors)
         for (int r = 0; r < 3; ++r) {
           const double x = V_solved[3 * a + r];
