@@ -206,12 +206,13 @@ class DifferenceNormLossFn : public torch::autograd::Function<DifferenceNormLoss
   }
 };
 
-// Two parameter blocks A, B ([m, K] each) over the same graph in one pass. The forward keeps one
-// derivative scale per edge and block ([E, 2]: dn/dd = scale·d with d = P_i − P_j) and per face
-// and block ([m, 2], d = P_f − p_ref) instead of K-vectors: the backward recomputes d from the
-// parameters it gathers anyway (the same subtraction, so the same bits) and the forward writes
-// 1/K of the memory. Each block's total is accumulated exactly as difference_norm_forward does
-// (edges in order, then faces in order), so the pair equals two single calls bit for bit.
+// Two parameter blocks A, B ([m, K] each) over the same graph in one pass. The stored derivatives
+// are [E, 2K] per edge and [m, 2K] per face (A's K values, then B's; zeros for an absent term),
+// so the backward is one gather per face over its CSR edges for both blocks. (Storing one scale
+// per edge and recomputing the differences in the gather was measured slower: it gathers four
+// parameter rows per incidence instead of one contiguous derivative row.) Each block's total is
+// accumulated exactly as difference_norm_forward does (edges in order, then faces in order), so
+// the pair equals two single calls bit for bit.
 struct Block {
   const double* p;  // [m, K]
   const double* w;  // [E] or null
@@ -219,23 +220,10 @@ struct Block {
   const double* u;  // [m] or null
 };
 
-// n(d)·w and the scale of its derivative (dn/dd·w = scale·d; see norm_and_grad).
 template <int K>
-inline double norm_and_scale(const double* d, double w, bool squared, double& scale) {
-  double s = 0;
-  for (int t = 0; t < K; ++t) s += d[t] * d[t];
-  if (squared) {
-    scale = 2 * w;
-    return w * s;
-  }
-  const double n = std::sqrt(s);
-  scale = n > 0 ? w / n : 0.0;  // torch.norm's subgradient 0 at 0
-  return w * n;
-}
-
-template <int K>
-void pair_forward(const Block& A, const Block& B, int64_t m, const int64_t* pp, int64_t E, bool squared, double* es,
-                  double* fs, double& total_a, double& total_b) {
+void pair_forward(const Block& A, const Block& B, int64_t m, const int64_t* pp, int64_t E, bool squared, double* eg,
+                  double* fg, double& total_a, double& total_b) {
+  constexpr int K2 = 2 * K;
   const int64_t rows = std::max(E, m);
   std::vector<double> va(rows), vb(rows);
   total_a = total_b = 0;
@@ -244,14 +232,18 @@ void pair_forward(const Block& A, const Block& B, int64_t m, const int64_t* pp, 
       double d[K];
       for (int64_t i = b; i < e; ++i) {
         const int64_t fi = pp[2 * i], fj = pp[2 * i + 1];
-        es[2 * i] = es[2 * i + 1] = 0;
+        double* g = eg + K2 * i;
         if (A.w) {
           for (int t = 0; t < K; ++t) d[t] = A.p[K * fi + t] - A.p[K * fj + t];
-          va[i] = norm_and_scale<K>(d, A.w[i], squared, es[2 * i]);
+          va[i] = norm_and_grad<K>(d, A.w[i], squared, g);
+        } else {
+          for (int t = 0; t < K; ++t) g[t] = 0;
         }
         if (B.w) {
           for (int t = 0; t < K; ++t) d[t] = B.p[K * fi + t] - B.p[K * fj + t];
-          vb[i] = norm_and_scale<K>(d, B.w[i], squared, es[2 * i + 1]);
+          vb[i] = norm_and_grad<K>(d, B.w[i], squared, g + K);
+        } else {
+          for (int t = 0; t < K; ++t) g[K + t] = 0;
         }
       }
     });
@@ -264,14 +256,18 @@ void pair_forward(const Block& A, const Block& B, int64_t m, const int64_t* pp, 
     at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
       double d[K];
       for (int64_t i = b; i < e; ++i) {
+        double* g = fg + K2 * i;
         for (int h = 0; h < 2; ++h) {
           const Block& X = h == 0 ? A : B;
           double& val = h == 0 ? va[i] : vb[i];
-          fs[2 * i + h] = 0;
-          val = 0;
-          if (!X.u || X.u[i] == 0) continue;
+          double* gx = g + h * K;
+          if (!X.u || X.u[i] == 0) {
+            val = 0;
+            for (int t = 0; t < K; ++t) gx[t] = 0;
+            continue;
+          }
           for (int t = 0; t < K; ++t) d[t] = X.p[K * i + t] - X.r[t];
-          val = norm_and_scale<K>(d, X.u[i], squared, fs[2 * i + h]);
+          val = norm_and_grad<K>(d, X.u[i], squared, gx);
         }
       }
     });
@@ -282,41 +278,26 @@ void pair_forward(const Block& A, const Block& B, int64_t m, const int64_t* pp, 
   }
 }
 
-// Per face: its identity term's derivative, then ± each incident edge's, in CSR order (as
-// difference_norm_backward), times `go`.
 template <int K>
-void pair_backward(double go, const Block& A, const Block& B, int64_t m, const int64_t* pp, const int64_t* off,
-                   const int64_t* inc, const double* es, const double* fs, double* ga, double* gb) {
+void pair_backward(double go, int64_t m, const int64_t* off, const int64_t* inc, const double* eg, const double* fg,
+                   double* ga, double* gb) {
+  constexpr int K2 = 2 * K;
   at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
     for (int64_t i = b; i < e; ++i) {
-      double acc_a[K], acc_b[K];
-      if (fs) {
-        const double sa = fs[2 * i], sb = fs[2 * i + 1];
-        for (int t = 0; t < K; ++t) {
-          acc_a[t] = A.u ? sa * (A.p[K * i + t] - A.r[t]) : 0.0;
-          acc_b[t] = B.u ? sb * (B.p[K * i + t] - B.r[t]) : 0.0;
-        }
-      } else {
-        for (int t = 0; t < K; ++t) acc_a[t] = acc_b[t] = 0.0;
-      }
-      if (es)
+      double acc[K2];
+      for (int t = 0; t < K2; ++t) acc[t] = fg ? fg[K2 * i + t] : 0.0;
+      if (eg)
         for (int64_t q = off[i]; q < off[i + 1]; ++q) {
           const int64_t code = inc[q];
-          const int64_t edge = (code > 0 ? code : -code) - 1;
-          const int64_t fi = pp[2 * edge], fj = pp[2 * edge + 1];
-          const double sa = es[2 * edge], sb = es[2 * edge + 1];
-          const double *ai = A.p + K * fi, *aj = A.p + K * fj, *bi = B.p + K * fi, *bj = B.p + K * fj;
-          if (code > 0) {
-            for (int t = 0; t < K; ++t) acc_a[t] += sa * (ai[t] - aj[t]);
-            for (int t = 0; t < K; ++t) acc_b[t] += sb * (bi[t] - bj[t]);
-          } else {
-            for (int t = 0; t < K; ++t) acc_a[t] -= sa * (ai[t] - aj[t]);
-            for (int t = 0; t < K; ++t) acc_b[t] -= sb * (bi[t] - bj[t]);
-          }
+          const double* ge = eg + K2 * ((code > 0 ? code : -code) - 1);
+          if (code > 0)
+            for (int t = 0; t < K2; ++t) acc[t] += ge[t];
+          else
+            for (int t = 0; t < K2; ++t) acc[t] -= ge[t];
         }
       for (int t = 0; t < K; ++t) {
-        ga[K * i + t] = go * acc_a[t];
-        gb[K * i + t] = go * acc_b[t];
+        ga[K * i + t] = go * acc[t];
+        gb[K * i + t] = go * acc[K + t];
       }
     }
   });
@@ -332,46 +313,45 @@ class DifferenceNormPairFn : public torch::autograd::Function<DifferenceNormPair
     const int64_t m = Ac.size(0), k = Ac.size(1), E = pairs.size(0);
     const bool has_pairs = wa.numel() > 0 || wb.numel() > 0, has_faces = ua.numel() > 0 || ub.numel() > 0;
     const at::Tensor none = torch::empty({0}, Ac.options());
-    at::Tensor es = has_pairs ? torch::empty({E, 2}, Ac.options()) : none;
-    at::Tensor fs = has_faces ? torch::empty({m, 2}, Ac.options()) : none;
+    at::Tensor eg = has_pairs ? torch::empty({E, 2 * k}, Ac.options()) : none;
+    at::Tensor fg = has_faces ? torch::empty({m, 2 * k}, Ac.options()) : none;
     const Block ba{Ac.data_ptr<double>(), ptr(wa), ptr(ra), ptr(ua)};
     const Block bb{Bc.data_ptr<double>(), ptr(wb), ptr(rb), ptr(ub)};
     const int64_t* pp = has_pairs ? pairs.data_ptr<int64_t>() : nullptr;
     double ta = 0, tb = 0;
     switch (k) {
-      case 6: pair_forward<6>(ba, bb, m, pp, E, squared, ptr(es), ptr(fs), ta, tb); break;
-      case 9: pair_forward<9>(ba, bb, m, pp, E, squared, ptr(es), ptr(fs), ta, tb); break;
-      case 3: pair_forward<3>(ba, bb, m, pp, E, squared, ptr(es), ptr(fs), ta, tb); break;
+      case 6: pair_forward<6>(ba, bb, m, pp, E, squared, ptr(eg), ptr(fg), ta, tb); break;
+      case 9: pair_forward<9>(ba, bb, m, pp, E, squared, ptr(eg), ptr(fg), ta, tb); break;
+      case 3: pair_forward<3>(ba, bb, m, pp, E, squared, ptr(eg), ptr(fg), ta, tb); break;
       default: throw InvalidInput(fmt::format("difference_norm_loss: A and B must have 3, 6 or 9 columns, got {}", k));
     }
-    ctx->save_for_backward({Ac, Bc, pairs, offsets, incidence, ra, ua, rb, ub, es, fs});
+    ctx->save_for_backward({offsets, incidence, eg, fg});
+    ctx->saved_data["m"] = m;
+    ctx->saved_data["k"] = k;
     return torch::tensor(ta + tb, Ac.options());
   }
 
   static tensor_list backward(AutogradContext* ctx, tensor_list grads) {
     const auto s = ctx->get_saved_variables();
-    const at::Tensor &Ac = s[0], &Bc = s[1], &pairs = s[2], &offsets = s[3], &incidence = s[4];
-    const at::Tensor &es = s[9], &fs = s[10];
-    const int64_t m = Ac.size(0), k = Ac.size(1);
+    const at::Tensor &offsets = s[0], &incidence = s[1], &eg = s[2], &fg = s[3];
+    const int64_t m = ctx->saved_data["m"].toInt(), k = ctx->saved_data["k"].toInt();
+    const auto opts = torch::TensorOptions().dtype(torch::kFloat64);
     const double go = grads[0].defined() ? grads[0].item<double>() : 0.0;
     at::Tensor ga, gb;
     if (go == 0) {
-      ga = torch::zeros_like(Ac);
-      gb = torch::zeros_like(Bc);
+      ga = torch::zeros({m, k}, opts);
+      gb = torch::zeros({m, k}, opts);
     } else {
-      ga = torch::empty_like(Ac);
-      gb = torch::empty_like(Bc);
-      const Block ba{Ac.data_ptr<double>(), nullptr, ptr(s[5]), ptr(s[6])};
-      const Block bb{Bc.data_ptr<double>(), nullptr, ptr(s[7]), ptr(s[8])};
-      const int64_t* pp = pairs.numel() > 0 ? pairs.data_ptr<int64_t>() : nullptr;
+      ga = torch::empty({m, k}, opts);
+      gb = torch::empty({m, k}, opts);
       const int64_t* off = offsets.data_ptr<int64_t>();
       const int64_t* inc = incidence.numel() > 0 ? incidence.data_ptr<int64_t>() : nullptr;
       double* pa = ga.data_ptr<double>();
       double* pb = gb.data_ptr<double>();
       switch (k) {
-        case 6: pair_backward<6>(go, ba, bb, m, pp, off, inc, ptr(es), ptr(fs), pa, pb); break;
-        case 9: pair_backward<9>(go, ba, bb, m, pp, off, inc, ptr(es), ptr(fs), pa, pb); break;
-        default: pair_backward<3>(go, ba, bb, m, pp, off, inc, ptr(es), ptr(fs), pa, pb); break;
+        case 6: pair_backward<6>(go, m, off, inc, ptr(eg), ptr(fg), pa, pb); break;
+        case 9: pair_backward<9>(go, m, off, inc, ptr(eg), ptr(fg), pa, pb); break;
+        default: pair_backward<3>(go, m, off, inc, ptr(eg), ptr(fg), pa, pb); break;
       }
     }
     tensor_list out(12);
