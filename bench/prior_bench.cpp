@@ -2,7 +2,7 @@
 // diffusion_prior.h), with the tiny-sd2 golden model on the chair case: render (deformed +
 // reference), VAE encode (both), UNet (one batch) + guidance, backward (VAE encoder, renderer,
 // Poisson adjoint), forward geometry (Poisson) and Adan, as milliseconds and as a ratio to the
-// geometry-only iteration measured in the same run. 4 views, at 64² and 256² renders. The tiny
+// geometry-only iteration measured in the same run. 4 views, at 64² and 128² renders (with and without VAE checkpointing). The tiny
 // model makes the network cheap, so this shows what the renderer and the plumbing cost; the full
 // SD 2.1-base figure needs a GPU (scripts/gpu-bench.sh).
 //
@@ -113,12 +113,13 @@ void BM_PriorIteration(benchmark::State& state) {
 BENCHMARK(BM_PriorIteration)
     ->ArgNames({"res", "ckpt"})
     ->Args({64, 0})
-    ->Args({256, 0})
-    ->Args({256, 1})
+    ->Args({128, 0})
+    ->Args({128, 1})
     ->Unit(benchmark::kMillisecond)
     ->MinTime(3.0);
 
 int main(int argc, char** argv) {
+  configure_allocator();  // as the CLI
   at::set_num_threads(thread_count());
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
