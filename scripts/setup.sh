@@ -53,5 +53,5 @@ cmake --build build
 if [ "$run_example" = 1 ]; then
   echo "==> running the example edit: examples/elephant_trunk.json"
   ./build/app/dragd3d edit examples/elephant_trunk.json --out out/elephant_trunk
-  echo "==> done: results in out/elephant_trunk (mesh, before/after renders, log.jsonl)"
+  echo "==> done: results in out/elephant_trunk (open report.html: before/after, loss curves, timings; the mesh, previews, log.jsonl)"
 fi
