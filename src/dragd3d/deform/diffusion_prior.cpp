@@ -89,7 +89,6 @@ struct DiffusionPrior::Impl {
   torch::Device render_device{torch::kCPU};
   c10::ScalarType dtype = torch::kFloat32;
   c10::ScalarType render_dtype = torch::kFloat32;
-  std::unique_ptr<StableDiffusionPipeline> pipe;
   UNet2DConditionModel unet;
   AutoencoderKL vae;
   std::unique_ptr<NoiseSchedule> schedule;
@@ -156,8 +155,9 @@ DiffusionPrior::DiffusionPrior(const Mesh& mesh, const Normalisation& normalisat
   m.vae.set_requires_grad(false);
   m.schedule = std::make_unique<NoiseSchedule>(
       SchedulerConfig::from_json_file(s.model_dir / "scheduler" / "scheduler_config.json"));
+  // The prompts are encoded once; the text encoder is freed with `pipe` (UNet and VAE handles share
+  // their weights with it).
   m.embeddings = encode_view_prompts(pipe->tokenizer(), pipe->text_encoder(), s.prompt, s.negative_prompt);
-  m.pipe = std::move(pipe);
   m.render_dtype = dtype == torch::kFloat64 ? torch::kFloat64 : torch::kFloat32;
   m.reference = to_device(make_render_mesh(mesh, normalisation, m.render_dtype), m.render_device);
   const double scaling = m.vae.scaling_factor();
