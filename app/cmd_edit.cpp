@@ -152,7 +152,11 @@ std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mes
   ps.dtype = spec.dtype;
   ps.vae_checkpointing = spec.vae_checkpointing;
   ps.seed = spec.seed;
-  DiffusionPrior::check_settings(ps);
+  try {  // dtype against device etc., before the (slow) load; the message names the spec
+    DiffusionPrior::check_settings(ps);
+  } catch (const InvalidInput& e) {
+    throw InvalidInput(fmt::format("{}: {}", spec.name, e.what()));
+  }
   if (!quiet) {
     const std::string where = ps.model_dir.string() == spec.model ? "" : " from " + ps.model_dir.string();
     std::printf("loading %s%s (%s, %s)\n", spec.model.c_str(), where.c_str(), spec.device.c_str(), spec.dtype.c_str());

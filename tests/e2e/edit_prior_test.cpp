@@ -103,8 +103,8 @@ TEST(EditPrior, BadInputsGiveOneClearLine) {
   };
   expect_error("--model " + quote(dir / "missing"), "model '" + (dir / "missing").string() + "': no such folder");
   expect_error("--model nobody/nothing", "--model /path/to/diffusers-folder");
-  expect_error("--model " + quote(tiny_sd2()) + " --dtype float16 --res 32", "dtype = \"float16\": the CPU runs");
-  expect_error("--model " + quote(tiny_sd2()) + " --device cuda --res 32", "device = \"cuda\"");
+  expect_error("--model " + quote(tiny_sd2()) + " --dtype float16 --res 32", "edit.json: dtype = \"float16\": the CPU runs");
+  expect_error("--model " + quote(tiny_sd2()) + " --device cuda --res 32", "edit.json: device = \"cuda\"");
   // Out of memory (here: the CPU allocator under a 2 GB address-space limit, 4 views at 2048²)
   // names the memory options and leaves nothing behind.
   const auto oom = test::run_command("ulimit -v 2000000 && " + quote(test::dragd3d_binary()) + " edit " +
