@@ -11,6 +11,7 @@
 #include "dragd3d/core/error.h"
 #include "dragd3d/core/log.h"
 #include "dragd3d/core/threads.h"
+#include "dragd3d/geometry/parallel.h"
 
 int main(int argc, char** argv) {
   dragd3d::configure_allocator();
@@ -38,6 +39,9 @@ int main(int argc, char** argv) {
   try {
     // LibTorch defaults to one thread here; use the machine (or DRAGD3D_THREADS).
     at::set_num_threads(dragd3d::thread_count());
+    if (const int ran = dragd3d::parallel_for_threads(); ran < at::get_num_threads())
+      dragd3d::log::warn("parallel loops run on {} of {} threads: this build lacks OpenMP (rebuild with "
+                         "scripts/setup.sh)", ran, at::get_num_threads());
     for (auto& [sub, action] : actions)
       if (sub->parsed()) return action();
     return 2;

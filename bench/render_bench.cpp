@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <filesystem>
 
+#include "dragd3d/core/threads.h"
 #include "dragd3d/mesh/mesh_io.h"
 #include "dragd3d/render/antialias.h"
 #include "dragd3d/render/interpolate.h"
@@ -106,4 +107,11 @@ BENCHMARK_CAPTURE(forward_backward, armadillo_52k, kArmadillo)->Unit(benchmark::
 
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  dragd3d::configure_allocator();  // as the CLI: large tensors stay mapped between calls
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

@@ -28,6 +28,13 @@ if(TORCH_CXX_FLAGS)
   separate_arguments(_torch_flags UNIX_COMMAND "${TORCH_CXX_FLAGS}")
   target_compile_options(dragd3d_torch INTERFACE ${_torch_flags})
 endif()
+# at::parallel_for is a header template: with LibTorch's OpenMP backend (Debian's and the official
+# builds: AT_PARALLEL_OPENMP in ATen/Config.h) its `#pragma omp parallel` is compiled in OUR
+# translation units, and without -fopenmp every one of our parallel loops silently runs on one
+# thread. Eigen's own OpenMP GEMM stays off: LibTorch owns the threads.
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+target_link_libraries(dragd3d_torch INTERFACE OpenMP::OpenMP_CXX)
+target_compile_definitions(dragd3d_torch INTERFACE EIGEN_DONT_PARALLELIZE)
 
 # SuiteSparse has no CMake config on Debian 12: wrap cholmod.h / libcholmod ourselves.
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)

@@ -132,8 +132,8 @@ TEST(Poisson, SoftKeepsTheAnchorBoundingBoxCentre) {
 TEST(Poisson, SplitFaceLoopsAreAdjointAndThreadIndependent) {
   Eigen::MatrixXd V;
   Eigen::MatrixXi F;
-  test::sphere_mesh(5, V, F);
-  ASSERT_GE(F.rows(), 4096);
+  test::sphere_mesh(6, V, F);
+  ASSERT_GE(F.rows(), 32768);  // kSplitFaces in poisson.cpp: the face loops run as two ranges
   std::vector<int> cap;  // Dirichlet vertices for the hard mode
   for (int v = 0; v < V.rows(); ++v)
     if (V(v, 2) < -0.8 * V.col(2).cwiseAbs().maxCoeff()) cap.push_back(v);

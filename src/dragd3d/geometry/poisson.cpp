@@ -26,9 +26,12 @@ inline void store2(double* p, Pair v) { std::memcpy(p, &v, sizeof v); }
 
 // The face loops run as this many fixed face ranges (at most that many threads), each forward
 // range into its own accumulator: the sums, and so the results, do not depend on the thread count.
-// Below kSplitFaces one range (a fork/join costs more than the loop).
+// Below kSplitFaces one range: measured on 2 cores (poisson_bench, 2 threads), splitting made the
+// iteration slower at 3.3k and 9.9k faces (ratio to 2 raw solves 1.39 → 1.44–1.53 and 1.31 →
+// 1.37: the fork/join and the woken thread cost more than half a loop) and faster at 89k and
+// 560k (1.17–1.22 → 1.15, 1.10 → 1.07).
 constexpr int kFaceRanges = 2;
-constexpr Eigen::Index kSplitFaces = 2048;
+constexpr Eigen::Index kSplitFaces = 32768;
 
 // Component id (0, 1, ...) of each vertex, over shared faces; unreferenced vertices get their own.
 std::vector<int> vertex_components(const Eigen::MatrixXi& F, int n) {
