@@ -1,14 +1,19 @@
-// CPU rasteriser: fixed-point edge functions (watertight), row bands per view as tiles,
-// at::parallel_for over (view, band); perspective-correct barycentrics from clip coordinates.
+// CPU rasteriser: fixed-point edge functions (watertight), row bands per view as tiles;
+// perspective-correct barycentrics from clip coordinates. Each (view, vertex) is projected once,
+// faces are set up and binned into bands in parallel over chunks of faces, and the (view, band)
+// tiles are handed to the threads one at a time.
 #include <ATen/ATen.h>
 #include <ATen/Parallel.h>
 
 #include <algorithm>
+#include <atomic>
+#include <cstdint>
 #include <cmath>
 #include <limits>
 #include <memory>
 #include <vector>
 
+#include "dragd3d/core/check.h"
 #include "dragd3d/render/rasterize_kernels.h"
 
 namespace dragd3d::detail {
@@ -18,68 +23,105 @@ namespace {
 constexpr int64_t kSub = 256;          // 8 sub-pixel bits
 constexpr double kMaxScreen = 2097152;  // 2^21 pixels: keeps edge products inside int64
 constexpr int kBand = 16;               // rows per tile
+constexpr int64_t kFaceChunk = 1024;    // faces per setup/binning task
+constexpr int32_t kCulled = std::numeric_limits<int32_t>::min();  // ScreenXY::X of a dropped vertex
 
-struct TriSetup {
-  int64_t X[3], Y[3];  // fixed-point screen positions, positive orientation (maybe 1 <-> 2 swapped)
-  double zn[3];        // NDC depth per (possibly swapped) corner
-  int64_t area;        // twice the signed area, > 0
-  int x0, x1, y0, y1;  // pixel range whose centres the bounding box may cover; x0 > x1: culled
-  bool incl[3];        // tie rule per edge k (edge from corner k+1 to k+2)
+// One (view, vertex) in fixed-point screen space. |X|, |Y| < 2^21·kSub = 2^29, so int32 holds
+// them and kCulled is never a valid position.
+struct ScreenXY {
+  int32_t X, Y;  // kCulled in X: w <= 0 (or NaN) or |screen| >= kMaxScreen
 };
 
 // Tie rule: a pixel centre exactly on an edge belongs to the triangle for which this is true;
 // for the same edge traversed the other way it is false, so shared edges are covered once.
 inline bool tie_includes(int64_t dx, int64_t dy) { return dy < 0 || (dy == 0 && dx > 0); }
 
+// std::llround for |v| < 2^52 without the libm call: v − trunc(v) is exact, and halves round
+// away from zero.
+inline int64_t round_half_away(double v) {
+  const int64_t t = static_cast<int64_t>(v);
+  const double r = v - static_cast<double>(t);
+  return t + static_cast<int64_t>(r >= 0.5) - static_cast<int64_t>(r <= -0.5);
+}
+
 template <typename scalar_t>
-void setup_triangle(const scalar_t* clip, const int64_t* tri, int64_t f, int H, int W, TriSetup& s) {
-  s.x0 = 1;
-  s.x1 = 0;
-  double xs[3], ys[3], zn[3];
-  for (int i = 0; i < 3; ++i) {
-    const scalar_t* c = clip + tri[3 * f + i] * 4;
-    const double w = c[3];
-    if (!(w > 0)) return;
-    xs[i] = (static_cast<double>(c[0]) / w + 1.0) * 0.5 * W;
-    ys[i] = (static_cast<double>(c[1]) / w + 1.0) * 0.5 * H;
-    zn[i] = static_cast<double>(c[2]) / w;
-    if (!(std::abs(xs[i]) < kMaxScreen && std::abs(ys[i]) < kMaxScreen)) return;
-  }
-  int64_t X[3], Y[3];
-  for (int i = 0; i < 3; ++i) {
-    X[i] = std::llround(xs[i] * kSub);
-    Y[i] = std::llround(ys[i] * kSub);
-  }
+inline void project_vertex(const scalar_t* c, int H, int W, ScreenXY& xy, double& zn) {
+  xy = {kCulled, 0};
+  zn = 0;
+  const double w = c[3];
+  if (!(w > 0)) return;
+  const double xs = (static_cast<double>(c[0]) / w + 1.0) * 0.5 * W;
+  const double ys = (static_cast<double>(c[1]) / w + 1.0) * 0.5 * H;
+  if (!(std::abs(xs) < kMaxScreen && std::abs(ys) < kMaxScreen)) return;
+  xy.X = static_cast<int32_t>(round_half_away(xs * kSub));
+  xy.Y = static_cast<int32_t>(round_half_away(ys * kSub));
+  zn = static_cast<double>(c[2]) / w;
+}
+
+// Pixel x has its centre at x·kSub + kSub/2: the first centre >= lo is ceil((lo − kSub/2)/kSub),
+// the last <= hi is floor((hi − kSub/2)/kSub); >> is floor division by kSub = 2^8.
+inline int64_t first_centre(int64_t lo) { return (lo + kSub / 2 - 1) >> 8; }
+inline int64_t last_centre(int64_t hi) { return (hi - kSub / 2) >> 8; }
+
+// A face of one view in screen space, positively oriented, and the pixel range whose centres its
+// bounding box may cover.
+struct FaceBox {
+  int64_t X[3], Y[3];  // corners 1 <-> 2 swapped when `swap`
+  int64_t area;        // twice the signed area, > 0
+  bool swap;
+  int x0, x1, y0, y1;
+};
+
+// False when the face covers no pixel centre: a dropped corner, zero area, or no centre inside
+// its clamped bounding box.
+inline bool face_box(ScreenXY a, ScreenXY b, ScreenXY c, int H, int W, FaceBox& s) {
+  if (a.X == kCulled || b.X == kCulled || c.X == kCulled) return false;
+  int64_t* X = s.X;
+  int64_t* Y = s.Y;
+  X[0] = a.X, X[1] = b.X, X[2] = c.X;
+  Y[0] = a.Y, Y[1] = b.Y, Y[2] = c.Y;
   int64_t area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0]);
-  if (area == 0) return;
-  if (area < 0) {
+  if (area == 0) return false;
+  s.swap = area < 0;
+  if (s.swap) {
     std::swap(X[1], X[2]);
     std::swap(Y[1], Y[2]);
-    std::swap(zn[1], zn[2]);
     area = -area;
   }
-  for (int i = 0; i < 3; ++i) {
-    s.X[i] = X[i];
-    s.Y[i] = Y[i];
-    s.zn[i] = zn[i];
-  }
   s.area = area;
-  for (int k = 0; k < 3; ++k) {
-    const int a = (k + 1) % 3, b = (k + 2) % 3;
-    s.incl[k] = tie_includes(X[b] - X[a], Y[b] - Y[a]);
-  }
-  const int64_t xmin = std::min({X[0], X[1], X[2]}), xmax = std::max({X[0], X[1], X[2]});
-  const int64_t ymin = std::min({Y[0], Y[1], Y[2]}), ymax = std::max({Y[0], Y[1], Y[2]});
-  // Pixel x has its centre at x·kSub + kSub/2.
-  auto first = [](int64_t lo) { return static_cast<int64_t>(std::ceil((lo - kSub / 2) / static_cast<double>(kSub))); };
-  auto last = [](int64_t hi) { return static_cast<int64_t>(std::floor((hi - kSub / 2) / static_cast<double>(kSub))); };
-  const int64_t px0 = std::max<int64_t>(first(xmin), 0), px1 = std::min<int64_t>(last(xmax), W - 1);
-  const int64_t py0 = std::max<int64_t>(first(ymin), 0), py1 = std::min<int64_t>(last(ymax), H - 1);
-  if (px0 > px1 || py0 > py1) return;
+  const int64_t px0 = std::max<int64_t>(first_centre(std::min({X[0], X[1], X[2]})), 0);
+  const int64_t px1 = std::min<int64_t>(last_centre(std::max({X[0], X[1], X[2]})), W - 1);
+  const int64_t py0 = std::max<int64_t>(first_centre(std::min({Y[0], Y[1], Y[2]})), 0);
+  const int64_t py1 = std::min<int64_t>(last_centre(std::max({Y[0], Y[1], Y[2]})), H - 1);
+  if (px0 > px1 || py0 > py1) return false;
   s.x0 = static_cast<int>(px0);
   s.x1 = static_cast<int>(px1);
   s.y0 = static_cast<int>(py0);
   s.y1 = static_cast<int>(py1);
+  return true;
+}
+
+// A face as the band loop reads it, one cache line, stored contiguously per (view, band) so the
+// loop streams; what is cheap to recompute from X, Y (area, bounding box, tie rules) is not
+// stored.
+struct alignas(64) BinnedFace {
+  int32_t X[3], Y[3];  // FaceBox::X, Y (|X|, |Y| < 2^29)
+  double zn[3];        // NDC depth per (possibly swapped) corner
+  int32_t f;           // face index
+  int32_t v[3];        // its vertices in the face's own corner order (for the resolve)
+};
+static_assert(sizeof(BinnedFace) == 64);
+
+// Runs body(i) for i in [0, n) on the at::parallel_for threads, handing out indices one at a
+// time (at::parallel_for's OpenMP backend splits a range statically, which leaves a thread idle
+// when the work per index is uneven, as it is per band).
+template <typename Body>
+void parallel_dynamic(int64_t n, const Body& body) {
+  std::atomic<int64_t> next{0};
+  at::parallel_for(0, std::max<int64_t>(1, std::min<int64_t>(n, at::get_num_threads())), 1, [&](int64_t, int64_t) {
+    for (int64_t i = next.fetch_add(1, std::memory_order_relaxed); i < n; i = next.fetch_add(1, std::memory_order_relaxed))
+      body(i);
+  });
 }
 
 template <typename scalar_t>
@@ -90,76 +132,114 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
   const int64_t* tri = tri_t.data_ptr<int64_t>();
   scalar_t* rast = rast_t.data_ptr<scalar_t>();
   const int bands = (H + kBand - 1) / kBand;
+  DRAGD3D_CHECK(NV <= std::numeric_limits<int32_t>::max(), "rasterize: at most 2^31 - 1 vertices, got {}", NV);
 
-  std::unique_ptr<TriSetup[]> setup(new TriSetup[static_cast<size_t>(B * NF)]);  // no zero-fill: every entry is written
-  at::parallel_for(0, B * NF, 2048, [&](int64_t begin, int64_t end) {
-    for (int64_t i = begin; i < end; ++i) {
-      const int64_t b = i / NF, f = i % NF;
-      setup_triangle(clip + b * NV * 4, tri, f, H, W, setup[static_cast<size_t>(i)]);
-    }
+  // Each (view, vertex) projected once (a vertex is shared by ~6 face corners), stored [NV][B] so
+  // that the views of one corner share a cache line.
+  std::unique_ptr<ScreenXY[]> xy(new ScreenXY[static_cast<size_t>(B * NV)]);
+  std::unique_ptr<double[]> zn(new double[static_cast<size_t>(B * NV)]);
+  at::parallel_for(0, NV, 2048, [&](int64_t begin, int64_t end) {
+    for (int64_t v = begin; v < end; ++v)
+      for (int64_t b = 0; b < B; ++b)
+        project_vertex(clip + (b * NV + v) * 4, H, W, xy[static_cast<size_t>(v * B + b)], zn[static_cast<size_t>(v * B + b)]);
   });
 
-  // Bin faces into bands (counting sort; each band's list stays in increasing face order).
-  std::vector<int64_t> offsets(static_cast<size_t>(B * bands + 1), 0);
-  for (int64_t b = 0; b < B; ++b)
-    for (int64_t f = 0; f < NF; ++f) {
-      const TriSetup& s = setup[static_cast<size_t>(b * NF + f)];
-      if (s.x0 > s.x1) continue;
-      for (int k = s.y0 / kBand; k <= s.y1 / kBand; ++k) ++offsets[static_cast<size_t>(b * bands + k + 1)];
+  // Bin faces into bands, per chunk of faces (all views) in parallel: count per (view, band), a
+  // prefix sum in the order (view, band, chunk), then set up again and scatter, so each band's
+  // list is in increasing face order (equal depths go to the lower face index).
+  const int64_t chunks = (NF + kFaceChunk - 1) / kFaceChunk;
+  const int64_t tiles = B * bands;
+  std::vector<int64_t> count(static_cast<size_t>(tiles * chunks + 1), 0);  // [(b·bands + band)·chunks + c + 1]
+  auto for_faces = [&](int64_t c, auto&& emit) {
+    FaceBox s;
+    for (int64_t f = c * kFaceChunk, f1 = std::min(NF, f + kFaceChunk); f < f1; ++f) {
+      const int64_t v[3] = {tri[3 * f] * B, tri[3 * f + 1] * B, tri[3 * f + 2] * B};
+      for (int64_t b = 0; b < B; ++b)
+        if (face_box(xy[static_cast<size_t>(v[0] + b)], xy[static_cast<size_t>(v[1] + b)], xy[static_cast<size_t>(v[2] + b)], H,
+                     W, s))
+          emit(f, b, v, s);
     }
-  for (size_t i = 1; i < offsets.size(); ++i) offsets[i] += offsets[i - 1];
-  std::vector<int32_t> bins(static_cast<size_t>(offsets.back()));
-  {
-    std::vector<int64_t> fill(offsets.begin(), offsets.end() - 1);
-    for (int64_t b = 0; b < B; ++b)
-      for (int64_t f = 0; f < NF; ++f) {
-        const TriSetup& s = setup[static_cast<size_t>(b * NF + f)];
-        if (s.x0 > s.x1) continue;
-        for (int k = s.y0 / kBand; k <= s.y1 / kBand; ++k)
-          bins[static_cast<size_t>(fill[static_cast<size_t>(b * bands + k)]++)] = static_cast<int32_t>(f);
+  };
+  parallel_dynamic(chunks, [&](int64_t c) {
+    std::vector<int64_t> local(static_cast<size_t>(B * bands), 0);  // per task: no shared cache lines
+    for_faces(c, [&](int64_t, int64_t b, const int64_t*, const FaceBox& s) {
+      for (int k = s.y0 / kBand; k <= s.y1 / kBand; ++k) ++local[static_cast<size_t>(b * bands + k)];
+    });
+    for (int64_t t = 0; t < tiles; ++t) count[static_cast<size_t>(t * chunks + c + 1)] = local[static_cast<size_t>(t)];
+  });
+  for (size_t i = 1; i < count.size(); ++i) count[i] += count[i - 1];
+  std::unique_ptr<BinnedFace[]> bins(new BinnedFace[static_cast<size_t>(count.back())]);  // every entry is written
+  parallel_dynamic(chunks, [&](int64_t c) {
+    std::vector<int64_t> fill(static_cast<size_t>(tiles));  // this task's cursor in slot (b, band, c)
+    for (int64_t t = 0; t < tiles; ++t) fill[static_cast<size_t>(t)] = count[static_cast<size_t>(t * chunks + c)];
+    for_faces(c, [&](int64_t f, int64_t b, const int64_t* v, const FaceBox& s) {
+      BinnedFace r;
+      for (int i = 0; i < 3; ++i) {
+        r.X[i] = static_cast<int32_t>(s.X[i]);
+        r.Y[i] = static_cast<int32_t>(s.Y[i]);
+        r.v[i] = static_cast<int32_t>(v[i] / B);
       }
-  }
+      r.zn[0] = zn[static_cast<size_t>(v[0] + b)];
+      r.zn[1] = zn[static_cast<size_t>(v[s.swap ? 2 : 1] + b)];
+      r.zn[2] = zn[static_cast<size_t>(v[s.swap ? 1 : 2] + b)];
+      r.f = static_cast<int32_t>(f);
+      for (int k = s.y0 / kBand; k <= s.y1 / kBand; ++k) bins[static_cast<size_t>(fill[static_cast<size_t>(b * bands + k)]++)] = r;
+    });
+  });
 
-  at::parallel_for(0, B * bands, 1, [&](int64_t begin, int64_t end) {
+  std::atomic<int64_t> next_tile{0};
+  at::parallel_for(0, std::max<int64_t>(1, std::min<int64_t>(tiles, at::get_num_threads())), 1, [&](int64_t, int64_t) {
     std::vector<double> zbuf(static_cast<size_t>(kBand * W));
-    std::vector<int32_t> fid(static_cast<size_t>(kBand * W));
-    for (int64_t tile = begin; tile < end; ++tile) {
+    std::vector<int32_t> fid(static_cast<size_t>(kBand * W));  // the winner's index in the tile's list
+    for (int64_t tile = next_tile.fetch_add(1, std::memory_order_relaxed); tile < tiles;
+         tile = next_tile.fetch_add(1, std::memory_order_relaxed)) {
       const int64_t b = tile / bands;
       const int band = static_cast<int>(tile % bands);
       const int row0 = band * kBand, row1 = std::min(H, row0 + kBand) - 1;
       std::fill(zbuf.begin(), zbuf.end(), std::numeric_limits<double>::infinity());
       std::fill(fid.begin(), fid.end(), -1);
-      for (int64_t j = offsets[static_cast<size_t>(tile)]; j < offsets[static_cast<size_t>(tile + 1)]; ++j) {
-        const int32_t f = bins[static_cast<size_t>(j)];
-        const TriSetup& s = setup[static_cast<size_t>(b * NF + f)];
-        const int ya = std::max(s.y0, row0), yb = std::min(s.y1, row1);
-        int64_t dx[3], dy[3];
+      const BinnedFace* list = bins.get() + count[static_cast<size_t>(tile * chunks)];
+      const int32_t nlist = static_cast<int32_t>(count[static_cast<size_t>((tile + 1) * chunks)] - count[static_cast<size_t>(tile * chunks)]);
+      for (int32_t j = 0; j < nlist; ++j) {
+        const BinnedFace& s = list[j];
+        int64_t X[3], Y[3], dx[3], dy[3];
+        bool incl[3];
+        for (int i = 0; i < 3; ++i) {
+          X[i] = s.X[i];
+          Y[i] = s.Y[i];
+        }
         for (int k = 0; k < 3; ++k) {
           const int a = (k + 1) % 3, c = (k + 2) % 3;
-          dx[k] = s.X[c] - s.X[a];
-          dy[k] = s.Y[c] - s.Y[a];
+          dx[k] = X[c] - X[a];
+          dy[k] = Y[c] - Y[a];
+          incl[k] = tie_includes(dx[k], dy[k]);
         }
-        const double inv_area = 1.0 / static_cast<double>(s.area);
+        const int64_t area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0]);
+        const double inv_area = 1.0 / static_cast<double>(area);
+        const int x0 = static_cast<int>(std::max<int64_t>(first_centre(std::min({X[0], X[1], X[2]})), 0));
+        const int x1 = static_cast<int>(std::min<int64_t>(last_centre(std::max({X[0], X[1], X[2]})), W - 1));
+        const int ya = static_cast<int>(std::max<int64_t>(first_centre(std::min({Y[0], Y[1], Y[2]})), row0));
+        const int yb = static_cast<int>(std::min<int64_t>(last_centre(std::max({Y[0], Y[1], Y[2]})), row1));
         for (int y = ya; y <= yb; ++y) {
-          const int64_t py = y * kSub + kSub / 2, px = s.x0 * kSub + kSub / 2;
+          const int64_t py = y * kSub + kSub / 2, px = x0 * kSub + kSub / 2;
           int64_t E[3];
           for (int k = 0; k < 3; ++k) {
             const int a = (k + 1) % 3;
-            E[k] = dx[k] * (py - s.Y[a]) - dy[k] * (px - s.X[a]);
+            E[k] = dx[k] * (py - Y[a]) - dy[k] * (px - X[a]);
           }
           double* zrow = zbuf.data() + static_cast<size_t>((y - row0) * W);
           int32_t* frow = fid.data() + static_cast<size_t>((y - row0) * W);
-          for (int x = s.x0; x <= s.x1; ++x) {
-            const bool in0 = E[0] > 0 || (E[0] == 0 && s.incl[0]);
-            const bool in1 = E[1] > 0 || (E[1] == 0 && s.incl[1]);
-            const bool in2 = E[2] > 0 || (E[2] == 0 && s.incl[2]);
+          for (int x = x0; x <= x1; ++x) {
+            const bool in0 = E[0] > 0 || (E[0] == 0 && incl[0]);
+            const bool in1 = E[1] > 0 || (E[1] == 0 && incl[1]);
+            const bool in2 = E[2] > 0 || (E[2] == 0 && incl[2]);
             if (in0 && in1 && in2) {
               const double z = (static_cast<double>(E[0]) * s.zn[0] + static_cast<double>(E[1]) * s.zn[1] +
                                 static_cast<double>(E[2]) * s.zn[2]) *
                                inv_area;
               if (z >= -1.0 && z <= 1.0 && z < zrow[x]) {
                 zrow[x] = z;
-                frow[x] = f;
+                frow[x] = j;
               }
             }
             for (int k = 0; k < 3; ++k) E[k] -= dy[k] * kSub;
@@ -172,15 +252,15 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
         const double pyn = (y + 0.5) / H * 2.0 - 1.0;
         for (int x = 0; x < W; ++x) {
           scalar_t* out = rast + ((b * H + y) * W + x) * 4;
-          const int32_t f = fid[static_cast<size_t>((y - row0) * W + x)];
-          if (f < 0) {
+          const int32_t j = fid[static_cast<size_t>((y - row0) * W + x)];
+          if (j < 0) {
             out[0] = out[1] = out[2] = out[3] = scalar_t(0);
             continue;
           }
           const double pxn = (x + 0.5) / W * 2.0 - 1.0;
           double X[3], Y[3], Wc[3], Z[3];
           for (int i = 0; i < 3; ++i) {
-            const scalar_t* c = cv + tri[3 * f + i] * 4;
+            const scalar_t* c = cv + int64_t{list[j].v[i]} * 4;
             X[i] = c[0];
             Y[i] = c[1];
             Z[i] = c[2];
@@ -193,7 +273,7 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
           out[0] = static_cast<scalar_t>(bc[1]);
           out[1] = static_cast<scalar_t>(bc[2]);
           out[2] = static_cast<scalar_t>(zc / wc);
-          out[3] = static_cast<scalar_t>(f + 1);
+          out[3] = static_cast<scalar_t>(list[j].f + 1);
         }
       }
     }
