@@ -76,19 +76,17 @@ struct FaceBox {
 // its clamped bounding box.
 inline bool face_box(ScreenXY a, ScreenXY b, ScreenXY c, int H, int W, FaceBox& s) {
   if (a.X == kCulled || b.X == kCulled || c.X == kCulled) return false;
+  const int64_t area = (int64_t{b.X} - a.X) * (int64_t{c.Y} - a.Y) - (int64_t{b.Y} - a.Y) * (int64_t{c.X} - a.X);
+  if (area == 0) return false;
+  // Selects rather than branches: the orientation is a coin flip for a two-sided mesh.
+  const bool swap = area < 0;
   int64_t* X = s.X;
   int64_t* Y = s.Y;
-  X[0] = a.X, X[1] = b.X, X[2] = c.X;
-  Y[0] = a.Y, Y[1] = b.Y, Y[2] = c.Y;
-  int64_t area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0]);
-  if (area == 0) return false;
-  s.swap = area < 0;
-  if (s.swap) {
-    std::swap(X[1], X[2]);
-    std::swap(Y[1], Y[2]);
-    area = -area;
-  }
-  s.area = area;
+  X[0] = a.X, Y[0] = a.Y;
+  X[1] = swap ? c.X : b.X, Y[1] = swap ? c.Y : b.Y;
+  X[2] = swap ? b.X : c.X, Y[2] = swap ? b.Y : c.Y;
+  s.swap = swap;
+  s.area = swap ? -area : area;
   const int64_t px0 = std::max<int64_t>(first_centre(std::min({X[0], X[1], X[2]})), 0);
   const int64_t px1 = std::min<int64_t>(last_centre(std::max({X[0], X[1], X[2]})), W - 1);
   const int64_t py0 = std::max<int64_t>(first_centre(std::min({Y[0], Y[1], Y[2]})), 0);
@@ -153,11 +151,12 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
   auto for_faces = [&](int64_t c, auto&& emit) {
     FaceBox s;
     for (int64_t f = c * kFaceChunk, f1 = std::min(NF, f + kFaceChunk); f < f1; ++f) {
-      const int64_t v[3] = {tri[3 * f] * B, tri[3 * f + 1] * B, tri[3 * f + 2] * B};
+      const int64_t* v = tri + 3 * f;
+      const ScreenXY* p0 = xy.get() + v[0] * B;
+      const ScreenXY* p1 = xy.get() + v[1] * B;
+      const ScreenXY* p2 = xy.get() + v[2] * B;
       for (int64_t b = 0; b < B; ++b)
-        if (face_box(xy[static_cast<size_t>(v[0] + b)], xy[static_cast<size_t>(v[1] + b)], xy[static_cast<size_t>(v[2] + b)], H,
-                     W, s))
-          emit(f, b, v, s);
+        if (face_box(p0[b], p1[b], p2[b], H, W, s)) emit(f, b, v, s);
     }
   };
   parallel_dynamic(chunks, [&](int64_t c) {
@@ -177,11 +176,12 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
       for (int i = 0; i < 3; ++i) {
         r.X[i] = static_cast<int32_t>(s.X[i]);
         r.Y[i] = static_cast<int32_t>(s.Y[i]);
-        r.v[i] = static_cast<int32_t>(v[i] / B);
+        r.v[i] = static_cast<int32_t>(v[i]);
       }
-      r.zn[0] = zn[static_cast<size_t>(v[0] + b)];
-      r.zn[1] = zn[static_cast<size_t>(v[s.swap ? 2 : 1] + b)];
-      r.zn[2] = zn[static_cast<size_t>(v[s.swap ? 1 : 2] + b)];
+      const int sw = s.swap;
+      r.zn[0] = zn[static_cast<size_t>(v[0] * B + b)];
+      r.zn[1] = zn[static_cast<size_t>(v[1 + sw] * B + b)];
+      r.zn[2] = zn[static_cast<size_t>(v[2 - sw] * B + b)];
       r.f = static_cast<int32_t>(f);
       for (int k = s.y0 / kBand; k <= s.y1 / kBand; ++k) bins[static_cast<size_t>(fill[static_cast<size_t>(b * bands + k)]++)] = r;
     });
