@@ -1,6 +1,6 @@
 // CPU rasteriser: fixed-point edge functions (watertight), row bands per view as tiles;
 // perspective-correct barycentrics from clip coordinates. Each (view, vertex) is projected once,
-// faces are set up and binned into bands in parallel over chunks of faces, and the (view, band)
+// faces are set up and sorted into bands in parallel per chunk of faces, and the (view, band)
 // tiles are handed to the threads one at a time.
 #include <ATen/ATen.h>
 #include <ATen/Parallel.h>
@@ -11,7 +11,12 @@
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <utility>
 #include <vector>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "dragd3d/core/check.h"
 #include "dragd3d/render/rasterize_kernels.h"
@@ -99,9 +104,9 @@ inline bool face_box(ScreenXY a, ScreenXY b, ScreenXY c, int H, int W, FaceBox& 
   return true;
 }
 
-// A face as the band loop reads it, one cache line, stored contiguously per (view, band) so the
-// loop streams; what is cheap to recompute from X, Y (area, bounding box, tie rules) is not
-// stored.
+// A face as the band loop reads it, one cache line, stored contiguously per (chunk of faces,
+// view, band) so the loop reads runs of them; what is cheap to recompute from X, Y (area,
+// bounding box, tie rules) is not stored.
 struct alignas(64) BinnedFace {
   int32_t X[3], Y[3];  // FaceBox::X, Y (|X|, |Y| < 2^29)
   double zn[3];        // NDC depth per (possibly swapped) corner
@@ -109,6 +114,25 @@ struct alignas(64) BinnedFace {
   int32_t v[3];        // its vertices in the face's own corner order (for the resolve)
 };
 static_assert(sizeof(BinnedFace) == 64);
+
+// Writes one 64-byte record; with SSE2 as a non-temporal store: the bins are written once and
+// read much later, so fetching their lines before writing (a plain store) only costs bandwidth.
+inline void store_line(BinnedFace* dst, const BinnedFace& src) {
+#if defined(__SSE2__)
+  const __m128i* s = reinterpret_cast<const __m128i*>(&src);
+  __m128i* d = reinterpret_cast<__m128i*>(dst);
+  for (int i = 0; i < 4; ++i) _mm_stream_si128(d + i, _mm_load_si128(s + i));
+#else
+  *dst = src;
+#endif
+}
+
+// Orders the non-temporal stores before what follows (the end of a parallel region).
+inline void store_fence() {
+#if defined(__SSE2__)
+  _mm_sfence();
+#endif
+}
 
 // Runs body(i) for i in [0, n) on the at::parallel_for threads, handing out indices one at a
 // time (at::parallel_for's OpenMP backend splits a range statically, which leaves a thread idle
@@ -142,55 +166,62 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
         project_vertex(clip + (b * NV + v) * 4, H, W, xy[static_cast<size_t>(v * B + b)], zn[static_cast<size_t>(v * B + b)]);
   });
 
-  // Bin faces into bands, per chunk of faces (all views) in parallel: count per (view, band), a
-  // prefix sum in the order (view, band, chunk), then set up again and scatter, so each band's
-  // list is in increasing face order (equal depths go to the lower face index).
+  // Bin faces into bands, per chunk of faces (all views) in parallel: set up the chunk's faces
+  // (in cache), then sort them by (view, band) with a counting sort. A band's list is the
+  // chunks' lists one after the other, so it is in increasing face order (equal depths go to the
+  // lower face index).
   const int64_t chunks = (NF + kFaceChunk - 1) / kFaceChunk;
   const int64_t tiles = B * bands;
-  std::vector<int64_t> count(static_cast<size_t>(tiles * chunks + 1), 0);  // [(b·bands + band)·chunks + c + 1]
-  auto for_faces = [&](int64_t c, auto&& emit) {
+  struct ChunkBins {
+    std::unique_ptr<BinnedFace[]> faces;  // sorted by tile = b·bands + band
+    std::vector<int32_t> start;           // [tiles + 1]: tile t is faces[start[t], start[t + 1])
+  };
+  std::vector<ChunkBins> cbins(static_cast<size_t>(chunks));
+  parallel_dynamic(chunks, [&](int64_t c) {
+    const int64_t f0 = c * kFaceChunk, f1 = std::min(NF, f0 + kFaceChunk);
+    std::vector<BinnedFace> set;
+    std::vector<std::pair<int32_t, int32_t>> span;  // tiles [first, last] of set[i]
+    set.reserve(static_cast<size_t>(B * (f1 - f0)));
+    span.reserve(static_cast<size_t>(B * (f1 - f0)));
+    ChunkBins& cb = cbins[static_cast<size_t>(c)];
+    cb.start.assign(static_cast<size_t>(tiles + 1), 0);
     FaceBox s;
-    for (int64_t f = c * kFaceChunk, f1 = std::min(NF, f + kFaceChunk); f < f1; ++f) {
+    for (int64_t f = f0; f < f1; ++f) {
       const int64_t* v = tri + 3 * f;
       const ScreenXY* p0 = xy.get() + v[0] * B;
       const ScreenXY* p1 = xy.get() + v[1] * B;
       const ScreenXY* p2 = xy.get() + v[2] * B;
-      for (int64_t b = 0; b < B; ++b)
-        if (face_box(p0[b], p1[b], p2[b], H, W, s)) emit(f, b, v, s);
-    }
-  };
-  parallel_dynamic(chunks, [&](int64_t c) {
-    std::vector<int64_t> local(static_cast<size_t>(B * bands), 0);  // per task: no shared cache lines
-    for_faces(c, [&](int64_t, int64_t b, const int64_t*, const FaceBox& s) {
-      for (int k = s.y0 / kBand; k <= s.y1 / kBand; ++k) ++local[static_cast<size_t>(b * bands + k)];
-    });
-    for (int64_t t = 0; t < tiles; ++t) count[static_cast<size_t>(t * chunks + c + 1)] = local[static_cast<size_t>(t)];
-  });
-  for (size_t i = 1; i < count.size(); ++i) count[i] += count[i - 1];
-  std::unique_ptr<BinnedFace[]> bins(new BinnedFace[static_cast<size_t>(count.back())]);  // every entry is written
-  parallel_dynamic(chunks, [&](int64_t c) {
-    std::vector<int64_t> fill(static_cast<size_t>(tiles));  // this task's cursor in slot (b, band, c)
-    for (int64_t t = 0; t < tiles; ++t) fill[static_cast<size_t>(t)] = count[static_cast<size_t>(t * chunks + c)];
-    for_faces(c, [&](int64_t f, int64_t b, const int64_t* v, const FaceBox& s) {
-      BinnedFace r;
-      for (int i = 0; i < 3; ++i) {
-        r.X[i] = static_cast<int32_t>(s.X[i]);
-        r.Y[i] = static_cast<int32_t>(s.Y[i]);
-        r.v[i] = static_cast<int32_t>(v[i]);
+      for (int64_t b = 0; b < B; ++b) {
+        if (!face_box(p0[b], p1[b], p2[b], H, W, s)) continue;
+        BinnedFace& r = set.emplace_back();
+        for (int i = 0; i < 3; ++i) {
+          r.X[i] = static_cast<int32_t>(s.X[i]);
+          r.Y[i] = static_cast<int32_t>(s.Y[i]);
+          r.v[i] = static_cast<int32_t>(v[i]);
+        }
+        const int sw = s.swap;
+        r.zn[0] = zn[static_cast<size_t>(v[0] * B + b)];
+        r.zn[1] = zn[static_cast<size_t>(v[1 + sw] * B + b)];
+        r.zn[2] = zn[static_cast<size_t>(v[2 - sw] * B + b)];
+        r.f = static_cast<int32_t>(f);
+        const int32_t t0 = static_cast<int32_t>(b * bands + s.y0 / kBand), t1 = static_cast<int32_t>(b * bands + s.y1 / kBand);
+        span.emplace_back(t0, t1);
+        for (int32_t t = t0; t <= t1; ++t) ++cb.start[static_cast<size_t>(t + 1)];
       }
-      const int sw = s.swap;
-      r.zn[0] = zn[static_cast<size_t>(v[0] * B + b)];
-      r.zn[1] = zn[static_cast<size_t>(v[1 + sw] * B + b)];
-      r.zn[2] = zn[static_cast<size_t>(v[2 - sw] * B + b)];
-      r.f = static_cast<int32_t>(f);
-      for (int k = s.y0 / kBand; k <= s.y1 / kBand; ++k) bins[static_cast<size_t>(fill[static_cast<size_t>(b * bands + k)]++)] = r;
-    });
+    }
+    for (size_t t = 1; t < cb.start.size(); ++t) cb.start[t] += cb.start[t - 1];
+    cb.faces.reset(new BinnedFace[static_cast<size_t>(cb.start.back())]);  // every entry is written
+    std::vector<int32_t> fill(cb.start.begin(), cb.start.end() - 1);
+    for (size_t i = 0; i < set.size(); ++i)
+      for (int32_t t = span[i].first; t <= span[i].second; ++t) store_line(&cb.faces[static_cast<size_t>(fill[static_cast<size_t>(t)]++)], set[i]);
+    store_fence();
   });
 
   std::atomic<int64_t> next_tile{0};
   at::parallel_for(0, std::max<int64_t>(1, std::min<int64_t>(tiles, at::get_num_threads())), 1, [&](int64_t, int64_t) {
     std::vector<double> zbuf(static_cast<size_t>(kBand * W));
-    std::vector<int32_t> fid(static_cast<size_t>(kBand * W));  // the winner's index in the tile's list
+    std::vector<int32_t> fid(static_cast<size_t>(kBand * W));  // the winner's index in `list`
+    std::vector<const BinnedFace*> list;                          // the tile's faces, in face order
     for (int64_t tile = next_tile.fetch_add(1, std::memory_order_relaxed); tile < tiles;
          tile = next_tile.fetch_add(1, std::memory_order_relaxed)) {
       const int64_t b = tile / bands;
@@ -198,10 +229,14 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
       const int row0 = band * kBand, row1 = std::min(H, row0 + kBand) - 1;
       std::fill(zbuf.begin(), zbuf.end(), std::numeric_limits<double>::infinity());
       std::fill(fid.begin(), fid.end(), -1);
-      const BinnedFace* list = bins.get() + count[static_cast<size_t>(tile * chunks)];
-      const int32_t nlist = static_cast<int32_t>(count[static_cast<size_t>((tile + 1) * chunks)] - count[static_cast<size_t>(tile * chunks)]);
+      list.clear();
+      for (const ChunkBins& cb : cbins)
+        for (int32_t i = cb.start[static_cast<size_t>(tile)]; i < cb.start[static_cast<size_t>(tile + 1)]; ++i)
+          list.push_back(&cb.faces[static_cast<size_t>(i)]);
+      const int32_t nlist = static_cast<int32_t>(list.size());
       for (int32_t j = 0; j < nlist; ++j) {
-        const BinnedFace& s = list[j];
+        if (j + 8 < nlist) __builtin_prefetch(list[j + 8]);  // the bins were written past the cache
+        const BinnedFace& s = *list[j];
         int64_t X[3], Y[3], dx[3], dy[3];
         bool incl[3];
         for (int i = 0; i < 3; ++i) {
@@ -260,7 +295,7 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
           const double pxn = (x + 0.5) / W * 2.0 - 1.0;
           double X[3], Y[3], Wc[3], Z[3];
           for (int i = 0; i < 3; ++i) {
-            const scalar_t* c = cv + int64_t{list[j].v[i]} * 4;
+            const scalar_t* c = cv + int64_t{list[j]->v[i]} * 4;
             X[i] = c[0];
             Y[i] = c[1];
             Z[i] = c[2];
@@ -273,7 +308,7 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
           out[0] = static_cast<scalar_t>(bc[1]);
           out[1] = static_cast<scalar_t>(bc[2]);
           out[2] = static_cast<scalar_t>(zc / wc);
-          out[3] = static_cast<scalar_t>(list[j].f + 1);
+          out[3] = static_cast<scalar_t>(list[j]->f + 1);
         }
       }
     }
