@@ -237,8 +237,7 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
       for (int32_t j = 0; j < nlist; ++j) {
         if (j + 8 < nlist) __builtin_prefetch(list[j + 8]);  // the bins were written past the cache
         const BinnedFace& s = *list[j];
-        int64_t X[3], Y[3], dx[3], dy[3];
-        bool incl[3];
+        int64_t X[3], Y[3], dx[3], dy[3], excl[3];
         for (int i = 0; i < 3; ++i) {
           X[i] = s.X[i];
           Y[i] = s.Y[i];
@@ -247,7 +246,7 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
           const int a = (k + 1) % 3, c = (k + 2) % 3;
           dx[k] = X[c] - X[a];
           dy[k] = Y[c] - Y[a];
-          incl[k] = tie_includes(dx[k], dy[k]);
+          excl[k] = tie_includes(dx[k], dy[k]) ? 0 : 1;
         }
         const int64_t area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0]);
         const double inv_area = 1.0 / static_cast<double>(area);
@@ -265,10 +264,8 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
           double* zrow = zbuf.data() + static_cast<size_t>((y - row0) * W);
           int32_t* frow = fid.data() + static_cast<size_t>((y - row0) * W);
           for (int x = x0; x <= x1; ++x) {
-            const bool in0 = E[0] > 0 || (E[0] == 0 && incl[0]);
-            const bool in1 = E[1] > 0 || (E[1] == 0 && incl[1]);
-            const bool in2 = E[2] > 0 || (E[2] == 0 && incl[2]);
-            if (in0 && in1 && in2) {
+            // Inside edge k: E > 0, or E == 0 where the tie rule includes it, i.e. E − excl >= 0.
+            if (((E[0] - excl[0]) | (E[1] - excl[1]) | (E[2] - excl[2])) >= 0) {
               const double z = (static_cast<double>(E[0]) * s.zn[0] + static_cast<double>(E[1]) * s.zn[1] +
                                 static_cast<double>(E[2]) * s.zn[2]) *
                                inv_area;
