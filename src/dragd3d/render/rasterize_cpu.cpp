@@ -127,6 +127,14 @@ inline void store_line(BinnedFace* dst, const BinnedFace& src) {
 #endif
 }
 
+inline void prefetch(const void* p) {
+#if defined(__GNUC__)
+  __builtin_prefetch(p);
+#else
+  (void)p;
+#endif
+}
+
 // Orders the non-temporal stores before what follows (the end of a parallel region).
 inline void store_fence() {
 #if defined(__SSE2__)
@@ -174,7 +182,7 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
   const int64_t tiles = B * bands;
   struct ChunkBins {
     std::unique_ptr<BinnedFace[]> faces;  // sorted by tile = b·bands + band
-    std::vector<int32_t> start;           // [tiles + 1]: tile t is faces[start[t], start[t + 1])
+    std::vector<int64_t> start;           // [tiles + 1]: tile t is faces[start[t], start[t + 1])
   };
   std::vector<ChunkBins> cbins(static_cast<size_t>(chunks));
   parallel_dynamic(chunks, [&](int64_t c) {
@@ -211,7 +219,7 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
     }
     for (size_t t = 1; t < cb.start.size(); ++t) cb.start[t] += cb.start[t - 1];
     cb.faces.reset(new BinnedFace[static_cast<size_t>(cb.start.back())]);  // every entry is written
-    std::vector<int32_t> fill(cb.start.begin(), cb.start.end() - 1);
+    std::vector<int64_t> fill(cb.start.begin(), cb.start.end() - 1);
     for (size_t i = 0; i < set.size(); ++i)
       for (int32_t t = span[i].first; t <= span[i].second; ++t) store_line(&cb.faces[static_cast<size_t>(fill[static_cast<size_t>(t)]++)], set[i]);
     store_fence();
@@ -231,11 +239,11 @@ void forward_impl(const at::Tensor& clip_t, const at::Tensor& tri_t, at::Tensor&
       std::fill(fid.begin(), fid.end(), -1);
       list.clear();
       for (const ChunkBins& cb : cbins)
-        for (int32_t i = cb.start[static_cast<size_t>(tile)]; i < cb.start[static_cast<size_t>(tile + 1)]; ++i)
+        for (int64_t i = cb.start[static_cast<size_t>(tile)]; i < cb.start[static_cast<size_t>(tile + 1)]; ++i)
           list.push_back(&cb.faces[static_cast<size_t>(i)]);
       const int32_t nlist = static_cast<int32_t>(list.size());
       for (int32_t j = 0; j < nlist; ++j) {
-        if (j + 8 < nlist) __builtin_prefetch(list[j + 8]);  // the bins were written past the cache
+        if (j + 8 < nlist) prefetch(list[j + 8]);  // the bins were written past the cache
         const BinnedFace& s = *list[j];
         int64_t X[3], Y[3], dx[3], dy[3], excl[3];
         for (int i = 0; i < 3; ++i) {
