@@ -92,7 +92,7 @@ void stages(benchmark::State& state) {
       case 1: out = interpolate(attr, rast, mesh.F); break;
       case 2: out = shade(interp.slice(3, 0, 3).contiguous(), interp.slice(3, 3, 6).contiguous(),
                           interp.slice(3, 0, 3).contiguous(), rast, light, ShadeParams{}); break;
-      case 3: out = antialias(color, rast, clip, mesh.F, mesh.neighbors); break;
+      case 3: out = antialias(color, rast, clip, mesh.F, mesh.neighbors, mesh.edges); break;
       default: out = linear_to_srgb(color); break;
     }
     benchmark::DoNotOptimize(out.data_ptr());

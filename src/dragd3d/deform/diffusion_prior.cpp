@@ -32,7 +32,7 @@ c10::ScalarType parse_dtype(const std::string& name) {
 
 RenderMesh to_device(RenderMesh m, const torch::Device& device) {
   for (at::Tensor* t : {&m.V, &m.F, &m.UV, &m.FUV, &m.texture, &m.face_textured, &m.face_albedo, &m.vertex_colors,
-                        &m.neighbors})
+                        &m.neighbors, &m.edges})
     if (t->defined()) *t = t->to(device);
   return m;
 }

@@ -6,6 +6,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <limits>
 #include <unordered_map>
 #include <vector>
 
@@ -30,6 +32,10 @@ struct Screen {
   bool ok;
 };
 
+struct Point {
+  double x, y;
+};
+
 template <typename scalar_t>
 inline Screen to_screen(const scalar_t* c, int H, int W) {
   const double w = c[3];
@@ -38,13 +44,95 @@ inline Screen to_screen(const scalar_t* c, int H, int W) {
 }
 
 // Edge function of edge i→j at p (unsigned: its sign is the side).
-inline double edge_fn(const Screen& i, const Screen& j, double px, double py) {
+template <typename P>
+inline double edge_fn(const P& i, const P& j, double px, double py) {
   return (j.x - i.x) * (py - i.y) - (j.y - i.y) * (px - i.x);
+}
+
+// Marks in `marks` (H·W bytes, one view) the pixel pairs the screen-space edge p–q crosses: bit
+// 0 for the pair (x, y)–(x+1, y), which edges closer to vertical are blended across, bit 1 for
+// (x, y)–(x, y+1), the others'. A crossing within kMarkSlack pixels of a pixel centre or of the
+// edge's ends also marks the pairs on the other side: the walk's arithmetic (and the
+// rasteriser's, which decides which face a pixel shows) rounds differently.
+constexpr double kMarkSlack = 0.01;
+
+void mark_crossed_pairs(const Point& p, const Point& q, int H, int W, uint8_t* marks) {
+  const bool more_vertical = std::abs(q.x - p.x) <= std::abs(q.y - p.y);
+  // Along the edge's major axis u (y for a more vertical edge), across it v.
+  const double pu = more_vertical ? p.y : p.x, qu = more_vertical ? q.y : q.x;
+  const double pv = more_vertical ? p.x : p.y, qv = more_vertical ? q.x : q.y;
+  const int nu = more_vertical ? H : W, nv = more_vertical ? W : H;
+  const double lo = std::min(pu, qu), hi = std::max(pu, qu);
+  // Pixel-centre lines u = i + ½ the edge spans, clipped to the image.
+  const double first = std::max(0.0, std::ceil(lo - 0.5 - kMarkSlack));
+  const double last = std::min(nu - 1.0, std::floor(hi - 0.5 + kMarkSlack));
+  if (!(first <= last)) return;
+  const double span = qu - pu;
+  for (int i = static_cast<int>(first); i <= static_cast<int>(last); ++i) {
+    const double cu = std::clamp(i + 0.5, lo, hi);
+    const double v = span != 0 ? pv + (qv - pv) * ((cu - pu) / span) : pv;
+    // The pairs (j, j+1) whose centres j + ½, j + 1½ bracket v.
+    const double j_lo = std::max(0.0, std::ceil(v - 1.5 - kMarkSlack));
+    const double j_hi = std::min(nv - 2.0, std::floor(v - 0.5 + kMarkSlack));
+    for (double j = j_lo; j <= j_hi; ++j) {
+      const int64_t jj = static_cast<int64_t>(j);
+      if (more_vertical) marks[static_cast<int64_t>(i) * W + jj] |= 1;
+      else marks[jj * W + i] |= 2;
+    }
+  }
+}
+
+// For each view, the pixel pairs a silhouette edge may cross (mark_crossed_pairs over the
+// edges find_events' walk can leave a surface through), so that find_events walks only those
+// pairs instead of every pair of different faces. An edge counts as a silhouette unless both
+// its faces are in front of the camera and lie on opposite sides of it with a margin far above
+// rounding, since the walk evaluates that fold test from either face. Edges with an end behind
+// the camera (or not a number) are never crossed by the walk; a view with an infinite screen
+// position is not culled at all. Returns per view whether its marks apply.
+std::vector<char> silhouette_pairs(const std::vector<Screen>& screen, const at::Tensor& edges_t, int64_t B,
+                                   int64_t NV, int H, int W, std::vector<uint8_t>& marks) {
+  const int64_t* edges = edges_t.data_ptr<int64_t>();
+  const int64_t E = edges_t.size(0);
+  const int64_t HW = static_cast<int64_t>(H) * W;
+  marks.assign(static_cast<size_t>(B * HW), 0);
+  std::vector<char> culled(static_cast<size_t>(B), 1);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  at::parallel_for(0, B, 1, [&](int64_t b_begin, int64_t b_end) {
+    std::vector<Point> pts(static_cast<size_t>(NV));  // NaN where the walk stops
+    for (int64_t b = b_begin; b < b_end; ++b) {
+      bool finite_view = true;
+      double extent = 1.0;  // 1 + the largest |coordinate|: the scale of the fold test's rounding
+      for (int64_t v = 0; v < NV; ++v) {
+        const Screen& s = screen[static_cast<size_t>(b * NV + v)];
+        pts[static_cast<size_t>(v)] = s.ok ? Point{s.x, s.y} : Point{nan, nan};
+        finite_view = finite_view && !std::isinf(s.x) && !std::isinf(s.y);
+        if (s.ok) extent = std::max({extent, 1.0 + std::abs(s.x), 1.0 + std::abs(s.y)});
+      }
+      const double tol = 1e-10 * extent * extent;
+      if (!finite_view) {
+        culled[static_cast<size_t>(b)] = 0;
+        continue;
+      }
+      uint8_t* mk = marks.data() + b * HW;
+      for (int64_t r = 0; r < E; ++r) {
+        const int64_t* e = edges + 4 * r;
+        const Point &si = pts[static_cast<size_t>(e[0])], &sj = pts[static_cast<size_t>(e[1])];
+        if (std::isnan(si.x + si.y + sj.x + sj.y)) continue;
+        if (e[3] >= 0) {
+          const Point &sk = pts[static_cast<size_t>(e[2])], &sq = pts[static_cast<size_t>(e[3])];
+          const double e1 = edge_fn(si, sj, sk.x, sk.y), e2 = edge_fn(si, sj, sq.x, sq.y);
+          if ((e1 > tol && e2 < -tol) || (e1 < -tol && e2 > tol)) continue;  // the surface continues (NaN: no)
+        }
+        mark_crossed_pairs(si, sj, H, W, mk);
+      }
+    }
+  });
+  return culled;
 }
 
 template <typename scalar_t>
 void find_events(const at::Tensor& rast_t, const at::Tensor& clip_t, const at::Tensor& tri_t, const at::Tensor& nb_t,
-                 std::vector<Event>& events) {
+                 const at::Tensor& edges, bool cull, std::vector<Event>& events) {
   const int64_t B = rast_t.size(0), NV = clip_t.size(1);
   const int H = static_cast<int>(rast_t.size(1)), W = static_cast<int>(rast_t.size(2));
   const scalar_t* rast = rast_t.data_ptr<scalar_t>();
@@ -56,17 +144,31 @@ void find_events(const at::Tensor& rast_t, const at::Tensor& clip_t, const at::T
   at::parallel_for(0, B * NV, 4096, [&](int64_t begin, int64_t end) {
     for (int64_t i = begin; i < end; ++i) screen[static_cast<size_t>(i)] = to_screen(clip + i * 4, H, W);
   });
+  std::vector<uint8_t> marks;
+  std::vector<char> culled(static_cast<size_t>(B), 0);
+  if (cull) culled = silhouette_pairs(screen, edges, B, NV, H, W, marks);
   std::vector<std::vector<Event>> rows(static_cast<size_t>(B * H));
   at::parallel_for(0, B * H, 16, [&](int64_t begin, int64_t end) {
     for (int64_t row = begin; row < end; ++row) {
       const int64_t b = row / H;
       const int y = static_cast<int>(row % H);
       const Screen* sv = screen.data() + b * NV;
+      const uint8_t* mk = culled[static_cast<size_t>(b)] ? marks.data() + (b * H + y) * W : nullptr;
       auto& out = rows[static_cast<size_t>(row)];
       for (int x = 0; x < W; ++x) {
+        if (mk) {  // skip what no silhouette edge crosses, eight pixels at a time where possible
+          uint64_t word = 1;
+          if ((x & 7) == 0 && x + 8 <= W) std::memcpy(&word, mk + x, sizeof word);
+          if (word == 0) {
+            x += 7;
+            continue;
+          }
+          if (mk[x] == 0) continue;
+        }
         for (int dir = 0; dir < 2; ++dir) {
           const int x1 = dir == 0 ? x + 1 : x, y1 = dir == 0 ? y : y + 1;
           if (x1 >= W || y1 >= H) continue;
+          if (mk && !(mk[x] & (1 << dir))) continue;
           const int64_t p0 = (b * H + y) * W + x, p1 = (b * H + y1) * W + x1;
           const int64_t f0 = static_cast<int64_t>(rast[p0 * 4 + 3]) - 1;
           const int64_t f1 = static_cast<int64_t>(rast[p1 * 4 + 3]) - 1;
@@ -155,12 +257,13 @@ void find_events(const at::Tensor& rast_t, const at::Tensor& clip_t, const at::T
 class AntialiasFunction : public torch::autograd::Function<AntialiasFunction> {
  public:
   static at::Tensor forward(AutogradContext* ctx, const at::Tensor& color, const at::Tensor& rast,
-                            const at::Tensor& clip, const at::Tensor& tri, const at::Tensor& nb) {
+                            const at::Tensor& clip, const at::Tensor& tri, const at::Tensor& nb,
+                            const at::Tensor& edges, bool cull) {
     at::Tensor out = color.clone();
     const int64_t C = color.size(3);
     std::vector<Event> events;
     AT_DISPATCH_FLOATING_TYPES(color.scalar_type(), "antialias", [&] {
-      find_events<scalar_t>(rast, clip, tri, nb, events);
+      find_events<scalar_t>(rast, clip, tri, nb, edges, cull, events);
       const scalar_t* c = color.data_ptr<scalar_t>();
       scalar_t* o = out.data_ptr<scalar_t>();
       for (const Event& e : events) {
@@ -258,7 +361,7 @@ class AntialiasFunction : public torch::autograd::Function<AntialiasFunction> {
         to_clip(cj, gsjx, gsjy, gcl + (b * NV + vj) * 4);
       }
     });
-    return {gcolor, at::Tensor(), gclip, at::Tensor(), at::Tensor()};
+    return {gcolor, at::Tensor(), gclip, at::Tensor(), at::Tensor(), at::Tensor(), at::Tensor()};
   }
 };
 
@@ -303,8 +406,38 @@ at::Tensor edge_neighbors(const at::Tensor& tri) {
   return out;
 }
 
-at::Tensor antialias(const at::Tensor& color, const at::Tensor& rast, const at::Tensor& clip, const at::Tensor& tri,
-                     const at::Tensor& neighbors) {
+at::Tensor edge_records(const at::Tensor& tri, const at::Tensor& neighbors) {
+  detail::check_shape("edge_records", "tri", tri, {-1, 3}, "[F, 3]");
+  detail::check_shape("edge_records", "neighbors", neighbors, {tri.size(0), 3}, "[F, 3]");
+  const at::Tensor t = tri.to(at::kCPU, at::kLong).contiguous(), n = neighbors.to(at::kCPU, at::kLong).contiguous();
+  const int64_t* p = t.data_ptr<int64_t>();
+  const int64_t* nb = n.data_ptr<int64_t>();
+  const int64_t F = t.size(0);
+  std::vector<int64_t> rows;
+  rows.reserve(static_cast<size_t>(8 * F));
+  for (int64_t f = 0; f < F; ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int64_t g = nb[3 * f + k];
+      DRAGD3D_CHECK(g >= -1 && g < F, "edge_records: neighbors[{}][{}] = {} is not a face index or -1", f, k, g);
+      if (g >= 0 && g < f && (nb[3 * g] == f || nb[3 * g + 1] == f || nb[3 * g + 2] == f))
+        continue;  // an interior edge is recorded from its lower face
+      const int64_t i = p[3 * f + (k + 1) % 3], j = p[3 * f + (k + 2) % 3];
+      int64_t q = -1;
+      if (g >= 0)
+        for (int m = 0; m < 3; ++m)
+          if (p[3 * g + m] != i && p[3 * g + m] != j) q = p[3 * g + m];
+      rows.insert(rows.end(), {i, j, p[3 * f + k], q});
+    }
+  const int64_t E = static_cast<int64_t>(rows.size() / 4);
+  at::Tensor out = at::empty({E, 4}, at::kLong);
+  std::copy(rows.begin(), rows.end(), out.data_ptr<int64_t>());
+  return out;
+}
+
+namespace {
+
+at::Tensor antialias_impl(const at::Tensor& color, const at::Tensor& rast, const at::Tensor& clip, const at::Tensor& tri,
+                          const at::Tensor& neighbors, const at::Tensor& edges, bool cull) {
   detail::check_shape("antialias", "rast", rast, {-1, -1, -1, 4}, "[B, H, W, 4]");
   detail::check_floating("antialias", "rast", rast);
   detail::check_shape("antialias", "color", color, {rast.size(0), rast.size(1), rast.size(2), -1}, "[B, H, W, C]");
@@ -314,8 +447,26 @@ at::Tensor antialias(const at::Tensor& color, const at::Tensor& rast, const at::
   detail::check_same("antialias", "color", color, rast, "rast");
   detail::check_same("antialias", "clip", clip, rast, "rast");
   DRAGD3D_CHECK(rast.device().is_cpu(), "antialias: only the CPU implementation exists, got {}", rast.device().str());
+  detail::check_shape("antialias", "edges", edges, {-1, 4}, "[E, 4]");
   return AntialiasFunction::apply(color.contiguous(), rast.detach().contiguous(), clip.contiguous(),
-                                  tri.to(at::kLong).contiguous(), neighbors.to(at::kLong).contiguous());
+                                  tri.to(at::kLong).contiguous(), neighbors.to(at::kLong).contiguous(),
+                                  edges.to(at::kCPU, at::kLong).contiguous(), cull);
 }
+
+}  // namespace
+
+at::Tensor antialias(const at::Tensor& color, const at::Tensor& rast, const at::Tensor& clip, const at::Tensor& tri,
+                     const at::Tensor& neighbors, const at::Tensor& edges) {
+  return antialias_impl(color, rast, clip, tri, neighbors, edges.defined() ? edges : edge_records(tri, neighbors), true);
+}
+
+namespace detail {
+
+at::Tensor antialias_every_pair(const at::Tensor& color, const at::Tensor& rast, const at::Tensor& clip,
+                                const at::Tensor& tri, const at::Tensor& neighbors) {
+  return antialias_impl(color, rast, clip, tri, neighbors, at::empty({0, 4}, at::kLong), false);
+}
+
+}  // namespace detail
 
 }  // namespace dragd3d

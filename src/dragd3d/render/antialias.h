@@ -13,6 +13,11 @@
 // output is differentiable in the vertex positions exactly where visibility is not; a pixel
 // crossing the edge as it moves keeps its value continuous (both sides give ½ at the switch).
 // Geometric intersections between faces (no edge crossing) are not antialiased, as in the paper.
+//
+// Most pairs of different faces lie inside the surface, where no silhouette can be. So each view
+// first marks the pixel pairs its silhouette edges can cross (rounding-safe, one pixel wider), and
+// only marked pairs are examined; detail::antialias_every_pair skips this culling and gives the
+// same output, bit for bit.
 #pragma once
 
 #include <ATen/core/Tensor.h>
@@ -24,11 +29,27 @@ namespace dragd3d {
 /// faces). `tri` [F, 3] int32/int64 (CPU). Returns [F, 3] int64.
 at::Tensor edge_neighbors(const at::Tensor& tri);
 
+/// Every edge of the mesh once, as antialias() culls with them: [E, 4] int64 rows (i, j, k, q),
+/// the edge's corners i, j, the third corner k of a face it belongs to, and the third corner q of
+/// the face across it (−1 for a boundary or non-manifold edge). `neighbors` from edge_neighbors().
+at::Tensor edge_records(const at::Tensor& tri, const at::Tensor& neighbors);
+
 /// Antialiases `color` [B, H, W, C] (already composited over the background) given `rast`
-/// [B, H, W, 4] from rasterize(), `clip` [B, V, 4], `tri` [F, 3] and `neighbors` [F, 3] from
-/// edge_neighbors(). Returns [B, H, W, C]. Differentiable w.r.t. color and clip.
+/// [B, H, W, 4] from rasterize(), `clip` [B, V, 4], `tri` [F, 3], `neighbors` [F, 3] from
+/// edge_neighbors() and `edges` from edge_records() (computed here when undefined; pass them to
+/// render a mesh often). Returns [B, H, W, C]. Differentiable w.r.t. color and clip.
 /// \throw InvalidInput on wrong shapes, dtypes or devices.
 at::Tensor antialias(const at::Tensor& color, const at::Tensor& rast, const at::Tensor& clip, const at::Tensor& tri,
-                     const at::Tensor& neighbors);
+                     const at::Tensor& neighbors, const at::Tensor& edges = {});
+
+namespace detail {
+
+/// antialias() without its culling: every pair of adjacent pixels showing different faces is
+/// examined, not only the pairs a silhouette edge of the view may cross. The same output; the
+/// reference the culled version is tested against.
+at::Tensor antialias_every_pair(const at::Tensor& color, const at::Tensor& rast, const at::Tensor& clip,
+                                const at::Tensor& tri, const at::Tensor& neighbors);
+
+}  // namespace detail
 
 }  // namespace dragd3d

@@ -59,6 +59,7 @@ RenderMesh make_render_mesh(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, 
   m.F = to_tensor(F);
   m.face_albedo = at::full({F.rows(), 3}, 0.5, at::TensorOptions().dtype(dtype));
   m.neighbors = edge_neighbors(m.F);
+  m.edges = edge_records(m.F, m.neighbors);
   return m;
 }
 
@@ -193,8 +194,8 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
     sp.background[static_cast<size_t>(c)] = srgb_to_linear(options.background[static_cast<size_t>(c)]);
   at::Tensor color = shade(albedo.contiguous(), nrm.contiguous(), pos.contiguous(), r.rast, light, sp);
   if (options.antialias) {
-    at::Tensor nb = mesh.neighbors.defined() ? mesh.neighbors : edge_neighbors(F);
-    color = antialias(color, r.rast, r.clip, F, nb);
+    const at::Tensor nb = mesh.neighbors.defined() ? mesh.neighbors : edge_neighbors(F);
+    color = antialias(color, r.rast, r.clip, F, nb, mesh.neighbors.defined() ? mesh.edges : at::Tensor());
   }
   r.image = options.srgb ? linear_to_srgb(color) : color;
   return r;

@@ -29,6 +29,7 @@ struct RenderMesh {
   at::Tensor face_albedo;    ///< [m, 3] linear albedo of untextured faces (material Kd, else 0.5 grey)
   at::Tensor vertex_colors;  ///< [n, 3] linear vertex colours, used for untextured faces when defined
   at::Tensor neighbors;      ///< [m, 3] from edge_neighbors(F), for antialiasing
+  at::Tensor edges;          ///< [e, 4] from edge_records(F, neighbors), for antialiasing
 
   /// The same mesh with other positions (e.g. the deformed vertex tensor of an edit, [n, 3]).
   RenderMesh with_positions(const at::Tensor& positions) const;
