@@ -24,6 +24,17 @@ inline Pair load2(const double* p) {
 }
 inline void store2(double* p, Pair v) { std::memcpy(p, &v, sizeof v); }
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define DRAGD3D_POISSON_AVX2 1
+// Four doubles, for the AVX2 + FMA variants of the face loops only (the build targets baseline
+// x86-64; those variants are compiled for AVX2 and picked at run time when the CPU has it).
+using Quad = double __attribute__((vector_size(32)));
+#define DRAGD3D_AVX2 __attribute__((target("avx2,fma")))
+bool cpu_has_avx2() { return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"); }
+#else
+#define DRAGD3D_POISSON_AVX2 0
+#endif
+
 // The face loops run as this many fixed face ranges (at most that many threads), each forward
 // range into its own accumulator: the sums, and so the results, do not depend on the thread count.
 // Below kSplitFaces one range: measured on 2 cores (poisson_bench, 2 threads), splitting made the
@@ -53,6 +64,112 @@ std::vector<int> vertex_components(const Eigen::MatrixXi& F, int n) {
   return out;
 }
 
+
+// The face loops read, per face f: face_grad[6f, 6f + 6) = (A_f∇φ₁, A_f∇φ₂) (corner 0's gradient
+// is minus their sum: Σ_i ∇φ_i = 0), and face_rows[3f, 3f + 3), each corner's row in the [n_free + 1, 4]
+// vertex-major scratch buffers (the free vertices' reduced index; every fixed vertex → the spare
+// last row). Four doubles per row: one AVX register, two SSE2/NEON ones; lane 3 is padding.
+
+// acc[row] += (∇ᵀA·M)_row over faces [f_begin, f_end): vertex v_i of face f gets M_f · (A_f∇φ_i).
+void accumulate_rhs(const double* __restrict M, const double* __restrict grad, const int* __restrict rows,
+                    Eigen::Index f_begin, Eigen::Index f_end, double* acc) {
+  for (Eigen::Index f = f_begin; f < f_end; ++f) {
+    const double* Mf = M + 9 * f;
+    const double* g = grad + 6 * f;
+    const Pair gx = {g[0], g[3]}, gy = {g[1], g[4]}, gz = {g[2], g[5]};  // component k of (A∇φ₁, A∇φ₂)
+    double* a0 = acc + 4 * rows[3 * f];
+    double* a1 = acc + 4 * rows[3 * f + 1];
+    double* a2 = acc + 4 * rows[3 * f + 2];
+    for (int r = 0; r < 3; ++r) {
+      const Pair c = Mf[3 * r] * gx + Mf[3 * r + 1] * gy + Mf[3 * r + 2] * gz;  // row r · (A∇φ₁, A∇φ₂)
+      a0[r] -= c[0] + c[1];
+      a1[r] += c[0];
+      a2[r] += c[1];
+    }
+  }
+}
+
+// dM_f for faces [f_begin, f_end) from the adjoint solution y ([n_free + 1, 4], the spare row 0).
+// rhs = ∇ᵀA·M  ⇒  dℓ/dM_f = A_f Σ_i (dℓ/drhs)_{v_i} ⊗ ∇φ_i, and with Σ_i ∇φ_i = 0:
+// dℓ/dM_f = (y₁ − y₀) ⊗ A∇φ₁ + (y₂ − y₀) ⊗ A∇φ₂.
+void face_adjoint(const double* __restrict y, const double* __restrict grad, const int* __restrict rows,
+                  Eigen::Index f_begin, Eigen::Index f_end, double* __restrict dM) {
+  for (Eigen::Index f = f_begin; f < f_end; ++f) {
+    double* out = dM + 9 * f;
+    const double* g = grad + 6 * f;
+    const Pair p1 = load2(g), p2 = load2(g + 3);  // components 0, 1 of A∇φ₁, A∇φ₂
+    const double* y0 = y + 4 * rows[3 * f];
+    const double* y1 = y + 4 * rows[3 * f + 1];
+    const double* y2 = y + 4 * rows[3 * f + 2];
+    for (int r = 0; r < 3; ++r) {
+      const double d1 = y1[r] - y0[r], d2 = y2[r] - y0[r];
+      store2(out + 3 * r, d1 * p1 + d2 * p2);
+      out[3 * r + 2] = d1 * g[2] + d2 * g[5];
+    }
+  }
+}
+
+#if DRAGD3D_POISSON_AVX2
+// accumulate_rhs with the columns of M_f in registers: each corner's share is one 4-wide
+// read-modify-write instead of three scalar ones.
+DRAGD3D_AVX2 void accumulate_rhs_avx2(const double* __restrict M, const double* __restrict grad,
+                                      const int* __restrict rows, Eigen::Index f_begin, Eigen::Index f_end,
+                                      double* acc) {
+  for (Eigen::Index f = f_begin; f < f_end; ++f) {
+    const double* Mf = M + 9 * f;
+    const double* g = grad + 6 * f;
+    Quad lo, hi;  // M_f[0..3], M_f[4..7]
+    std::memcpy(&lo, Mf, sizeof lo);
+    std::memcpy(&hi, Mf + 4, sizeof hi);
+    const Quad last = {Mf[8], 0, 0, 0};
+    const Quad c0 = __builtin_shufflevector(lo, hi, 0, 3, 6, 7);  // column k of M_f in lanes 0..2
+    const Quad c1 = __builtin_shufflevector(lo, hi, 1, 4, 7, 7);
+    const Quad c2 = __builtin_shufflevector(__builtin_shufflevector(lo, hi, 2, 5, 6, 7), last, 0, 1, 4, 5);
+    const Quad v1 = g[0] * c0 + g[1] * c1 + g[2] * c2;  // M_f · A∇φ₁
+    const Quad v2 = g[3] * c0 + g[4] * c1 + g[5] * c2;  // M_f · A∇φ₂
+    double* a0 = acc + 4 * rows[3 * f];
+    double* a1 = acc + 4 * rows[3 * f + 1];
+    double* a2 = acc + 4 * rows[3 * f + 2];
+    Quad t;
+    std::memcpy(&t, a1, sizeof t);
+    t += v1;
+    std::memcpy(a1, &t, sizeof t);
+    std::memcpy(&t, a2, sizeof t);
+    t += v2;
+    std::memcpy(a2, &t, sizeof t);
+    std::memcpy(&t, a0, sizeof t);
+    t -= v1 + v2;
+    std::memcpy(a0, &t, sizeof t);
+  }
+}
+
+// face_adjoint with dM_f's nine entries as two 4-wide stores and one scalar. Reads face_grad one
+// double past face f's six (lane 3, unused): face_grad carries one double of padding.
+DRAGD3D_AVX2 void face_adjoint_avx2(const double* __restrict y, const double* __restrict grad,
+                                    const int* __restrict rows, Eigen::Index f_begin, Eigen::Index f_end,
+                                    double* __restrict dM) {
+  for (Eigen::Index f = f_begin; f < f_end; ++f) {
+    double* out = dM + 9 * f;
+    const double* g = grad + 6 * f;
+    Quad y0, y1, y2, g1, g2;
+    std::memcpy(&y0, y + 4 * rows[3 * f], sizeof y0);
+    std::memcpy(&y1, y + 4 * rows[3 * f + 1], sizeof y1);
+    std::memcpy(&y2, y + 4 * rows[3 * f + 2], sizeof y2);
+    std::memcpy(&g1, g, sizeof g1);
+    std::memcpy(&g2, g + 3, sizeof g2);
+    const Quad d1 = y1 - y0, d2 = y2 - y0;
+    // dM_f row-major: entries 0..3 = (d1₀g1₀, d1₀g1₁, d1₀g1₂, d1₁g1₀) + (same with d2, g2), 4..7 likewise.
+    const Quad o0 = __builtin_shufflevector(d1, d1, 0, 0, 0, 1) * __builtin_shufflevector(g1, g1, 0, 1, 2, 0) +
+                    __builtin_shufflevector(d2, d2, 0, 0, 0, 1) * __builtin_shufflevector(g2, g2, 0, 1, 2, 0);
+    const Quad o1 = __builtin_shufflevector(d1, d1, 1, 1, 2, 2) * __builtin_shufflevector(g1, g1, 1, 2, 0, 1) +
+                    __builtin_shufflevector(d2, d2, 1, 1, 2, 2) * __builtin_shufflevector(g2, g2, 1, 2, 0, 1);
+    std::memcpy(out, &o0, sizeof o0);
+    std::memcpy(out + 4, &o1, sizeof o1);
+    out[8] = d1[2] * g1[2] + d2[2] * g2[2];
+  }
+}
+#endif
+
 }  // namespace
 
 struct PoissonSolver::Impl {
@@ -62,20 +179,20 @@ struct PoissonSolver::Impl {
   SparseMatrixd G;           // ∇, 3m×n
   // The per-iteration products ∇ᵀA·W and A∇·g run as per-face loops over these (no 3m×3
   // temporaries: at 500k faces their page faults alone cost more than the triangular solves).
-  // Σ_i ∇φ_i = 0 on every face, so corner 0's gradient is not stored; the pairs (corner 1,
-  // corner 2) of each component are one SIMD register.
-  std::vector<double> face_grad;  // 6 per face: A_f·∇φ_i, component k at 6f + 2k + (i−1), i = 1, 2
-  std::vector<int> face_vertices;  // 3 per face, row-major copy of F (contiguous reads)
+  std::vector<double> face_grad;  // 6 per face + 1 padding: A_f·∇φ_i, component k at 6f + 3(i−1) + k, i = 1, 2
+  std::vector<int> face_rows;     // 3 per face: the corners' scratch rows (reduced index; fixed → n_free)
   Eigen::VectorXd mass;      // diag(A), 3m
   SparseMatrixd L;           // ∇ᵀA∇, n×n
   JacobianStack J0;
   std::vector<int> free_to_full;   // reduced index → vertex
   std::vector<int> full_to_free;   // vertex → reduced index, -1 when pinned / Dirichlet
   std::vector<int> fixed_list;     // pinned / Dirichlet vertices, increasing
-  // Vertex-major [n, 3] scratch of the face loops (one cache line per corner instead of one per
-  // coordinate in CHOLMOD's column-major buffers): the forward's ∇ᵀA·M accumulators (one per
-  // face range), and the adjoint's solution copy (fixed rows stay zero).
+  // Vertex-major [n_free + 1, 4] scratch of the face loops (one cache line per corner instead of
+  // one per coordinate in CHOLMOD's column-major buffers): the forward's ∇ᵀA·M accumulators (one
+  // per face range; the spare row collects the fixed vertices' sums, which are dropped), and the
+  // adjoint's solution copy (the spare row stays zero: fixed vertices have y = 0).
   std::vector<double> acc, yv;
+  bool avx2 = false;
   int face_ranges = 1;
   Eigen::Index face_range_begin(int c) const { return F.rows() * c / face_ranges; }
   bool anchors_all = false;        // Soft with every vertex as an anchor (the re-centring loops
@@ -108,48 +225,6 @@ struct PoissonSolver::Impl {
     return static_cast<double*>(B->x);
   }
 
-  // acc[v] += (∇ᵀA·M)_v over faces [f_begin, f_end) (acc vertex-major [n, 3]). Σ_i ∇φ_i = 0 on
-  // every face, so corner 0's share is minus the other two's.
-  void accumulate_rhs(const double* M, Eigen::Index f_begin, Eigen::Index f_end, double* acc) const {
-    const int* fv = face_vertices.data();
-    for (Eigen::Index f = f_begin; f < f_end; ++f) {
-      const double* Mf = M + 9 * f;
-      const double* g = face_grad.data() + 6 * f;
-      const Pair g0 = load2(g), g1 = load2(g + 2), g2 = load2(g + 4);
-      double* a0 = acc + 3 * fv[3 * f];
-      double* a1 = acc + 3 * fv[3 * f + 1];
-      double* a2 = acc + 3 * fv[3 * f + 2];
-      for (int r = 0; r < 3; ++r) {
-        const Pair c = Mf[3 * r] * g0 + Mf[3 * r + 1] * g1 + Mf[3 * r + 2] * g2;  // row r · (A∇φ₁, A∇φ₂)
-        a0[r] -= c[0] + c[1];
-        a1[r] += c[0];
-        a2[r] += c[1];
-      }
-    }
-  }
-
-  // dM_f for faces [f_begin, f_end) from the adjoint solution yv (vertex-major [n, 3]).
-  // rhs = ∇ᵀA·M  ⇒  dℓ/dM_f = A_f Σ_i (dℓ/drhs)_{v_i} ⊗ ∇φ_i, and with Σ_i ∇φ_i = 0:
-  // dℓ/dM_f = (y₁ − y₀) ⊗ A∇φ₁ + (y₂ − y₀) ⊗ A∇φ₂.
-  void face_adjoint(Eigen::Index f_begin, Eigen::Index f_end, double* dM) const {
-    const int* fv = face_vertices.data();
-    const double* y = yv.data();
-    for (Eigen::Index f = f_begin; f < f_end; ++f) {
-      double* out = dM + 9 * f;
-      const double* g = face_grad.data() + 6 * f;
-      const Pair g0 = load2(g), g1 = load2(g + 2), g2 = load2(g + 4);
-      const Pair p1 = {g0[0], g1[0]}, p2 = {g0[1], g1[1]};  // components 0, 1 of A∇φ₁, A∇φ₂
-      const double* y0 = y + 3 * fv[3 * f];
-      const double* y1 = y + 3 * fv[3 * f + 1];
-      const double* y2 = y + 3 * fv[3 * f + 2];
-      for (int r = 0; r < 3; ++r) {
-        const double d1 = y1[r] - y0[r], d2 = y2[r] - y0[r];
-        store2(out + 3 * r, d1 * p1 + d2 * p2);
-        out[3 * r + 2] = d1 * g2[0] + d2 * g2[1];
-      }
-    }
-  }
-
   // X = L_r⁻¹ B in place of CHOLMOD's reused buffers (column-major n_free×3); returns X's data.
   const double* reduced_solve() {
     const int ok = cholmod_solve2(CHOLMOD_A, factor, B, nullptr, &X, nullptr, &Y, &E, &common);
@@ -168,15 +243,12 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   s.G = gradient_operator(V, F);
   s.mass = mass_matrix_diagonal(V, F);
   const Eigen::Index m = F.rows();
-  s.face_grad.assign(6 * m, 0.0);
-  s.face_vertices.resize(3 * static_cast<size_t>(m));
-  for (Eigen::Index f = 0; f < m; ++f)
-    for (int c = 0; c < 3; ++c) s.face_vertices[3 * f + c] = F(f, c);
+  s.face_grad.assign(6 * m + 1, 0.0);
   for (int col = 0; col < s.G.outerSize(); ++col)
     for (SparseMatrixd::InnerIterator it(s.G, col); it; ++it) {
       const Eigen::Index f = it.row() / 3, k = it.row() % 3;
       for (int i = 1; i < 3; ++i)
-        if (F(f, i) == col) s.face_grad[6 * f + 2 * k + (i - 1)] += s.mass[3 * f] * it.value();
+        if (F(f, i) == col) s.face_grad[6 * f + 3 * (i - 1) + k] += s.mass[3 * f] * it.value();
     }
   s.L = cotangent_laplacian(V, F);
   s.J0 = face_jacobians(s.G, V);
@@ -239,8 +311,18 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   DRAGD3D_CHECK(s.n_free() > 0, "PoissonSolver: every vertex is fixed; nothing to solve");
   s.anchors_all = s.options.boundary == BoundaryMode::Soft && static_cast<int>(s.anchors.size()) == n;
   s.face_ranges = F.rows() >= kSplitFaces ? kFaceRanges : 1;
-  s.acc.assign(3 * static_cast<size_t>(n) * s.face_ranges, 0.0);
-  s.yv.assign(3 * static_cast<size_t>(n), 0.0);
+  const size_t rows = static_cast<size_t>(s.n_free()) + 1;
+  s.acc.assign(4 * rows * s.face_ranges, 0.0);
+  s.yv.assign(4 * rows, 0.0);
+  s.face_rows.resize(3 * static_cast<size_t>(m));
+  for (Eigen::Index f = 0; f < m; ++f)
+    for (int c = 0; c < 3; ++c) {
+      const int i = s.full_to_free[F(f, c)];
+      s.face_rows[3 * f + c] = i >= 0 ? i : s.n_free();
+    }
+#if DRAGD3D_POISSON_AVX2
+  s.avx2 = cpu_has_avx2();
+#endif
   std::vector<int> fixed_index(n, -1);
   for (size_t i = 0; i < fixed_list.size(); ++i) fixed_index[fixed_list[i]] = static_cast<int>(i);
 
@@ -302,42 +384,44 @@ const JacobianStack& PoissonSolver::rest_jacobians() const { return impl_->J0; }
 
 void PoissonSolver::solve(const double* M, double* V_out) const {
   Impl& s = *impl_;
-  const int nf = s.n_free(), n = s.n();
+  const int nf = s.n_free();
   const bool hard = s.options.boundary == BoundaryMode::Hard;
   std::lock_guard<std::mutex> lock(s.mutex);
-  // Right-hand side ∇ᵀA·M: vertex v_i of face f gets M_f · (A_f∇φ_i), accumulated vertex-major
-  // over all vertices (the fixed ones' sums are dropped below).
-  const size_t stride = 3 * static_cast<size_t>(n);  // one accumulator
+  // Right-hand side ∇ᵀA·M (+ the Dirichlet bias): vertex v_i of face f gets M_f · (A_f∇φ_i),
+  // accumulated vertex-major per face range, then transposed into CHOLMOD's column-major B.
+  const size_t stride = 4 * (static_cast<size_t>(nf) + 1);  // one accumulator
   at::parallel_for(0, s.face_ranges, 1, [&](int64_t c_begin, int64_t c_end) {
     for (int64_t c = c_begin; c < c_end; ++c) {
       double* acc = s.acc.data() + c * stride;
       std::fill(acc, acc + stride, 0.0);
-      if (hard && c == 0)
-        for (int i = 0; i < nf; ++i)
-          for (int r = 0; r < 3; ++r) acc[3 * s.free_to_full[i] + r] = s.hard_bias(i, r);
       const int ci = static_cast<int>(c);
-      s.accumulate_rhs(M, s.face_range_begin(ci), s.face_range_begin(ci + 1), acc);
+      const Eigen::Index f_begin = s.face_range_begin(ci), f_end = s.face_range_begin(ci + 1);
+#if DRAGD3D_POISSON_AVX2
+      if (s.avx2) {
+        accumulate_rhs_avx2(M, s.face_grad.data(), s.face_rows.data(), f_begin, f_end, acc);
+        continue;
+      }
+#endif
+      accumulate_rhs(M, s.face_grad.data(), s.face_rows.data(), f_begin, f_end, acc);
     }
   });
   double* b = s.rhs_buffer();
   const double* acc = s.acc.data();
-  if (s.face_ranges == 1) {
-    for (int i = 0; i < nf; ++i) {
-      const double* a = acc + 3 * s.free_to_full[i];
-      b[i] = a[0];
-      b[nf + i] = a[1];
-      b[2 * nf + i] = a[2];
-    }
-  } else {
-    static_assert(kFaceRanges == 2);
-    for (int i = 0; i < nf; ++i) {
-      const double* a = acc + 3 * s.free_to_full[i];
-      const double* a2 = a + stride;
-      b[i] = a[0] + a2[0];
-      b[nf + i] = a[1] + a2[1];
-      b[2 * nf + i] = a[2] + a2[2];
-    }
+  static_assert(kFaceRanges == 2);
+  for (int i = 0; i < nf; ++i) {
+    const double* a = acc + 4 * static_cast<size_t>(i);
+    double v0 = a[0], v1 = a[1], v2 = a[2];
+    if (s.face_ranges == 2) v0 += a[stride], v1 += a[stride + 1], v2 += a[stride + 2];
+    b[i] = v0;
+    b[nf + i] = v1;
+    b[2 * nf + i] = v2;
   }
+  if (hard)
+    for (int r = 0; r < 3; ++r) {
+      const double* h = s.hard_bias.data() + static_cast<size_t>(r) * nf;
+      double* br = b + static_cast<size_t>(r) * nf;
+      for (int i = 0; i < nf; ++i) br[i] += h[i];
+    }
   const double* x = s.reduced_solve();
   // Soft: translate so that the anchors' bounding-box centre is the rest one. The pinned
   // vertices solve to 0 before the shift.
@@ -432,16 +516,20 @@ void PoissonSolver::solve_adjoint(const double* dV, const double* V_solved, doub
         if (s.full_to_free[a] >= 0) b[r * nf + s.full_to_free[a]] -= 0.5 * total[r];
   }
   const double* y = s.reduced_solve();  // L symmetric: the adjoint is one more solve
-  double* yv = s.yv.data();              // vertex-major copy; fixed vertices keep y = 0
+  double* yv = s.yv.data();              // vertex-major copy; the spare (fixed) row stays 0
   for (int i = 0; i < nf; ++i) {
-    double* o = yv + 3 * s.free_to_full[i];
+    double* o = yv + 4 * static_cast<size_t>(i);
     o[0] = y[i];
     o[1] = y[nf + i];
     o[2] = y[2 * nf + i];
   }
   at::parallel_for(0, s.face_ranges, 1, [&](int64_t c_begin, int64_t c_end) {
-    s.face_adjoint(s.face_range_begin(static_cast<int>(c_begin)), s.face_range_begin(static_cast<int>(c_end)),
-                   dM);
+    const Eigen::Index f_begin = s.face_range_begin(static_cast<int>(c_begin));
+    const Eigen::Index f_end = s.face_range_begin(static_cast<int>(c_end));
+#if DRAGD3D_POISSON_AVX2
+    if (s.avx2) return face_adjoint_avx2(yv, s.face_grad.data(), s.face_rows.data(), f_begin, f_end, dM);
+#endif
+    face_adjoint(yv, s.face_grad.data(), s.face_rows.data(), f_begin, f_end, dM);
   });
 }
 
