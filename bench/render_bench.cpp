@@ -80,18 +80,19 @@ void stages(benchmark::State& state) {
   const at::Tensor clip = transform_to_clip(mesh.V, camera_matrices(cams, at::kFloat));
   const at::Tensor rast = rasterize(clip, mesh.F, 512, 512);
   const at::Tensor attr = at::cat({mesh.V, mesh.V}, 1);
-  const at::Tensor interp = interpolate(attr, rast, mesh.F);
   const at::Tensor light = at::zeros({4, 3}, at::kDouble) + 3.0;
-  const at::Tensor color = shade(interp.slice(3, 0, 3).contiguous(), interp.slice(3, 3, 6).contiguous(),
-                                 interp.slice(3, 0, 3).contiguous(), rast, light, ShadeParams{});
+  SurfaceAttributes surface;  // as render(): vertex normals (here the positions), face albedo
+  surface.positions = mesh.V;
+  surface.normals = mesh.V;
+  surface.albedo = mesh.face_albedo;
+  const at::Tensor color = shade(surface, mesh.F, rast, light, ShadeParams{});
   const int stage = static_cast<int>(state.range(0));
   for (auto _ : state) {
     at::Tensor out;
     switch (stage) {
       case 0: out = rasterize(clip, mesh.F, 512, 512); break;
       case 1: out = interpolate(attr, rast, mesh.F); break;
-      case 2: out = shade(interp.slice(3, 0, 3).contiguous(), interp.slice(3, 3, 6).contiguous(),
-                          interp.slice(3, 0, 3).contiguous(), rast, light, ShadeParams{}); break;
+      case 2: out = shade(surface, mesh.F, rast, light, ShadeParams{}); break;
       case 3: out = antialias(color, rast, clip, mesh.F, mesh.neighbors, mesh.edges); break;
       default: out = linear_to_srgb(color); break;
     }

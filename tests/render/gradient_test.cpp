@@ -6,9 +6,12 @@
 #include <torch/torch.h>
 
 #include <Eigen/Core>
+#include <functional>
+#include <string>
 
 #include "dragd3d/render/rasterize.h"
 #include "dragd3d/render/renderer.h"
+#include "dragd3d/render/shade.h"
 #include "render/render_fixtures.h"
 #include "support/gradcheck.h"
 
@@ -150,6 +153,63 @@ TEST(RenderGradient, Texture) {
   const auto r = test::gradcheck(f, tex0, o);
   EXPECT_LT(r.rel_error, 1e-5) << r.report;
   EXPECT_GT(r.max_abs_numeric, 1e-2);
+}
+
+// shade() on its own, for every attribute layout: gradients w.r.t. positions, vertex or face
+// normals, pixel, vertex or face albedo, and the barycentrics (u, v) of rast.
+TEST(RenderGradient, ShadeEveryAttributeLayout) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  grid(V, F);
+  V.col(2) = 0.15 * V.col(0).array() * V.col(1).array();  // curved: normals and light vary
+  const RenderMesh mesh = make_render_mesh(V, F, at::kDouble);
+  std::vector<Camera> cams = {oblique(16), oblique(16)};
+  cams[1].azimuth_deg = -30;
+  for (Camera& c : cams) c.distance = 1.6;
+  const torch::Tensor clip = transform_to_clip(mesh.V, camera_matrices(cams, torch::kFloat64));
+  const torch::Tensor rast0 = rasterize(clip, mesh.F, 16, 16).detach();
+  const torch::Tensor light = torch::tensor({0.4, 0.9, 2.4, -1.1, 0.8, 2.2}, torch::kFloat64).reshape({2, 3});
+  ShadeParams sp;
+  sp.ambient = 0.1;
+  sp.light_power = 2.0;
+  sp.background = {0.1, 0.2, 0.3};
+  at::manual_seed(21);
+  const torch::Tensor vnormals = torch::randn({9, 3}, torch::kFloat64) * 0.2 + torch::tensor({0.1, 0.2, 1.0}, torch::kFloat64);
+  const torch::Tensor fnormals = torch::randn({8, 3}, torch::kFloat64) * 0.2 + torch::tensor({-0.1, 0.1, 1.0}, torch::kFloat64);
+  const torch::Tensor albedo[3] = {torch::rand({2, 16, 16, 3}, torch::kFloat64), torch::rand({9, 3}, torch::kFloat64),
+                                   torch::rand({8, 3}, torch::kFloat64)};
+  const AlbedoSource sources[3] = {AlbedoSource::Pixel, AlbedoSource::Vertex, AlbedoSource::Face};
+  ASSERT_GT(rast0.select(3, 3).gt(0).sum().item<int64_t>(), 150);  // both views see the grid
+
+  for (int per_face = 0; per_face < 2; ++per_face)
+    for (int a = 0; a < 3; ++a) {
+      SurfaceAttributes base;
+      base.positions = mesh.V.detach();
+      base.normals = per_face ? fnormals : vnormals;
+      base.normals_per_face = per_face != 0;
+      base.albedo = albedo[a];
+      base.albedo_source = sources[a];
+      const std::string layout = std::string(per_face ? "face" : "vertex") + " normals, albedo source " +
+                                 std::to_string(a);
+      auto check = [&](const char* what, const torch::Tensor& x0,
+                       const std::function<SurfaceAttributes(const torch::Tensor&)>& with,
+                       const std::function<torch::Tensor(const torch::Tensor&)>& rast_of) {
+        auto f = [&](const torch::Tensor& x) { return weighted_sum(shade(with(x), mesh.F, rast_of(x), light, sp), 17); };
+        const auto r = test::gradcheck(f, x0, test::GradcheckOptions{});
+        EXPECT_LT(r.rel_error, 1e-5) << layout << ", " << what << ": " << r.report;
+        EXPECT_GT(r.max_abs_numeric, 1e-3) << layout << ", " << what;
+      };
+      const auto fixed_rast = [&](const torch::Tensor&) { return rast0; };
+      check("positions", base.positions, [&](const torch::Tensor& x) { SurfaceAttributes s = base; s.positions = x; return s; },
+            fixed_rast);
+      check("normals", base.normals, [&](const torch::Tensor& x) { SurfaceAttributes s = base; s.normals = x; return s; },
+            fixed_rast);
+      check("albedo", base.albedo, [&](const torch::Tensor& x) { SurfaceAttributes s = base; s.albedo = x; return s; },
+            fixed_rast);
+      // u, v only: the face ids and depth stay as rasterised.
+      check("barycentrics", rast0.slice(3, 0, 2).contiguous(), [&](const torch::Tensor&) { return base; },
+            [&](const torch::Tensor& uv) { return torch::cat({uv, rast0.slice(3, 2, 4)}, 3); });
+    }
 }
 
 TEST(RenderGradient, Float32RendersMatchFloat64) {

@@ -10,6 +10,7 @@
 #include "dragd3d/render/antialias.h"
 #include "dragd3d/render/image_io.h"
 #include "dragd3d/render/interpolate.h"
+#include "dragd3d/render/normals.h"
 #include "dragd3d/render/op_checks.h"
 #include "dragd3d/render/rasterize.h"
 #include "dragd3d/render/shade.h"
@@ -135,50 +136,40 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
   r.clip = transform_to_clip(V, camera_matrices(cameras, dtype));
   r.rast = rasterize(r.clip, F, H, W);
 
-  const at::Tensor v0 = V.index_select(0, F.select(1, 0)), v1 = V.index_select(0, F.select(1, 1)),
-                   v2 = V.index_select(0, F.select(1, 2));
-  const at::Tensor fn = at::cross(v1 - v0, v2 - v0, 1);  // [m, 3], length = 2·area
-  std::vector<at::Tensor> attrs{V};
-  at::Tensor attr_tri = F;
+  SurfaceAttributes surface;
+  surface.positions = V;
   if (options.smooth_normals) {
-    at::Tensor vn = at::zeros_like(V);
-    for (int k = 0; k < 3; ++k) vn = vn.index_add(0, F.select(1, k), fn);
-    vn = vn / vn.norm(2, 1, true).clamp_min(1e-20);
-    attrs.push_back(vn);
-  }
-  const bool use_vertex_colors = mesh.vertex_colors.defined();
-  if (use_vertex_colors) attrs.push_back(mesh.vertex_colors.to(dtype));
-  const at::Tensor interp = interpolate(at::cat(attrs, 1), r.rast, attr_tri);  // [B, H, W, 3|6|9]
-  const at::Tensor pos = interp.slice(3, 0, 3);
-  const at::Tensor face_id = (r.rast.select(3, 3).detach().to(at::kLong) - 1).clamp_min(0);  // [B, H, W]
-  at::Tensor nrm;
-  if (options.smooth_normals) {
-    nrm = interp.slice(3, 3, 6);
+    surface.normals = vertex_normals(V, F);
   } else {
-    nrm = fn.index_select(0, face_id.reshape({-1})).reshape({B, H, W, 3});
+    const at::Tensor v0 = V.index_select(0, F.select(1, 0)), v1 = V.index_select(0, F.select(1, 1)),
+                     v2 = V.index_select(0, F.select(1, 2));
+    surface.normals = at::cross(v1 - v0, v2 - v0, 1);  // [m, 3], length = 2·area
+    surface.normals_per_face = true;
   }
 
+  // The albedo: per face (material Kd or grey) or per vertex (colours) as they are; a texture,
+  // or a mix of textured and untextured faces, as an image.
+  const bool use_vertex_colors = mesh.vertex_colors.defined();
   const bool all_textured =
       mesh.texture.defined() && (!mesh.face_textured.defined() || mesh.face_textured.to(at::kBool).all().item<bool>());
-  at::Tensor albedo;
-  if (all_textured) {
-    // set below
-  } else if (use_vertex_colors) {
-    albedo = interp.slice(3, interp.size(3) - 3, interp.size(3));
+  if (!mesh.texture.defined()) {
+    surface.albedo = use_vertex_colors ? mesh.vertex_colors.to(dtype) : mesh.face_albedo.to(dtype);
+    surface.albedo_source = use_vertex_colors ? AlbedoSource::Vertex : AlbedoSource::Face;
   } else {
-    albedo = mesh.face_albedo.to(dtype).index_select(0, face_id.reshape({-1})).reshape({B, H, W, 3});
-  }
-  if (mesh.texture.defined()) {
     DRAGD3D_CHECK(mesh.UV.defined() && mesh.FUV.defined(), "render: mesh has a texture but no UV/FUV");
     const at::Tensor uv = interpolate(mesh.UV.to(dtype), r.rast, mesh.FUV.to(at::kLong));
-    const at::Tensor tex = texture_sample(mesh.texture.to(dtype), uv, r.rast, options.wrap);
-    if (all_textured) {
-      albedo = tex;
-    } else {
-      const at::Tensor mask =
-          mesh.face_textured.to(at::kBool).index_select(0, face_id.reshape({-1})).reshape({B, H, W, 1});
-      albedo = at::where(mask, tex, albedo);
+    at::Tensor albedo = texture_sample(mesh.texture.to(dtype), uv, r.rast, options.wrap);
+    if (!all_textured) {
+      const at::Tensor face_id = (r.rast.select(3, 3).detach().to(at::kLong) - 1).clamp_min(0).reshape({-1});
+      const at::Tensor other =
+          use_vertex_colors
+              ? interpolate(mesh.vertex_colors.to(dtype), r.rast, F)
+              : mesh.face_albedo.to(dtype).index_select(0, face_id).reshape({B, H, W, 3});
+      const at::Tensor mask = mesh.face_textured.to(at::kBool).index_select(0, face_id).reshape({B, H, W, 1});
+      albedo = at::where(mask, albedo, other);
     }
+    surface.albedo = albedo;
+    surface.albedo_source = AlbedoSource::Pixel;
   }
 
   at::Tensor light = at::empty({B, 3}, at::kDouble);
@@ -192,7 +183,7 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
   sp.two_sided = options.two_sided_lighting;
   for (int c = 0; c < 3; ++c)
     sp.background[static_cast<size_t>(c)] = srgb_to_linear(options.background[static_cast<size_t>(c)]);
-  at::Tensor color = shade(albedo.contiguous(), nrm.contiguous(), pos.contiguous(), r.rast, light, sp);
+  at::Tensor color = shade(surface, F, r.rast, light, sp);
   if (options.antialias) {
     const at::Tensor nb = mesh.neighbors.defined() ? mesh.neighbors : edge_neighbors(F);
     color = antialias(color, r.rast, r.clip, F, nb, mesh.neighbors.defined() ? mesh.edges : at::Tensor());

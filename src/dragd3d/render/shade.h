@@ -23,13 +23,28 @@ struct ShadeParams {
   std::array<double, 3> background{0, 0, 0};    ///< linear RGB for uncovered pixels
 };
 
-/// Fused shading of every pixel. `albedo`, `normal` (interpolated, not necessarily unit) and
-/// `position` (world) are [B, H, W, 3]; `rast` [B, H, W, 4] (face id only); `light` [B, 3] the
-/// light (eye) position per view, no gradient. Returns linear RGB [B, H, W, 3]; background pixels
-/// get params.background. Differentiable w.r.t. albedo, normal and position.
-/// \throw InvalidInput on wrong shapes, dtypes or devices.
-at::Tensor shade(const at::Tensor& albedo, const at::Tensor& normal, const at::Tensor& position,
-                 const at::Tensor& rast, const at::Tensor& light, const ShadeParams& params);
+/// Where shade() finds a pixel's albedo: an image per pixel, or values per vertex (interpolated
+/// like the positions) or per face.
+enum class AlbedoSource { Pixel, Vertex, Face };
+
+/// What shade() interpolates at each pixel. Every tensor is of rast's dtype.
+struct SurfaceAttributes {
+  at::Tensor positions;          ///< [n, 3] world positions of the vertices (indexed by `tri`)
+  at::Tensor normals;            ///< [n, 3] vertex normals, or [m, 3] face normals when normals_per_face
+  bool normals_per_face = false;
+  at::Tensor albedo;             ///< [B, H, W, 3], [n, 3] or [m, 3] linear RGB, as albedo_source says
+  AlbedoSource albedo_source = AlbedoSource::Face;
+};
+
+/// Shading of every pixel, fused with the interpolation of its attributes: the position and
+/// normal (not necessarily unit; vertex normals are interpolated) and the albedo of the face
+/// `rast` shows there, at its barycentrics. `tri` [m, 3] int64 vertex indices; `rast`
+/// [B, H, W, 4] from rasterize(); `light` [B, 3] the light (eye) position per view, no gradient.
+/// Returns linear RGB [B, H, W, 3]; background pixels get params.background. Differentiable
+/// w.r.t. the positions, normals and albedo and w.r.t. rast's barycentrics (u, v).
+/// \throw InvalidInput on wrong shapes, dtypes or devices, or a face index out of range.
+at::Tensor shade(const SurfaceAttributes& surface, const at::Tensor& tri, const at::Tensor& rast,
+                 const at::Tensor& light, const ShadeParams& params);
 
 /// sRGB encoding (IEC 61966-2-1) of linear values clamped to [0, 1]; any shape. The gradient is 0
 /// where the input is clamped.
