@@ -14,7 +14,6 @@
 #include "dragd3d/diffusion/noise_schedule.h"
 #include "dragd3d/diffusion/pipeline.h"
 #include "dragd3d/mesh/mesh.h"
-#include "dragd3d/render/rasterize.h"
 
 namespace dragd3d {
 
@@ -150,7 +149,9 @@ DiffusionPrior::DiffusionPrior(const Mesh& mesh, const Normalisation& normalisat
   Impl& m = *impl_;
   m.device = device;
   m.dtype = dtype;
-  m.render_device = device.is_cuda() && rasterize_has_cuda() ? device : torch::Device(torch::kCPU);
+  // The CPU renders even next to a GPU: only rasterize() has a CUDA kernel, and shade() and
+  // antialias() refuse CUDA tensors. The images move to the network's device.
+  m.render_device = torch::Device(torch::kCPU);
   m.unet.set_requires_grad(false);
   m.vae.set_requires_grad(false);
   m.schedule = std::make_unique<NoiseSchedule>(
