@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 #include <random>
 
+#include "dragd3d/core/error.h"
 #include "dragd3d/render/antialias.h"
 #include "dragd3d/render/camera.h"
 #include "dragd3d/render/rasterize.h"
@@ -112,6 +113,21 @@ TEST(Antialias, CullingChangesNothingOnANoisyOpenSphereWithAFin) {
 TEST(Antialias, CullingChangesNothingOnATriangleSoup) { expect_culling_changes_nothing(triangle_soup(), torch::kFloat64); }
 
 TEST(Antialias, CullingChangesNothingInFloat32) { expect_culling_changes_nothing(noisy_open_sphere(), torch::kFloat32); }
+
+TEST(Antialias, RejectsAnEdgeTableOfAnotherMesh) {
+  const Case c = triangle_soup();
+  const torch::Tensor V = test::eigen_to_tensor(c.V, torch::kFloat32);
+  const torch::Tensor F = test::eigen_to_tensor(c.F.cast<double>()).to(torch::kLong);
+  const auto cams = cameras(32);
+  const torch::Tensor clip = transform_to_clip(V, camera_matrices(cams, torch::kFloat32));
+  const torch::Tensor rast = rasterize(clip, F, 32, 32);
+  const torch::Tensor color = torch::zeros({4, 32, 32, 3});
+  const torch::Tensor nb = edge_neighbors(F);
+  torch::Tensor edges = edge_records(F, nb).clone();
+  edges[0][1] = V.size(0);  // one past the last vertex
+  EXPECT_THROW(antialias(color, rast, clip, F, nb, edges), InvalidInput);
+  EXPECT_THROW(antialias(color, rast, clip, F, nb, torch::zeros({3, 3}, torch::kLong)), InvalidInput);
+}
 
 }  // namespace
 }  // namespace dragd3d

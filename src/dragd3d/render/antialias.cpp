@@ -448,6 +448,14 @@ at::Tensor antialias_impl(const at::Tensor& color, const at::Tensor& rast, const
   detail::check_same("antialias", "clip", clip, rast, "rast");
   DRAGD3D_CHECK(rast.device().is_cpu(), "antialias: only the CPU implementation exists, got {}", rast.device().str());
   detail::check_shape("antialias", "edges", edges, {-1, 4}, "[E, 4]");
+  if (edges.numel() > 0) {  // the culling indexes screen positions by these
+    const at::Tensor e = edges.to(at::kLong);
+    const int64_t lo = e.slice(1, 0, 3).min().item<int64_t>(), lo_q = e.select(1, 3).min().item<int64_t>();
+    const int64_t hi = e.max().item<int64_t>();
+    DRAGD3D_CHECK(lo >= 0 && lo_q >= -1 && hi < clip.size(1),
+                  "antialias: edges index vertex {} but clip has {} vertices (expected edge_records(tri, neighbors))",
+                  lo < 0 ? lo : (lo_q < -1 ? lo_q : hi), clip.size(1));
+  }
   return AntialiasFunction::apply(color.contiguous(), rast.detach().contiguous(), clip.contiguous(),
                                   tri.to(at::kLong).contiguous(), neighbors.to(at::kLong).contiguous(),
                                   edges.to(at::kCPU, at::kLong).contiguous(), cull);
