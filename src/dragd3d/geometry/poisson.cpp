@@ -4,6 +4,7 @@
 #include <cholmod.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
 #include <mutex>
 #include <numeric>
@@ -65,21 +66,53 @@ std::vector<int> vertex_components(const Eigen::MatrixXi& F, int n) {
 }
 
 
+// Column sums of a vertex-major [n, 3] array. Two vertices are three SIMD pairs, lanes (x, y),
+// (z, x), (y, z); two such chains hide the add latency.
+void column_sums(const double* X, int n, double out[3]) {
+  Pair s[6] = {};
+  int v = 0;
+  for (; v + 4 <= n; v += 4)
+    for (int j = 0; j < 6; ++j) s[j] += load2(X + 3 * v + 2 * j);
+  for (int j = 0; j < 3; ++j) s[j] += s[j + 3];
+  out[0] = s[0][0] + s[1][1];
+  out[1] = s[0][1] + s[2][0];
+  out[2] = s[1][0] + s[2][1];
+  for (; v < n; ++v)
+    for (int r = 0; r < 3; ++r) out[r] += X[3 * v + r];
+}
+
+// lo = min(lo, x_i), hi = max(hi, x_i) over x[0, count), as std::min / std::max; four SIMD
+// chains each hide the latency.
+void min_max(const double* x, int count, double& lo, double& hi) {
+  Pair l[4], h[4];
+  for (int j = 0; j < 4; ++j) l[j] = Pair{lo, lo}, h[j] = Pair{hi, hi};
+  int i = 0;
+  for (; i + 8 <= count; i += 8)
+    for (int j = 0; j < 4; ++j) {
+      const Pair v = load2(x + i + 2 * j);
+      l[j] = v < l[j] ? v : l[j];
+      h[j] = h[j] < v ? v : h[j];
+    }
+  for (int j = 0; j < 4; ++j)
+    for (int k = 0; k < 2; ++k) lo = std::min(lo, l[j][k]), hi = std::max(hi, h[j][k]);
+  for (; i < count; ++i) lo = std::min(lo, x[i]), hi = std::max(hi, x[i]);
+}
+
 // The face loops read, per face f: face_grad[6f, 6f + 6) = (A_f∇φ₁, A_f∇φ₂) (corner 0's gradient
-// is minus their sum: Σ_i ∇φ_i = 0), and face_rows[3f, 3f + 3), each corner's row in the [n_free + 1, 4]
-// vertex-major scratch buffers (the free vertices' reduced index; every fixed vertex → the spare
-// last row). Four doubles per row: one AVX register, two SSE2/NEON ones; lane 3 is padding.
+// is minus their sum: Σ_i ∇φ_i = 0), and face_rows[3f, 3f + 3), where each corner's row starts in
+// the [n_free + 1, 4] vertex-major scratch buffers (4 × the free vertex's reduced index; every
+// fixed vertex → the spare last row). Four doubles per row: one AVX register, two SSE2/NEON ones; lane 3 is padding.
 
 // acc[row] += (∇ᵀA·M)_row over faces [f_begin, f_end): vertex v_i of face f gets M_f · (A_f∇φ_i).
-void accumulate_rhs(const double* __restrict M, const double* __restrict grad, const int* __restrict rows,
+void accumulate_rhs(const double* __restrict M, const double* __restrict grad, const uint32_t* __restrict rows,
                     Eigen::Index f_begin, Eigen::Index f_end, double* acc) {
   for (Eigen::Index f = f_begin; f < f_end; ++f) {
     const double* Mf = M + 9 * f;
     const double* g = grad + 6 * f;
     const Pair gx = {g[0], g[3]}, gy = {g[1], g[4]}, gz = {g[2], g[5]};  // component k of (A∇φ₁, A∇φ₂)
-    double* a0 = acc + 4 * rows[3 * f];
-    double* a1 = acc + 4 * rows[3 * f + 1];
-    double* a2 = acc + 4 * rows[3 * f + 2];
+    double* a0 = acc + rows[3 * f];
+    double* a1 = acc + rows[3 * f + 1];
+    double* a2 = acc + rows[3 * f + 2];
     for (int r = 0; r < 3; ++r) {
       const Pair c = Mf[3 * r] * gx + Mf[3 * r + 1] * gy + Mf[3 * r + 2] * gz;  // row r · (A∇φ₁, A∇φ₂)
       a0[r] -= c[0] + c[1];
@@ -92,15 +125,15 @@ void accumulate_rhs(const double* __restrict M, const double* __restrict grad, c
 // dM_f for faces [f_begin, f_end) from the adjoint solution y ([n_free + 1, 4], the spare row 0).
 // rhs = ∇ᵀA·M  ⇒  dℓ/dM_f = A_f Σ_i (dℓ/drhs)_{v_i} ⊗ ∇φ_i, and with Σ_i ∇φ_i = 0:
 // dℓ/dM_f = (y₁ − y₀) ⊗ A∇φ₁ + (y₂ − y₀) ⊗ A∇φ₂.
-void face_adjoint(const double* __restrict y, const double* __restrict grad, const int* __restrict rows,
+void face_adjoint(const double* __restrict y, const double* __restrict grad, const uint32_t* __restrict rows,
                   Eigen::Index f_begin, Eigen::Index f_end, double* __restrict dM) {
   for (Eigen::Index f = f_begin; f < f_end; ++f) {
     double* out = dM + 9 * f;
     const double* g = grad + 6 * f;
     const Pair p1 = load2(g), p2 = load2(g + 3);  // components 0, 1 of A∇φ₁, A∇φ₂
-    const double* y0 = y + 4 * rows[3 * f];
-    const double* y1 = y + 4 * rows[3 * f + 1];
-    const double* y2 = y + 4 * rows[3 * f + 2];
+    const double* y0 = y + rows[3 * f];
+    const double* y1 = y + rows[3 * f + 1];
+    const double* y2 = y + rows[3 * f + 2];
     for (int r = 0; r < 3; ++r) {
       const double d1 = y1[r] - y0[r], d2 = y2[r] - y0[r];
       store2(out + 3 * r, d1 * p1 + d2 * p2);
@@ -113,7 +146,7 @@ void face_adjoint(const double* __restrict y, const double* __restrict grad, con
 // accumulate_rhs with the columns of M_f in registers: each corner's share is one 4-wide
 // read-modify-write instead of three scalar ones.
 DRAGD3D_AVX2 void accumulate_rhs_avx2(const double* __restrict M, const double* __restrict grad,
-                                      const int* __restrict rows, Eigen::Index f_begin, Eigen::Index f_end,
+                                      const uint32_t* __restrict rows, Eigen::Index f_begin, Eigen::Index f_end,
                                       double* acc) {
   for (Eigen::Index f = f_begin; f < f_end; ++f) {
     const double* Mf = M + 9 * f;
@@ -127,9 +160,9 @@ DRAGD3D_AVX2 void accumulate_rhs_avx2(const double* __restrict M, const double* 
     const Quad c2 = __builtin_shufflevector(__builtin_shufflevector(lo, hi, 2, 5, 6, 7), last, 0, 1, 4, 5);
     const Quad v1 = g[0] * c0 + g[1] * c1 + g[2] * c2;  // M_f · A∇φ₁
     const Quad v2 = g[3] * c0 + g[4] * c1 + g[5] * c2;  // M_f · A∇φ₂
-    double* a0 = acc + 4 * rows[3 * f];
-    double* a1 = acc + 4 * rows[3 * f + 1];
-    double* a2 = acc + 4 * rows[3 * f + 2];
+    double* a0 = acc + rows[3 * f];
+    double* a1 = acc + rows[3 * f + 1];
+    double* a2 = acc + rows[3 * f + 2];
     Quad t;
     std::memcpy(&t, a1, sizeof t);
     t += v1;
@@ -143,29 +176,34 @@ DRAGD3D_AVX2 void accumulate_rhs_avx2(const double* __restrict M, const double* 
   }
 }
 
-// face_adjoint with dM_f's nine entries as two 4-wide stores and one scalar. Reads face_grad one
-// double past face f's six (lane 3, unused): face_grad carries one double of padding.
+// face_adjoint with row r of dM_f = d1_r·A∇φ₁ + d2_r·A∇φ₂ as one 4-wide store at 3r: lane 3
+// lands on the next row (or face), which is written after it, so only the range's last face
+// stores its last row as 2 + 1. Reads face_grad one double past face f's six (lane 3):
+// face_grad carries one double of padding.
 DRAGD3D_AVX2 void face_adjoint_avx2(const double* __restrict y, const double* __restrict grad,
-                                    const int* __restrict rows, Eigen::Index f_begin, Eigen::Index f_end,
+                                    const uint32_t* __restrict rows, Eigen::Index f_begin, Eigen::Index f_end,
                                     double* __restrict dM) {
   for (Eigen::Index f = f_begin; f < f_end; ++f) {
     double* out = dM + 9 * f;
     const double* g = grad + 6 * f;
     Quad y0, y1, y2, g1, g2;
-    std::memcpy(&y0, y + 4 * rows[3 * f], sizeof y0);
-    std::memcpy(&y1, y + 4 * rows[3 * f + 1], sizeof y1);
-    std::memcpy(&y2, y + 4 * rows[3 * f + 2], sizeof y2);
+    std::memcpy(&y0, y + rows[3 * f], sizeof y0);
+    std::memcpy(&y1, y + rows[3 * f + 1], sizeof y1);
+    std::memcpy(&y2, y + rows[3 * f + 2], sizeof y2);
     std::memcpy(&g1, g, sizeof g1);
     std::memcpy(&g2, g + 3, sizeof g2);
     const Quad d1 = y1 - y0, d2 = y2 - y0;
-    // dM_f row-major: entries 0..3 = (d1₀g1₀, d1₀g1₁, d1₀g1₂, d1₁g1₀) + (same with d2, g2), 4..7 likewise.
-    const Quad o0 = __builtin_shufflevector(d1, d1, 0, 0, 0, 1) * __builtin_shufflevector(g1, g1, 0, 1, 2, 0) +
-                    __builtin_shufflevector(d2, d2, 0, 0, 0, 1) * __builtin_shufflevector(g2, g2, 0, 1, 2, 0);
-    const Quad o1 = __builtin_shufflevector(d1, d1, 1, 1, 2, 2) * __builtin_shufflevector(g1, g1, 1, 2, 0, 1) +
-                    __builtin_shufflevector(d2, d2, 1, 1, 2, 2) * __builtin_shufflevector(g2, g2, 1, 2, 0, 1);
+    const Quad o0 = __builtin_shufflevector(d1, d1, 0, 0, 0, 0) * g1 + __builtin_shufflevector(d2, d2, 0, 0, 0, 0) * g2;
+    const Quad o1 = __builtin_shufflevector(d1, d1, 1, 1, 1, 1) * g1 + __builtin_shufflevector(d2, d2, 1, 1, 1, 1) * g2;
+    const Quad o2 = __builtin_shufflevector(d1, d1, 2, 2, 2, 2) * g1 + __builtin_shufflevector(d2, d2, 2, 2, 2, 2) * g2;
     std::memcpy(out, &o0, sizeof o0);
-    std::memcpy(out + 4, &o1, sizeof o1);
-    out[8] = d1[2] * g1[2] + d2[2] * g2[2];
+    std::memcpy(out + 3, &o1, sizeof o1);
+    if (f + 1 < f_end) {
+      std::memcpy(out + 6, &o2, sizeof o2);
+    } else {
+      std::memcpy(out + 6, &o2, 2 * sizeof(double));
+      out[8] = o2[2];
+    }
   }
 }
 #endif
@@ -180,7 +218,7 @@ struct PoissonSolver::Impl {
   // The per-iteration products ∇ᵀA·W and A∇·g run as per-face loops over these (no 3m×3
   // temporaries: at 500k faces their page faults alone cost more than the triangular solves).
   std::vector<double> face_grad;  // 6 per face + 1 padding: A_f·∇φ_i, component k at 6f + 3(i−1) + k, i = 1, 2
-  std::vector<int> face_rows;     // 3 per face: the corners' scratch rows (reduced index; fixed → n_free)
+  std::vector<uint32_t> face_rows;  // 3 per face: 4 × the corners' scratch rows (reduced index; fixed → n_free)
   Eigen::VectorXd mass;      // diag(A), 3m
   SparseMatrixd L;           // ∇ᵀA∇, n×n
   JacobianStack J0;
@@ -311,6 +349,7 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   DRAGD3D_CHECK(s.n_free() > 0, "PoissonSolver: every vertex is fixed; nothing to solve");
   s.anchors_all = s.options.boundary == BoundaryMode::Soft && static_cast<int>(s.anchors.size()) == n;
   s.face_ranges = F.rows() >= kSplitFaces ? kFaceRanges : 1;
+  DRAGD3D_CHECK(s.n_free() < (1 << 30), "PoissonSolver: {} vertices is more than this solver indexes", n);
   const size_t rows = static_cast<size_t>(s.n_free()) + 1;
   s.acc.assign(4 * rows * s.face_ranges, 0.0);
   s.yv.assign(4 * rows, 0.0);
@@ -318,7 +357,7 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   for (Eigen::Index f = 0; f < m; ++f)
     for (int c = 0; c < 3; ++c) {
       const int i = s.full_to_free[F(f, c)];
-      s.face_rows[3 * f + c] = i >= 0 ? i : s.n_free();
+      s.face_rows[3 * f + c] = 4 * static_cast<uint32_t>(i >= 0 ? i : s.n_free());
     }
 #if DRAGD3D_POISSON_AVX2
   s.avx2 = cpu_has_avx2();
@@ -388,12 +427,12 @@ void PoissonSolver::solve(const double* M, double* V_out) const {
   const bool hard = s.options.boundary == BoundaryMode::Hard;
   std::lock_guard<std::mutex> lock(s.mutex);
   // Right-hand side ∇ᵀA·M (+ the Dirichlet bias): vertex v_i of face f gets M_f · (A_f∇φ_i),
-  // accumulated vertex-major per face range, then transposed into CHOLMOD's column-major B.
+  // accumulated vertex-major per face range into the accumulators (zero on entry: the transpose
+  // into CHOLMOD's column-major B below zeroes each row it reads, while it is in cache).
   const size_t stride = 4 * (static_cast<size_t>(nf) + 1);  // one accumulator
   at::parallel_for(0, s.face_ranges, 1, [&](int64_t c_begin, int64_t c_end) {
     for (int64_t c = c_begin; c < c_end; ++c) {
       double* acc = s.acc.data() + c * stride;
-      std::fill(acc, acc + stride, 0.0);
       const int ci = static_cast<int>(c);
       const Eigen::Index f_begin = s.face_range_begin(ci), f_end = s.face_range_begin(ci + 1);
 #if DRAGD3D_POISSON_AVX2
@@ -406,16 +445,32 @@ void PoissonSolver::solve(const double* M, double* V_out) const {
     }
   });
   double* b = s.rhs_buffer();
-  const double* acc = s.acc.data();
-  static_assert(kFaceRanges == 2);
-  for (int i = 0; i < nf; ++i) {
-    const double* a = acc + 4 * static_cast<size_t>(i);
-    double v0 = a[0], v1 = a[1], v2 = a[2];
-    if (s.face_ranges == 2) v0 += a[stride], v1 += a[stride + 1], v2 += a[stride + 2];
-    b[i] = v0;
-    b[nf + i] = v1;
-    b[2 * nf + i] = v2;
+  double* acc = s.acc.data();
+  const Pair zero = {0.0, 0.0};
+  if (s.face_ranges == 1) {
+    for (int i = 0; i < nf; ++i) {
+      double* a = acc + 4 * static_cast<size_t>(i);
+      b[i] = a[0];
+      b[nf + i] = a[1];
+      b[2 * nf + i] = a[2];
+      store2(a, zero);
+      store2(a + 2, zero);
+    }
+  } else {
+    static_assert(kFaceRanges == 2);
+    for (int i = 0; i < nf; ++i) {
+      double* a = acc + 4 * static_cast<size_t>(i);
+      double* a2 = a + stride;
+      b[i] = a[0] + a2[0];
+      b[nf + i] = a[1] + a2[1];
+      b[2 * nf + i] = a[2] + a2[2];
+      store2(a, zero);
+      store2(a + 2, zero);
+      store2(a2, zero);
+      store2(a2 + 2, zero);
+    }
   }
+  for (int c = 0; c < s.face_ranges; ++c) std::fill_n(acc + c * stride + 4 * static_cast<size_t>(nf), 4, 0.0);
   if (hard)
     for (int r = 0; r < 3; ++r) {
       const double* h = s.hard_bias.data() + static_cast<size_t>(r) * nf;
@@ -430,18 +485,8 @@ void PoissonSolver::solve(const double* M, double* V_out) const {
     double lo[3], hi[3];
     if (s.anchors_all) {
       for (int r = 0; r < 3; ++r) {
-        const double* xr = x + static_cast<size_t>(r) * nf;
-        double l0 = 0.0, h0 = 0.0, l1 = 0.0, h1 = 0.0;  // the pinned vertex; two chains each
-        int i = 0;
-        for (; i + 1 < nf; i += 2) {
-          l0 = std::min(l0, xr[i]);
-          h0 = std::max(h0, xr[i]);
-          l1 = std::min(l1, xr[i + 1]);
-          h1 = std::max(h1, xr[i + 1]);
-        }
-        if (i < nf) l0 = std::min(l0, xr[i]), h0 = std::max(h0, xr[i]);
-        lo[r] = std::min(l0, l1);
-        hi[r] = std::max(h0, h1);
+        lo[r] = hi[r] = 0.0;  // the pinned vertex
+        min_max(x + static_cast<size_t>(r) * nf, nf, lo[r], hi[r]);
       }
     } else {
       for (int r = 0; r < 3; ++r) {
@@ -473,19 +518,14 @@ void PoissonSolver::solve_adjoint(const double* dV, const double* V_solved, doub
   const int nf = s.n_free(), n = s.n();
   std::lock_guard<std::mutex> lock(s.mutex);
   const bool soft = s.options.boundary == BoundaryMode::Soft;
-  // Σ_v dV in vertex order (Soft pins vertex 0 only, and the free vertices come in order).
-  double total[3] = {0, 0, 0};
-  if (soft)
-    for (int r = 0; r < 3; ++r) total[r] = dV[r];
+  double total[3] = {0, 0, 0};  // Σ_v dV
+  if (soft) column_sums(dV, n, total);
   double* b = s.rhs_buffer();
   for (int i = 0; i < nf; ++i) {
     const double* g = dV + 3 * s.free_to_full[i];
     b[i] = g[0];
     b[nf + i] = g[1];
     b[2 * nf + i] = g[2];
-    total[0] += g[0];
-    total[1] += g[1];
-    total[2] += g[2];
   }
   if (soft) {
     // Re-centring V = x − (max_a x + min_a x)/2 + c₀: the first arg-max / arg-min anchor of each
