@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <mutex>
 #include <numeric>
 
@@ -205,6 +206,54 @@ DRAGD3D_AVX2 void face_adjoint_avx2(const double* __restrict y, const double* __
       out[8] = o2[2];
     }
   }
+}
+
+// What "for v in [0, n): if (x > vmax) vmax = x, amax = v; if (x < vmin) vmin = x, amin = v" does
+// per column r of a vertex-major [n, 3] array X, from the state passed in (whose vertex must come
+// first: ties keep it). Four vertices are three registers; each lane keeps its extremes and the
+// first block of four that reached them, and the lanes of one column are merged at the end.
+DRAGD3D_AVX2 void arg_extrema_avx2(const double* __restrict X, int n, double vmax[3], int amax[3], double vmin[3],
+                                   int amin[3]) {
+  using Index = long long __attribute__((vector_size(32)));
+  const double inf = std::numeric_limits<double>::infinity();
+  Quad hi[3], lo[3];
+  Index hi_block[3], lo_block[3];
+  for (int k = 0; k < 3; ++k) {
+    hi[k] = Quad{-inf, -inf, -inf, -inf};
+    lo[k] = Quad{inf, inf, inf, inf};
+    hi_block[k] = lo_block[k] = Index{-1, -1, -1, -1};
+  }
+  const int blocks = n / 4;
+  for (int blk = 0; blk < blocks; ++blk) {
+    const Index bb = {blk, blk, blk, blk};
+    for (int k = 0; k < 3; ++k) {
+      Quad v;
+      std::memcpy(&v, X + 12 * static_cast<size_t>(blk) + 4 * k, sizeof v);
+      const auto gt = v > hi[k], lt = v < lo[k];
+      hi[k] = gt ? v : hi[k];
+      hi_block[k] = gt ? bb : hi_block[k];
+      lo[k] = lt ? v : lo[k];
+      lo_block[k] = lt ? bb : lo_block[k];
+    }
+  }
+  for (int k = 0; k < 3; ++k)
+    for (int j = 0; j < 4; ++j) {
+      const int r = (4 * k + j) % 3, offset = (4 * k + j) / 3;  // column and vertex in the block
+      if (hi_block[k][j] >= 0) {
+        const int v = 4 * static_cast<int>(hi_block[k][j]) + offset;
+        if (hi[k][j] > vmax[r] || (hi[k][j] == vmax[r] && v < amax[r])) vmax[r] = hi[k][j], amax[r] = v;
+      }
+      if (lo_block[k][j] >= 0) {
+        const int v = 4 * static_cast<int>(lo_block[k][j]) + offset;
+        if (lo[k][j] < vmin[r] || (lo[k][j] == vmin[r] && v < amin[r])) vmin[r] = lo[k][j], amin[r] = v;
+      }
+    }
+  for (int v = 4 * blocks; v < n; ++v)
+    for (int r = 0; r < 3; ++r) {
+      const double x = X[3 * v + r];
+      if (x > vmax[r]) vmax[r] = x, amax[r] = v;
+      if (x < vmin[r]) vmin[r] = x, amin[r] = v;
+    }
 }
 #endif
 
@@ -537,6 +586,10 @@ void PoissonSolver::solve_adjoint(const double* dV, const double* V_solved, doub
       vmax[r] = vmin[r] = V_solved[3 * s.anchors[0] + r];
     }
     if (s.anchors_all) {
+#if DRAGD3D_POISSON_AVX2
+      if (s.avx2) arg_extrema_avx2(V_solved, n, vmax, amax, vmin, amin);
+      else
+#endif
       for (int v = 0; v < n; ++v)
         for (int r = 0; r < 3; ++r) {
           const double x = V_solved[3 * v + r];
