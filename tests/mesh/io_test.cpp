@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
+
 #include <cstring>
 #include <random>
 #include <sstream>
@@ -364,6 +366,22 @@ TEST(PlyIo, AHeaderThatLiesIsAnErrorNotACrash) {
       EXPECT_NE(std::string(e.what()).find(cases[i].second), std::string::npos) << "case " << i << ": " << e.what();
     }
   }
+  fs::remove_all(dir);
+}
+
+// Found by fuzz_ply: an element with no properties and a count of 3·10¹³ made the reader skip
+// 3·10¹³ empty items (a hang). Such an element has no data; it is skipped at once.
+TEST(PlyIo, AnElementWithoutPropertiesIsSkippedWhateverItsCount) {
+  const fs::path dir = test::temp_dir("ply-empty-element");
+  write_text(dir / "e.ply",
+             "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+             "element face 1\nproperty list uchar int vertex_indices\nelement note 33333333333331\nend_header\n"
+             "0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  const auto t0 = std::chrono::steady_clock::now();
+  const Mesh m = read_mesh(dir / "e.ply");
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 1.0);
+  EXPECT_EQ(m.num_vertices(), 3);
+  EXPECT_EQ(m.num_faces(), 1);
   fs::remove_all(dir);
 }
 

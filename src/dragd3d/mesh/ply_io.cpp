@@ -320,7 +320,7 @@ Mesh read_ply(const fs::path& path) {
           }
         }
       }
-    } else {
+    } else if (!e.props.empty()) {  // other elements are skipped; one without properties has no data
       for (uint64_t i = 0; i < e.count; ++i)
         for (const auto& pr : e.props) {
           if (pr.is_list) {
