@@ -119,7 +119,9 @@ TEST(Edit, IdentityStartReproducesInputAndRejectsBadHandles) {
   EXPECT_THROW(Edit(V, F, bad), InvalidInput);
   bad = s;
   bad.device = "cuda";
-  if (!torch::cuda::is_available()) EXPECT_THROW(Edit(V, F, bad), InvalidInput);
+  if (!torch::cuda::is_available()) {
+    EXPECT_THROW(Edit(V, F, bad), InvalidInput);
+  }
 }
 
 TEST(Edit, WholeMeshTranslationMovesFreely) {
