@@ -66,7 +66,6 @@ std::vector<int> vertex_components(const Eigen::MatrixXi& F, int n) {
   return out;
 }
 
-
 // Column sums of a vertex-major [n, 3] array. Two vertices are three SIMD pairs, lanes (x, y),
 // (z, x), (y, z); two such chains hide the add latency.
 void column_sums(const double* X, int n, double out[3]) {
@@ -102,7 +101,8 @@ void min_max(const double* x, int count, double& lo, double& hi) {
 // The face loops read, per face f: face_grad[6f, 6f + 6) = (A_f∇φ₁, A_f∇φ₂) (corner 0's gradient
 // is minus their sum: Σ_i ∇φ_i = 0), and face_rows[3f, 3f + 3), where each corner's row starts in
 // the [n_free + 1, 4] vertex-major scratch buffers (4 × the free vertex's reduced index; every
-// fixed vertex → the spare last row). Four doubles per row: one AVX register, two SSE2/NEON ones; lane 3 is padding.
+// fixed vertex → the spare last row). Four doubles per row: one AVX register, two SSE2/NEON ones;
+// lane 3 is padding.
 
 // acc[row] += (∇ᵀA·M)_row over faces [f_begin, f_end): vertex v_i of face f gets M_f · (A_f∇φ_i).
 void accumulate_rhs(const double* __restrict M, const double* __restrict grad, const uint32_t* __restrict rows,
@@ -123,7 +123,7 @@ void accumulate_rhs(const double* __restrict M, const double* __restrict grad, c
   }
 }
 
-// dM_f for faces [f_begin, f_end) from the adjoint solution y ([n_free + 1, 4], the spare row 0).
+// dM_f for faces [f_begin, f_end) from the adjoint solution y ([n_free + 1, 4], spare row zero).
 // rhs = ∇ᵀA·M  ⇒  dℓ/dM_f = A_f Σ_i (dℓ/drhs)_{v_i} ⊗ ∇φ_i, and with Σ_i ∇φ_i = 0:
 // dℓ/dM_f = (y₁ − y₀) ⊗ A∇φ₁ + (y₂ − y₀) ⊗ A∇φ₂.
 void face_adjoint(const double* __restrict y, const double* __restrict grad, const uint32_t* __restrict rows,
