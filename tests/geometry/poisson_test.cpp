@@ -163,6 +163,38 @@ TEST(Poisson, SplitFaceLoopsAreAdjointAndThreadIndependent) {
   }
 }
 
+// The AVX2 + FMA face loops (picked at run time) and the portable ones agree to rounding, on a
+// mesh large enough for the split face ranges and with every boundary mode.
+TEST(Poisson, PortableAndAvx2FaceLoopsAgree) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::sphere_mesh(6, V, F);
+  std::vector<int> cap;
+  for (int v = 0; v < V.rows(); ++v)
+    if (V(v, 2) < -0.8 * V.col(2).cwiseAbs().maxCoeff()) cap.push_back(v);
+  for (const PoissonOptions& options :
+       {PoissonOptions{BoundaryMode::Soft, {}}, PoissonOptions{BoundaryMode::Soft, cap},
+        PoissonOptions{BoundaryMode::Hard, cap}}) {
+    detail::set_poisson_avx2_allowed(false);
+    const PoissonSolver portable(V, F, options);
+    detail::set_poisson_avx2_allowed(true);
+    const PoissonSolver fast(V, F, options);
+    const JacobianStack M = portable.rest_jacobians() + 0.3 * JacobianStack::Random(3 * F.rows(), 3);
+    const Eigen::MatrixXd dV = Eigen::MatrixXd::Random(V.rows(), 3);
+    const Eigen::MatrixXd X0 = portable.solve(M), X1 = fast.solve(M);
+    const JacobianStack dM0 = portable.solve_adjoint(dV, X0), dM1 = fast.solve_adjoint(dV, X0);
+    EXPECT_LE((X0 - X1).cwiseAbs().maxCoeff(), 1e-10 * X0.cwiseAbs().maxCoeff());
+    EXPECT_LE((dM0 - dM1).cwiseAbs().maxCoeff(), 1e-10 * dM0.cwiseAbs().maxCoeff());
+    EXPECT_GT(dM0.cwiseAbs().maxCoeff(), 0.0);
+#if defined(__x86_64__)
+    // FMA rounds differently: bit-identical results would mean both ran the same loops.
+    if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) {
+      EXPECT_FALSE(X0 == X1 && dM0 == dM1);
+    }
+#endif
+  }
+}
+
 TEST(Poisson, SeveralComponentsIsAnExplainedSolverError) {
   Eigen::MatrixXd V(6, 3);
   V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 5, 0, 0, 6, 0, 0, 5, 1, 0;

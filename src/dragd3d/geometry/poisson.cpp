@@ -4,6 +4,7 @@
 #include <cholmod.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cstdint>
 #include <cstring>
 #include <limits>
@@ -36,6 +37,8 @@ bool cpu_has_avx2() { return __builtin_cpu_supports("avx2") && __builtin_cpu_sup
 #else
 #define DRAGD3D_POISSON_AVX2 0
 #endif
+
+std::atomic<bool> g_avx2_allowed{true};  // detail::set_poisson_avx2_allowed
 
 // The face loops run as this many fixed face ranges (at most that many threads), each forward
 // range into its own accumulator: the sums, and so the results, do not depend on the thread count.
@@ -409,7 +412,7 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
       s.face_rows[3 * f + c] = 4 * static_cast<uint32_t>(i >= 0 ? i : s.n_free());
     }
 #if DRAGD3D_POISSON_AVX2
-  s.avx2 = cpu_has_avx2();
+  s.avx2 = g_avx2_allowed.load() && cpu_has_avx2();
 #endif
   std::vector<int> fixed_index(n, -1);
   for (size_t i = 0; i < fixed_list.size(); ++i) fixed_index[fixed_list[i]] = static_cast<int>(i);
@@ -661,5 +664,11 @@ Eigen::MatrixXd PoissonSolver::solve_raw(const Eigen::MatrixXd& b) const {
     for (int r = 0; r < 3; ++r) out(s.free_to_full[i], r) = x[r * nf + i];
   return out;
 }
+
+namespace detail {
+
+void set_poisson_avx2_allowed(bool allowed) { g_avx2_allowed = allowed; }
+
+}  // namespace detail
 
 }  // namespace dragd3d

@@ -71,4 +71,12 @@ class PoissonSolver {
   std::unique_ptr<Impl> impl_;
 };
 
+namespace detail {
+
+/// Whether solvers constructed from now on may use the AVX2 + FMA variants of the face loops
+/// (when the CPU has them; default true). For tests of the portable loops on an AVX2 machine.
+void set_poisson_avx2_allowed(bool allowed);
+
+}  // namespace detail
+
 }  // namespace dragd3d
