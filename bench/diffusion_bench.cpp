@@ -3,15 +3,22 @@
 // in the same run (the practical ceiling of this machine and LibTorch build), and peak memory.
 //
 //   diffusion_bench [--device=cpu|cuda] [--dtype=float32|bfloat16|float16] [--threads=N]
-//                   [--attention=classic|sdpa|auto] [--channels-last=0|1] [--iters=N] [benchmark flags]
+//                   [--attention=classic|sdpa|auto] [--channels-last=0|1] [--iters=N]
+//                   [--attention-block=N] [--op-times=N] [benchmark flags]
 //
-// Each case does one FLOP-counting warm-up call, then --iters timed calls (default 2); the time
-// reported is their mean (--iters=0 times the counting call itself). A markdown table of all cases is printed last. Built without Google
+// --attention-block=N: scores per block of the classic attention's blocked CPU inference path
+// (default 2^20; 0 turns blocking off: one [B·H, L, S] score tensor per call, as before).
+// --op-times=N: after the summary, the N operators with the largest self time of each case.
+//
+// Each case does one warm-up call, one FLOP-counting call, then --iters timed calls (default 2);
+// the time reported is their mean (--iters=0 times the counting call itself). The ceiling is the
+// faster of two 2048³ float32 GEMMs (8192³ on CUDA): torch::mm, and the same product as a 1×1
+// convolution. A markdown table of all cases is printed last. Built without Google
 // Benchmark (DRAGD3D_HAVE_GBENCH=0), it runs the same cases (--filter=TEXT) and prints the table.
 //
 // FLOPs are counted, not estimated: a RecordFunction observer sees every aten::convolution,
-// convolution_backward, mm, addmm, bmm, baddbmm and fused-attention call of one (untimed, warm-up)
-// pass with its input shapes, and adds 2·M·N·K per GEMM-like product (multiply and add counted
+// convolution_backward, mm, addmm, bmm, baddbmm and fused-attention call of one (untimed) pass
+// with its input shapes, and adds 2·M·N·K per GEMM-like product (multiply and add counted
 // separately). Elementwise ops, norms and softmax are not counted (they are the overhead the ratio
 // to GEMM exposes).
 #if !defined(DRAGD3D_HAVE_GBENCH)
@@ -33,9 +40,16 @@
 #include <cstdio>
 #include <cstring>
 #include <functional>
+#include <limits>
+#include <map>
 #include <memory>
+#include <mutex>
+#include <optional>
 #include <string>
+#include <vector>
 
+#include "dragd3d/core/threads.h"
+#include "dragd3d/diffusion/attention_backend.h"
 #include "dragd3d/diffusion/autoencoder_kl.h"
 #include "dragd3d/diffusion/guidance.h"
 #include "dragd3d/diffusion/noise_schedule.h"
@@ -56,6 +70,7 @@ struct Settings {
   AttentionBackend attention = AttentionBackend::kAuto;
   bool channels_last = false;
   int iters = 2;
+  int op_times = 0;  ///< print the N operators with the largest self time per case
 };
 Settings g;
 double g_gemm_gflops = 0;  ///< the ceiling, from the GEMM benchmark of this run
@@ -63,6 +78,8 @@ double g_gemm_gflops = 0;  ///< the ceiling, from the GEMM benchmark of this run
 // ---- FLOP counter ------------------------------------------------------------------------------
 
 std::atomic<int64_t> g_flops{0};
+std::mutex g_flops_mutex;
+std::map<std::string, int64_t> g_flops_by_op;  ///< of the counting call, for --op-times
 
 std::vector<int64_t> sizes_of(const c10::IValue& v) {
   if (!v.isTensor()) return {};
@@ -81,9 +98,11 @@ std::vector<int64_t> conv_out_shape(const std::vector<int64_t>& in, const std::v
                                     const std::vector<int64_t>& stride, const std::vector<int64_t>& pad,
                                     const std::vector<int64_t>& dil) {
   if (in.size() != 4 || w.size() != 4) return {};
+  // A one-element list applies to both dimensions (the functional API's `stride=1`).
+  auto at = [](const std::vector<int64_t>& v, int d) { return v.size() == 1 ? v[0] : v.at(d); };
   std::vector<int64_t> out{in[0], w[0], 0, 0};
   for (int d = 0; d < 2; ++d)
-    out[2 + d] = (in[2 + d] + 2 * pad[d] - dil[d] * (w[2 + d] - 1) - 1) / stride[d] + 1;
+    out[2 + d] = (in[2 + d] + 2 * at(pad, d) - at(dil, d) * (w[2 + d] - 1) - 1) / at(stride, d) + 1;
   return out;
 }
 
@@ -123,18 +142,54 @@ std::unique_ptr<at::ObserverContext> count_op(const at::RecordFunction& fn) {
       if (std::strstr(name, "backward")) f *= 2;
     }
   }
-  if (f) g_flops += f;
+  if (f) {
+    g_flops += f;
+    std::lock_guard<std::mutex> lock(g_flops_mutex);
+    g_flops_by_op[name] += f;
+  }
   return nullptr;
 }
 
-/// FLOPs of one call of `fn` (which also serves as the warm-up pass).
+/// FLOPs of one call of `fn`.
 int64_t count_flops(const std::function<void()>& fn) {
   g_flops = 0;
+  g_flops_by_op.clear();
   auto handle = at::addGlobalCallback(
       at::RecordFunctionCallback(count_op).needsInputs(true).scopes({at::RecordScope::FUNCTION}));
   fn();
   at::removeCallback(handle);
   return g_flops.load();
+}
+
+// ---- time per operator (--op-times=N) ----------------------------------------------------------
+// The self time of every aten operator of the timed calls (its time less that of the operators it
+// calls), summed by name, then the N largest printed after the summary table. Operators run on the
+// calling thread; their intra-op workers are inside the caller's time.
+
+struct OpFrame {
+  const char* name;
+  std::chrono::steady_clock::time_point start;
+  double children = 0;
+};
+thread_local std::vector<OpFrame> t_op_stack;
+std::mutex g_op_mutex;
+std::map<std::string, std::pair<double, int64_t>> g_op_self;  ///< name → (self seconds, calls)
+
+std::unique_ptr<at::ObserverContext> op_enter(const at::RecordFunction& fn) {
+  t_op_stack.push_back({fn.name(), std::chrono::steady_clock::now()});
+  return nullptr;
+}
+
+void op_exit(const at::RecordFunction&, at::ObserverContext*) {
+  if (t_op_stack.empty()) return;
+  const auto f = t_op_stack.back();
+  t_op_stack.pop_back();
+  const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - f.start).count();
+  if (!t_op_stack.empty()) t_op_stack.back().children += total;
+  std::lock_guard<std::mutex> lock(g_op_mutex);
+  auto& e = g_op_self[f.name];
+  e.first += total - f.children;
+  e.second += 1;
 }
 
 // ---- timing and memory -------------------------------------------------------------------------
@@ -169,28 +224,61 @@ double device_peak_gib() {
 struct Result {
   std::string name;
   double gflop = 0, seconds = 0, gflops = 0, of_gemm = 0, peak_rss = 0, peak_dev = 0, params_m = 0;
+  struct Op {
+    std::string name;
+    double seconds = 0;  ///< self time per call of the case
+    double calls = 0;    ///< per call of the case
+    double gflop = 0;    ///< counted FLOPs per call of the case (GEMM-like operators only)
+  };
+  std::vector<Op> ops;  ///< largest self times first (--op-times)
 };
 std::vector<Result> g_results;
 
-/// One FLOP-counting warm-up call of `fn`, then `g.iters` timed calls: GFLOP/s, the ratio to the
+/// A warm-up call of `fn`, a FLOP-counting call, then `g.iters` timed calls: GFLOP/s, the ratio to the
 /// GEMM ceiling, seconds per call and peak memory.
 Result measure(const std::string& name, const std::function<void()>& fn) {
   reset_device_peak();
   Result r;
   r.name = name;
   double total = 0;
+  // An uncounted, untimed first call: one-time work (oneDNN primitives, first-touch pages of the
+  // heap) would otherwise be timed.
+  fn();
+  sync();
   const auto t0 = std::chrono::steady_clock::now();
   r.gflop = static_cast<double>(count_flops([&] { fn(); sync(); })) / 1e9;
   if (g.iters == 0) {
     // --iters=0: the counting call is the one timed (for slow CPU cases; the observer's cost is
-    // per op, negligible next to multi-second convolutions, but the call includes the warm-up).
+    // per op, negligible next to multi-second convolutions).
     total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  std::optional<at::CallbackHandle> op_handle;
+  if (g.op_times > 0 && g.iters > 0) {
+    g_op_self.clear();
+    op_handle = at::addGlobalCallback(at::RecordFunctionCallback(op_enter, op_exit).scopes({at::RecordScope::FUNCTION}));
   }
   for (int i = 0; i < g.iters; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
     fn();
     sync();
     total += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+  if (op_handle) {
+    at::removeCallback(*op_handle);
+    // The profiled operators run inside the convolution/linear wrappers the counter sees: credit
+    // each counted name's FLOPs to the operator that does the work.
+    auto flops_of = [](const std::string& op) -> double {
+      const auto take = [](const char* n) { const auto it = g_flops_by_op.find(n); return it == g_flops_by_op.end() ? 0 : it->second; };
+      if (op == "aten::mkldnn_convolution" || op == "aten::cudnn_convolution")
+        return static_cast<double>(take("aten::convolution"));
+      if (op == "aten::mkldnn_convolution_backward" || op == "aten::cudnn_convolution_backward_input")
+        return static_cast<double>(take("aten::convolution_backward"));
+      return static_cast<double>(take(op.c_str()));
+    };
+    for (const auto& [op, v] : g_op_self)
+      r.ops.push_back({op, v.first / g.iters, static_cast<double>(v.second) / g.iters, flops_of(op) / 1e9});
+    std::sort(r.ops.begin(), r.ops.end(), [](const auto& a, const auto& b) { return a.seconds > b.seconds; });
+    if (r.ops.size() > static_cast<size_t>(g.op_times)) r.ops.resize(g.op_times);
   }
   r.seconds = total / std::max(g.iters, 1);
   r.gflops = r.gflop / r.seconds;
@@ -206,13 +294,26 @@ at::Tensor layout(at::Tensor t) { return g.channels_last ? t.contiguous(at::Memo
 
 // ---- benchmarks --------------------------------------------------------------------------------
 
-Result bench_gemm(const std::string& name, int64_t n) {
-  auto a = torch::randn({n, n}, opts()), b = torch::randn({n, n}, opts());
-  at::Tensor c;
-  // The ceiling is cheap to measure: at least 5 timed calls whatever --iters says.
+// The ceiling: an n³ GEMM through torch::mm (the BLAS), and the same product as a 1×1 convolution
+// (oneDNN on the CPU, cuDNN on CUDA; channels-last when --channels-last=1), whichever is faster.
+Result bench_gemm(const std::string& name, int64_t n, bool as_convolution) {
+  at::Tensor a, b, c;
+  if (as_convolution) {
+    a = layout(torch::randn({1, n, n / 64, 64}, opts()));  // K = n channels, N = n pixels
+    b = layout(torch::randn({n, n, 1, 1}, opts()));         // M = n output channels
+  } else {
+    a = torch::randn({n, n}, opts()), b = torch::randn({n, n}, opts());
+  }
+  torch::NoGradGuard no_grad;
+  // The ceiling is cheap to measure: three rounds of at least 5 timed calls whatever --iters says,
+  // and the fastest round counts (on a shared VM single rounds varied by up to 2×).
   const int iters = g.iters;
   g.iters = std::max(iters, 5);
-  auto r = measure(name, [&] { c = torch::mm(a, b); });
+  Result r;
+  for (int round = 0; round < 3; ++round) {
+    auto m = measure(name, [&] { c = as_convolution ? torch::conv2d(a, b) : torch::mm(a, b); });
+    if (round == 0 || m.seconds < r.seconds) r = m;
+  }
   g.iters = iters;
   // The ceiling for the ratios of the benchmarks that follow.
   g_gemm_gflops = std::max(g_gemm_gflops, r.gflops);
@@ -326,7 +427,8 @@ Result bench_prior_step(const std::string& name, int64_t views, int64_t size) {
     sync();
     const auto t3 = Clock::now();
     batch = res.unet_batch;
-    if (calls++ == 0 && g.iters > 0) return;  // the counting warm-up call is not a stage time
+    // The warm-up and the counting call are not stage times (with --iters=0 the counting call is).
+    if (calls++ < (g.iters > 0 ? 2 : 1)) return;
     vae_fwd += ms(t0, t1), unet_ms += ms(t1, t2), vae_bwd += ms(t2, t3);
   });
   const double n = std::max(1, g.iters);
@@ -350,6 +452,7 @@ bool take_flag(const char* arg, const char* name, std::string& value) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  dragd3d::configure_allocator();  // as the CLI (app/main.cpp): large blocks are reused, not re-faulted
   std::vector<char*> rest{argv[0]};
   for (int i = 1; i < argc; ++i) {
     std::string v;
@@ -369,6 +472,11 @@ int main(int argc, char** argv) {
       g.channels_last = v == "1";
     } else if (take_flag(argv[i], "--iters", v)) {
       g.iters = std::stoi(v);
+    } else if (take_flag(argv[i], "--attention-block", v)) {
+      const long long n = std::stoll(v);
+      dragd3d::set_attention_block_scores(n > 0 ? n : std::numeric_limits<int64_t>::max());
+    } else if (take_flag(argv[i], "--op-times", v)) {
+      g.op_times = std::stoi(v);
     } else {
       rest.push_back(argv[i]);
     }
@@ -387,7 +495,9 @@ int main(int argc, char** argv) {
   const std::string tag = std::string(c10::toString(g.dtype)) + (g.channels_last ? "/channels_last" : "");
   std::vector<std::pair<std::string, std::function<Result(const std::string&)>>> cases;
   const int64_t gemm_n = g.device.is_cuda() ? 8192 : 2048;
-  cases.emplace_back("GEMM/" + std::to_string(gemm_n), [=](const std::string& n) { return bench_gemm(n, gemm_n); });
+  cases.emplace_back("GEMM/" + std::to_string(gemm_n), [=](const std::string& n) { return bench_gemm(n, gemm_n, false); });
+  cases.emplace_back("GEMM_as_1x1_convolution/" + std::to_string(gemm_n),
+                     [=](const std::string& n) { return bench_gemm(n, gemm_n, true); });
   for (int64_t b : {1, 2})
     cases.emplace_back("UNet_forward/64x64/batch:" + std::to_string(b),
                        [=](const std::string& n) { return bench_unet(n, b, 64); });
@@ -450,11 +560,21 @@ int main(int argc, char** argv) {
   std::printf("\n| benchmark (torch %s, %s, %d threads) | ms/call | GFLOP | GFLOP/s | of GEMM | peak RSS GiB%s |\n",
               TORCH_VERSION, g.device.str().c_str(), at::get_num_threads(), g.device.is_cuda() ? " | peak GPU GiB" : "");
   std::printf("|---|---:|---:|---:|---:|---:%s|\n", g.device.is_cuda() ? "|---:" : "");
-  for (const auto& r : g_results) {
+  for (auto& r : g_results) {
+    if (r.name.rfind("GEMM", 0) == 0) r.of_gemm = r.gflops / g_gemm_gflops;  // against the faster GEMM
     std::printf("| %s | %.1f | %.1f | %.1f | %.2f | %.2f", r.name.c_str(), r.seconds * 1e3, r.gflop, r.gflops, r.of_gemm,
                 r.peak_rss);
     if (g.device.is_cuda()) std::printf(" | %.2f", r.peak_dev);
     std::printf(" |\n");
+  }
+  for (const auto& r : g_results) {
+    if (r.ops.empty()) continue;
+    std::printf("\n| operator of %s (self time) | ms/call | share | calls/call | GFLOP/s |\n|---|---:|---:|---:|---:|\n",
+                r.name.c_str());
+    for (const auto& op : r.ops) {
+      std::printf("| %s | %.1f | %.1f%% | %.0f |", op.name.c_str(), op.seconds * 1e3, 100 * op.seconds / r.seconds, op.calls);
+      if (op.gflop > 0) std::printf(" %.1f |\n", op.gflop / op.seconds); else std::printf(" |\n");
+    }
   }
   if (!g_stage_ms.empty()) {
     std::printf("\n| stage of %s | ms |\n|---|---:|\n", g_stage_case.c_str());

@@ -104,7 +104,7 @@ find_package(Torch REQUIRED)
 set(src "$root/src/dragd3d")
 add_executable(diffusion_bench
   "$root/bench/diffusion_bench.cpp"
-  \${src}/core/atomic_file.cpp
+  \${src}/core/atomic_file.cpp \${src}/core/threads.cpp
   \${src}/diffusion/attention.cpp \${src}/diffusion/autoencoder_kl.cpp \${src}/diffusion/embeddings.cpp
   \${src}/diffusion/modeling_utils.cpp \${src}/diffusion/resnet.cpp \${src}/diffusion/unet_2d_blocks.cpp
   \${src}/diffusion/unet_2d_condition.cpp \${src}/diffusion/safetensors.cpp \${src}/diffusion/state_dict.cpp

@@ -51,6 +51,46 @@ TEST(Attention, ClassicIsPerHeadSoftmaxWithHeadDimScale) {
   EXPECT_TRUE(torch::equal(out, scaled_dot_product_attention(q, k, v, heads, AttentionBackend::kClassic, true, true)));
 }
 
+// Restores the default block size when a test ends.
+struct BlockScores {
+  explicit BlockScores(int64_t n) : saved(attention_block_scores()) { set_attention_block_scores(n); }
+  ~BlockScores() { set_attention_block_scores(saved); }
+  int64_t saved;
+};
+
+TEST(Attention, BlockedInferenceEqualsTheWholeScoreMatrix) {
+  torch::manual_seed(2);
+  // Blocks of 7 (not dividing L), 1 and 19 + 1 query rows; one and several heads; a batch of 2.
+  // Each B·H·L·S is above its block, so scaled_dot_product_attention dispatches to the blocked path.
+  for (auto [L, S, heads, dim, block] : {std::tuple{64, 50, 4, 32, 50 * 7}, {33, 77, 5, 40, 77}, {20, 9, 1, 8, 179}}) {
+    auto q = torch::randn({2, L, dim}), k = torch::randn({2, S, dim}), v = torch::randn({2, S, dim});
+    at::Tensor whole;
+    {
+      BlockScores unblocked(int64_t{1} << 40);
+      torch::NoGradGuard no_grad;
+      whole = scaled_dot_product_attention(q, k, v, heads, AttentionBackend::kClassic);
+    }
+    BlockScores blocks(block);
+    const auto blocked = detail::blocked_attention(q, k, v, heads);
+    EXPECT_EQ(blocked.sizes(), whole.sizes());
+    EXPECT_LT(rel(blocked, whole), 1e-6) << L << " " << S << " " << heads;
+    // A strided input (a slice of a wider tensor) reads the same values.
+    auto wide = torch::randn({2, L, 2 * dim});
+    wide.narrow(2, 0, dim).copy_(q);
+    EXPECT_LT(rel(detail::blocked_attention(wide.narrow(2, 0, dim), k, v, heads), whole), 1e-6);
+    // Inference calls above the threshold take the blocked path; calls that need a gradient keep
+    // the classic one (which autograd records), and give the same values.
+    {
+      torch::NoGradGuard no_grad;
+      EXPECT_TRUE(torch::equal(scaled_dot_product_attention(q, k, v, heads, AttentionBackend::kClassic), blocked));
+    }
+    auto qg = q.clone().requires_grad_(true);
+    auto with_grad = scaled_dot_product_attention(qg, k, v, heads, AttentionBackend::kClassic);
+    EXPECT_TRUE(with_grad.requires_grad());
+    EXPECT_LT(rel(with_grad.detach(), whole), 1e-6);
+  }
+}
+
 TEST(Attention, AutoResolvesToClassicOnCpu) {
   auto t = torch::zeros({1});
   EXPECT_EQ(resolve_attention_backend(AttentionBackend::kAuto, t), AttentionBackend::kClassic);

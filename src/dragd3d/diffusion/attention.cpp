@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 #include <torch/version.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -14,7 +15,11 @@ namespace dragd3d {
 
 namespace {
 std::atomic<int> g_default_backend{static_cast<int>(AttentionBackend::kAuto)};
+std::atomic<int64_t> g_block_scores{int64_t{1} << 20};
 }  // namespace
+
+void set_attention_block_scores(int64_t scores) { g_block_scores.store(std::max<int64_t>(scores, 1)); }
+int64_t attention_block_scores() { return g_block_scores.load(); }
 
 void set_default_attention_backend(AttentionBackend backend) {
   g_default_backend.store(static_cast<int>(backend));
@@ -67,8 +72,14 @@ at::Tensor scaled_dot_product_attention(const at::Tensor& q, const at::Tensor& k
     return out.transpose(1, 2).reshape({B, L, C});             // [B, L, H·D]
   }
 
-  // Classic AttnProcessor. head_to_batch_dim: [B, L, H·D] → [B·H, L, D]
   const auto dtype = q.scalar_type();
+  const bool needs_grad =
+      at::GradMode::is_enabled() && (q.requires_grad() || k.requires_grad() || v.requires_grad());
+  if (q.device().is_cpu() && !needs_grad && (dtype == torch::kFloat32 || dtype == torch::kFloat64) &&
+      B * heads * L * S > attention_block_scores())
+    return detail::blocked_attention(q, k, v, heads);  // the upcasts are no-ops in these dtypes
+
+  // Classic AttnProcessor. head_to_batch_dim: [B, L, H·D] → [B·H, L, D]
   auto qh = q.reshape({B, L, heads, D}).permute({0, 2, 1, 3}).reshape({B * heads, L, D});
   auto kh = k.reshape({B, S, heads, D}).permute({0, 2, 1, 3}).reshape({B * heads, S, D});
   auto vh = v.reshape({B, S, heads, D}).permute({0, 2, 1, 3}).reshape({B * heads, S, D});
@@ -88,6 +99,43 @@ at::Tensor scaled_dot_product_attention(const at::Tensor& q, const at::Tensor& k
   // batch_to_head_dim: [B·H, L, D] → [B, L, H·D]
   return out.view({B, heads, L, D}).permute({0, 2, 1, 3}).reshape({B, L, C});
 }
+
+namespace detail {
+
+at::Tensor blocked_attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v, int64_t heads) {
+  const int64_t B = q.size(0), L = q.size(1), S = k.size(1), C = q.size(2), D = C / heads;
+  DRAGD3D_CHECK(C % heads == 0, "attention: {} channels are not divisible by {} heads", C, heads);
+  const double scale = 1.0 / std::sqrt(static_cast<double>(D));
+  // Each head is a strided [L, D] matrix of the [B, L, H·D] tensors (row stride H·D), which the
+  // BLAS reads and writes in place: no head_to_batch_dim copies.
+  const auto q4 = q.contiguous().view({B, L, heads, D});
+  const auto k4 = k.contiguous().view({B, S, heads, D});
+  const auto v4 = v.contiguous().view({B, S, heads, D});
+  auto out = at::empty({B, L, C}, q.options());
+  auto o4 = out.view({B, L, heads, D});
+  const int64_t rows = std::clamp<int64_t>(dragd3d::attention_block_scores() / std::max<int64_t>(S, 1), 1, L);
+  auto scores = at::empty({rows, S}, q.options());
+  auto probs = at::empty({rows, S}, q.options());
+  for (int64_t b = 0; b < B; ++b)
+    for (int64_t h = 0; h < heads; ++h) {
+      const auto qh = q4.select(0, b).select(1, h);        // [L, D]
+      const auto kt = k4.select(0, b).select(1, h).t();    // [D, S]
+      const auto vh = v4.select(0, b).select(1, h);        // [S, D]
+      auto oh = o4.select(0, b).select(1, h);              // [L, D]
+      for (int64_t l0 = 0; l0 < L; l0 += rows) {
+        const int64_t n = std::min(rows, L - l0);
+        auto s = scores.narrow(0, 0, n), p = probs.narrow(0, 0, n);
+        at::mm_out(s, qh.narrow(0, l0, n), kt);             // as the classic path: q kᵀ, then scale
+        s.mul_(scale);
+        at::_softmax_out(p, s, 1, false);
+        auto o = oh.narrow(0, l0, n);
+        at::mm_out(o, p, vh);
+      }
+    }
+  return out;
+}
+
+}  // namespace detail
 
 AttentionImpl::AttentionImpl(const AttentionOptions& o) : options_(o) {
   const int64_t inner = o.heads * o.dim_head;

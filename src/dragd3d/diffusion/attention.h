@@ -19,10 +19,19 @@ namespace dragd3d::diffusers {
 /// Multi-head attention core on already projected tensors.
 /// q [B, L, H·D], k and v [B, S, H·D] → [B, L, H·D]; scale = D^-0.5.
 /// kClassic computes softmax(scale·q kᵀ) v with bmm (upcasting q, k to float32 when
-/// `upcast_attention`, the scores when `upcast_softmax`); kSdpa calls LibTorch's fused kernel.
+/// `upcast_attention`, the scores when `upcast_softmax`), in blocks of query rows for large
+/// inference calls on the CPU (detail::blocked_attention); kSdpa calls LibTorch's fused kernel.
 at::Tensor scaled_dot_product_attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v,
                                         int64_t heads, AttentionBackend backend,
                                         bool upcast_attention = false, bool upcast_softmax = false);
+
+namespace detail {
+/// kClassic's inference path on the CPU (float32/float64, no gradient needed, B·H·L·S scores above
+/// dragd3d::attention_block_scores()): the same products and softmax per head, computed for blocks
+/// of query rows whose [rows, S] scores stay a few MB and are reused, instead of one [B·H, L, S]
+/// tensor (335 MB per sample and call in SD 2.1 at 64×64 latents) written and read three times.
+at::Tensor blocked_attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v, int64_t heads);
+}  // namespace detail
 
 /// The backend actually used for tensors on `device` (resolves kAuto).
 AttentionBackend resolve_attention_backend(AttentionBackend backend, const at::Tensor& like);

@@ -2,6 +2,8 @@
 // the pipeline and the prior can pick the backend without including the module definitions.
 #pragma once
 
+#include <cstdint>
+
 namespace dragd3d {
 
 enum class AttentionBackend {
@@ -19,6 +21,13 @@ enum class AttentionBackend {
 /// backend (UNet2DConditionModel/AutoencoderKL::set_attention_backend). Initially kAuto.
 void set_default_attention_backend(AttentionBackend backend);
 AttentionBackend default_attention_backend();
+
+/// The classic path's CPU inference (no gradient, float32/float64) computes attention in blocks of
+/// query rows with at most this many scores each, whenever a call's B·H·L·S scores exceed it; the
+/// block's scores stay in cache and are reused. Initially 2²⁰ (4 MB in float32); a value of
+/// INT64_MAX turns blocking off. Values below 1 are taken as 1.
+void set_attention_block_scores(int64_t scores);
+int64_t attention_block_scores();
 
 /// Parses "classic" | "sdpa" | "auto". \throw InvalidInput naming the value.
 AttentionBackend parse_attention_backend(const char* name);
