@@ -4,10 +4,12 @@
 //
 //   diffusion_bench [--device=cpu|cuda] [--dtype=float32|bfloat16|float16] [--threads=N]
 //                   [--attention=classic|sdpa|auto] [--channels-last=0|1] [--iters=N]
-//                   [--attention-block=N] [--op-times=N] [benchmark flags]
+//                   [--attention-block=N] [--onednn-linear=0|1] [--op-times=N] [benchmark flags]
 //
 // --attention-block=N: scores per block of the classic attention's blocked CPU inference path
 // (default 2^20; 0 turns blocking off: one [B·H, L, S] score tensor per call, as before).
+// --onednn-linear=0: the Linear layers as LibTorch's linear (OpenBLAS sgemm) instead of the
+// default oneDNN 1×1 convolutions of diffusers::linear (CPU float32 inference only).
 // --op-times=N: after the summary, the N operators with the largest self time of each case.
 //
 // Each case does one warm-up call, one FLOP-counting call, then --iters timed calls (default 2);
@@ -473,8 +475,19 @@ int main(int argc, char** argv) {
     } else if (take_flag(argv[i], "--iters", v)) {
       g.iters = std::stoi(v);
     } else if (take_flag(argv[i], "--attention-block", v)) {
-      const long long n = std::stoll(v);
+      char* end = nullptr;
+      const long long n = std::strtoll(v.c_str(), &end, 10);
+      if (v.empty() || *end != '\0') {
+        std::fprintf(stderr, "diffusion_bench: --attention-block=%s: expected an integer (0 turns blocking off)\n", v.c_str());
+        return 2;
+      }
       dragd3d::set_attention_block_scores(n > 0 ? n : std::numeric_limits<int64_t>::max());
+    } else if (take_flag(argv[i], "--onednn-linear", v)) {
+      if (v != "0" && v != "1") {
+        std::fprintf(stderr, "diffusion_bench: --onednn-linear must be 0 or 1\n");
+        return 2;
+      }
+      dragd3d::set_onednn_linear(v == "1");
     } else if (take_flag(argv[i], "--op-times", v)) {
       g.op_times = std::stoi(v);
     } else {

@@ -10,6 +10,7 @@
 #include <cstring>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/diffusion/linear.h"
 
 namespace dragd3d {
 
@@ -163,13 +164,13 @@ at::Tensor AttentionImpl::forward(const at::Tensor& x, const at::Tensor& context
   if (group_norm) h = group_norm(h.transpose(1, 2)).transpose(1, 2);
   // 3. projections and attention
   const auto& ctx = context.defined() ? context : h;
-  auto q = to_q(h);                                              // [B, L, H·D]
-  auto k = to_k(ctx);                                            // [B, S, H·D]
-  auto v = to_v(ctx);
+  auto q = linear(to_q, h);                                             // [B, L, H·D]
+  auto k = linear(to_k, ctx);                                           // [B, S, H·D]
+  auto v = linear(to_v, ctx);
   auto a = scaled_dot_product_attention(q, k, v, options_.heads, backend.value_or(default_attention_backend()),
                                         options_.upcast_attention, options_.upcast_softmax);
   // 4. output projection (to_out.1 is dropout, a no-op here)
-  auto out = out_proj_(a);                                       // [B, L, C]
+  auto out = linear(out_proj_, a);                                      // [B, L, C]
   if (spatial) out = out.transpose(-1, -2).reshape({B, C, H, W});
   if (options_.residual_connection) out = out + x;
   if (options_.rescale_output_factor != 1.0) out = out / options_.rescale_output_factor;
@@ -186,7 +187,7 @@ GEGLUImpl::GEGLUImpl(int64_t dim_in, int64_t dim_out) {
 }
 
 at::Tensor GEGLUImpl::forward(const at::Tensor& x) {
-  auto hg = proj(x).chunk(2, -1);                               // 2 × [..., dim_out]
+  auto hg = linear(proj, x).chunk(2, -1);                              // 2 × [..., dim_out]
   return hg[0] * torch::gelu(hg[1]);                            // exact (erf) gelu
 }
 
@@ -197,7 +198,7 @@ FeedForwardImpl::FeedForwardImpl(int64_t dim, int64_t mult) {
   net = register_module("net", torch::nn::ModuleList(geglu_, torch::nn::Dropout(0.0), out_));
 }
 
-at::Tensor FeedForwardImpl::forward(const at::Tensor& x) { return out_(geglu_(x)); }
+at::Tensor FeedForwardImpl::forward(const at::Tensor& x) { return linear(out_, geglu_(x)); }
 
 BasicTransformerBlockImpl::BasicTransformerBlockImpl(int64_t dim, int64_t heads, int64_t dim_head,
                                                      int64_t cross_attention_dim, bool upcast_attention) {
@@ -252,7 +253,7 @@ at::Tensor Transformer2DModelImpl::forward(const at::Tensor& x, const at::Tensor
   auto h = norm(x);
   if (use_linear_projection_) {
     h = h.permute({0, 2, 3, 1}).reshape({B, H * W, x.size(1)});
-    h = proj_in_linear_(h);
+    h = linear(proj_in_linear_, h);
   } else {
     h = proj_in_conv_(h);
     h = h.permute({0, 2, 3, 1}).reshape({B, H * W, inner_dim_});
@@ -261,7 +262,7 @@ at::Tensor Transformer2DModelImpl::forward(const at::Tensor& x, const at::Tensor
   for (const auto& block : *transformer_blocks) h = block->as<BasicTransformerBlockImpl>()->forward(h, context);
   // 3. output: project, back to a feature map, residual          // [B, C, H, W]
   if (use_linear_projection_) {
-    h = proj_out_linear_(h);
+    h = linear(proj_out_linear_, h);
     h = h.reshape({B, H, W, x.size(1)}).permute({0, 3, 1, 2}).contiguous();
   } else {
     h = h.reshape({B, H, W, inner_dim_}).permute({0, 3, 1, 2}).contiguous();

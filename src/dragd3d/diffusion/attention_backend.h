@@ -1,5 +1,6 @@
-// Which attention kernel the UNet and VAE attention layers use. A light header (no torch) so that
-// the pipeline and the prior can pick the backend without including the module definitions.
+// Which kernels the attention layers of the UNet, the VAE and the text encoder use. A light header
+// (no torch) so that the pipeline, the prior and the benchmarks can pick them without including the
+// module definitions.
 #pragma once
 
 #include <cstdint>
@@ -28,6 +29,11 @@ AttentionBackend default_attention_backend();
 /// INT64_MAX turns blocking off. Values below 1 are taken as 1.
 void set_attention_block_scores(int64_t scores);
 int64_t attention_block_scores();
+
+/// Whether the Linear layers run on the CPU, in float32 inference, as oneDNN 1×1 convolutions
+/// (diffusers::linear in linear.h); otherwise as LibTorch's linear (OpenBLAS). Initially on.
+void set_onednn_linear(bool on);
+bool onednn_linear();
 
 /// Parses "classic" | "sdpa" | "auto". \throw InvalidInput naming the value.
 AttentionBackend parse_attention_backend(const char* name);

@@ -7,6 +7,7 @@
 #include <torch/torch.h>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/diffusion/linear.h"
 #include "dragd3d/diffusion/modeling_utils.h"
 #include "dragd3d/diffusion/state_dict.h"
 
@@ -46,14 +47,14 @@ struct CLIPAttentionImpl : nn::Module {
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& mask) {
     const int64_t B = x.size(0), S = x.size(1), D = x.size(2);
     auto shape = [&](const torch::Tensor& t) { return t.view({B, S, heads, head_dim}).transpose(1, 2).reshape({B * heads, S, head_dim}); };
-    auto q = shape(q_proj(x) * scale);
-    auto k = shape(k_proj(x));
-    auto v = shape(v_proj(x));
+    auto q = shape(diffusers::linear(q_proj, x) * scale);
+    auto k = shape(diffusers::linear(k_proj, x));
+    auto v = shape(diffusers::linear(v_proj, x));
     auto w = torch::bmm(q, k.transpose(1, 2));  // [B·H, S, S]
     w = (w.view({B, heads, S, S}) + mask).view({B * heads, S, S});
     w = torch::softmax(w, -1);
     auto o = torch::bmm(w, v).view({B, heads, S, head_dim}).transpose(1, 2).reshape({B, S, D});
-    return out_proj(o);
+    return diffusers::linear(out_proj, o);
   }
   int64_t heads, head_dim = 0;
   double scale = 1;
@@ -67,9 +68,9 @@ struct CLIPMLPImpl : nn::Module {
     fc2 = register_module("fc2", nn::Linear(c.intermediate_size, c.hidden_size));
   }
   torch::Tensor forward(const torch::Tensor& x) {
-    auto h = fc1(x);
+    auto h = diffusers::linear(fc1, x);
     h = quick_gelu ? h * torch::sigmoid(1.702 * h) : torch::gelu(h);  // gelu: exact erf form
-    return fc2(h);
+    return diffusers::linear(fc2, h);
   }
   bool quick_gelu;
   nn::Linear fc1{nullptr}, fc2{nullptr};

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/diffusion/linear.h"
 
 namespace dragd3d::diffusers {
 
@@ -44,7 +45,7 @@ TimestepEmbeddingImpl::TimestepEmbeddingImpl(int64_t in_channels, int64_t time_e
 }
 
 at::Tensor TimestepEmbeddingImpl::forward(const at::Tensor& sample) {
-  return linear_2(torch::silu(linear_1(sample)));
+  return linear(linear_2, torch::silu(linear(linear_1, sample)));
 }
 
 }  // namespace dragd3d::diffusers

@@ -3,6 +3,8 @@
 
 #include <torch/torch.h>
 
+#include "dragd3d/diffusion/linear.h"
+
 namespace dragd3d::diffusers {
 
 namespace F = torch::nn::functional;
@@ -27,7 +29,7 @@ at::Tensor ResnetBlock2DImpl::forward(const at::Tensor& x, const at::Tensor& tem
   auto h = conv1(torch::silu(norm1(x)));
   // 2. time embedding added per channel ("default" time_embedding_norm)
   if (time_emb_proj && temb.defined()) {
-    auto t = time_emb_proj(torch::silu(temb));                 // [B, Cout]
+    auto t = linear(time_emb_proj, torch::silu(temb));                // [B, Cout]
     h = h + t.unsqueeze(-1).unsqueeze(-1);
   }
   // 3. norm2 → SiLU → (dropout 0) → conv2
