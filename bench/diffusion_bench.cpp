@@ -4,12 +4,12 @@
 //
 //   diffusion_bench [--device=cpu|cuda] [--dtype=float32|bfloat16|float16] [--threads=N]
 //                   [--attention=classic|sdpa|auto] [--channels-last=0|1] [--iters=N]
-//                   [--attention-block=N] [--onednn-linear=0|1] [--op-times=N] [benchmark flags]
+//                   [--attention-block=N] [--onednn-products=0|1] [--op-times=N] [benchmark flags]
 //
 // --attention-block=N: scores per block of the classic attention's blocked CPU inference path
-// (default 2^20; 0 turns blocking off: one [B·H, L, S] score tensor per call, as before).
-// --onednn-linear=0: the Linear layers as LibTorch's linear (OpenBLAS sgemm) instead of the
-// default oneDNN 1×1 convolutions of diffusers::linear (CPU float32 inference only).
+// (default 2^22; 0 turns blocking off: one [B·H, L, S] score tensor per call, as before).
+// --onednn-products=0: the Linear layers and the blocked attention's products as LibTorch's linear
+// and mm (OpenBLAS sgemm) instead of the default oneDNN 1×1 convolutions (CPU float32 inference).
 // --op-times=N: after the summary, the N operators with the largest self time of each case.
 //
 // Each case does one warm-up call, one FLOP-counting call, then --iters timed calls (default 2);
@@ -482,12 +482,12 @@ int main(int argc, char** argv) {
         return 2;
       }
       dragd3d::set_attention_block_scores(n > 0 ? n : std::numeric_limits<int64_t>::max());
-    } else if (take_flag(argv[i], "--onednn-linear", v)) {
+    } else if (take_flag(argv[i], "--onednn-products", v)) {
       if (v != "0" && v != "1") {
-        std::fprintf(stderr, "diffusion_bench: --onednn-linear must be 0 or 1\n");
+        std::fprintf(stderr, "diffusion_bench: --onednn-products must be 0 or 1\n");
         return 2;
       }
-      dragd3d::set_onednn_linear(v == "1");
+      dragd3d::set_onednn_products(v == "1");
     } else if (take_flag(argv[i], "--op-times", v)) {
       g.op_times = std::stoi(v);
     } else {

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <tuple>
 
+#include "dragd3d/core/check.h"
 #include "dragd3d/core/error.h"
 
 namespace dragd3d::diffusers {
@@ -58,37 +59,49 @@ struct BlockScores {
   int64_t saved;
 };
 
+struct OneDnnProducts {
+  explicit OneDnnProducts(bool on) : saved(onednn_products()) { set_onednn_products(on); }
+  ~OneDnnProducts() { set_onednn_products(saved); }
+  bool saved;
+};
+
 TEST(Attention, BlockedInferenceEqualsTheWholeScoreMatrix) {
   torch::manual_seed(2);
-  // Blocks of 7 (not dividing L), 1 and 19 + 1 query rows; one and several heads; a batch of 2.
-  // Each B·H·L·S is above its block, so scaled_dot_product_attention dispatches to the blocked path.
-  for (auto [L, S, heads, dim, block] : {std::tuple{64, 50, 4, 32, 50 * 7}, {33, 77, 5, 40, 77}, {20, 9, 1, 8, 179}}) {
-    auto q = torch::randn({2, L, dim}), k = torch::randn({2, S, dim}), v = torch::randn({2, S, dim});
-    at::Tensor whole;
-    {
-      BlockScores unblocked(int64_t{1} << 40);
-      torch::NoGradGuard no_grad;
-      whole = scaled_dot_product_attention(q, k, v, heads, AttentionBackend::kClassic);
+  // Blocks of 7 (not dividing L), 1 and 19 + 1 query rows; one and several heads; a batch of 2;
+  // the products as oneDNN convolutions (float32, the default) and as BLAS calls (switched off,
+  // and float64). Each B·H·L·S is above its block, so the dispatcher takes the blocked path.
+  for (auto [L, S, heads, dim, block] : {std::tuple{64, 50, 4, 32, 50 * 7}, {33, 77, 5, 40, 77}, {20, 9, 1, 8, 179}})
+    for (auto [onednn, dtype] : {std::pair{true, at::kFloat}, {false, at::kFloat}, {true, at::kDouble}}) {
+      OneDnnProducts products(onednn);
+      const auto o = torch::TensorOptions().dtype(dtype);
+      const double tol = dtype == at::kDouble ? 1e-12 : 4e-6;  // float32: rounding of K ≤ 77 sums
+      auto q = torch::randn({2, L, dim}, o), k = torch::randn({2, S, dim}, o), v = torch::randn({2, S, dim}, o);
+      at::Tensor whole;
+      {
+        BlockScores unblocked(int64_t{1} << 40);
+        torch::NoGradGuard no_grad;
+        whole = scaled_dot_product_attention(q, k, v, heads, AttentionBackend::kClassic);
+      }
+      BlockScores blocks(block);
+      const auto blocked = detail::blocked_attention(q, k, v, heads);
+      const std::string what = fmt::format("L {} S {} heads {} oneDNN {} {}", L, S, heads, onednn, c10::toString(dtype));
+      EXPECT_EQ(blocked.sizes(), whole.sizes());
+      EXPECT_LT(rel(blocked, whole), tol) << what;
+      // A strided input (a slice of a wider tensor) reads the same values.
+      auto wide = torch::randn({2, L, 2 * dim}, o);
+      wide.narrow(2, 0, dim).copy_(q);
+      EXPECT_LT(rel(detail::blocked_attention(wide.narrow(2, 0, dim), k, v, heads), whole), tol) << what;
+      // Inference calls above the threshold take the blocked path; calls that need a gradient keep
+      // the classic one (which autograd records), and give the same values.
+      {
+        torch::NoGradGuard no_grad;
+        EXPECT_TRUE(torch::equal(scaled_dot_product_attention(q, k, v, heads, AttentionBackend::kClassic), blocked)) << what;
+      }
+      auto qg = q.clone().requires_grad_(true);
+      auto with_grad = scaled_dot_product_attention(qg, k, v, heads, AttentionBackend::kClassic);
+      EXPECT_TRUE(with_grad.requires_grad());
+      EXPECT_LT(rel(with_grad.detach(), whole), tol) << what;
     }
-    BlockScores blocks(block);
-    const auto blocked = detail::blocked_attention(q, k, v, heads);
-    EXPECT_EQ(blocked.sizes(), whole.sizes());
-    EXPECT_LT(rel(blocked, whole), 1e-6) << L << " " << S << " " << heads;
-    // A strided input (a slice of a wider tensor) reads the same values.
-    auto wide = torch::randn({2, L, 2 * dim});
-    wide.narrow(2, 0, dim).copy_(q);
-    EXPECT_LT(rel(detail::blocked_attention(wide.narrow(2, 0, dim), k, v, heads), whole), 1e-6);
-    // Inference calls above the threshold take the blocked path; calls that need a gradient keep
-    // the classic one (which autograd records), and give the same values.
-    {
-      torch::NoGradGuard no_grad;
-      EXPECT_TRUE(torch::equal(scaled_dot_product_attention(q, k, v, heads, AttentionBackend::kClassic), blocked));
-    }
-    auto qg = q.clone().requires_grad_(true);
-    auto with_grad = scaled_dot_product_attention(qg, k, v, heads, AttentionBackend::kClassic);
-    EXPECT_TRUE(with_grad.requires_grad());
-    EXPECT_LT(rel(with_grad.detach(), whole), 1e-6);
-  }
 }
 
 TEST(Attention, AutoResolvesToClassicOnCpu) {

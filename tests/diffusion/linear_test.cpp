@@ -24,9 +24,9 @@ at::Tensor reference(const torch::nn::Linear& layer, const at::Tensor& x) {
   return y;
 }
 
-struct OneDnnLinear {
-  explicit OneDnnLinear(bool on) : saved(onednn_linear()) { set_onednn_linear(on); }
-  ~OneDnnLinear() { set_onednn_linear(saved); }
+struct OneDnnProducts {
+  explicit OneDnnProducts(bool on) : saved(onednn_products()) { set_onednn_products(on); }
+  ~OneDnnProducts() { set_onednn_products(saved); }
   bool saved;
 };
 
@@ -75,7 +75,7 @@ TEST(Linear, GradientsDtypesAndTheSwitchKeepTheModuleForward) {
   layer64->to(at::kDouble);
   auto x64 = x.to(at::kDouble);
   EXPECT_TRUE(torch::equal(linear(layer64, x64), layer64->forward(x64)));
-  OneDnnLinear off(false);
+  OneDnnProducts off(false);
   EXPECT_TRUE(torch::equal(linear(layer, x), layer->forward(x)));
 }
 

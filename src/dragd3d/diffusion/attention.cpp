@@ -16,7 +16,7 @@ namespace dragd3d {
 
 namespace {
 std::atomic<int> g_default_backend{static_cast<int>(AttentionBackend::kAuto)};
-std::atomic<int64_t> g_block_scores{int64_t{1} << 20};
+std::atomic<int64_t> g_block_scores{int64_t{1} << 22};
 }  // namespace
 
 void set_attention_block_scores(int64_t scores) { g_block_scores.store(std::max<int64_t>(scores, 1)); }
@@ -107,30 +107,54 @@ at::Tensor blocked_attention(const at::Tensor& q, const at::Tensor& k, const at:
   const int64_t B = q.size(0), L = q.size(1), S = k.size(1), C = q.size(2), D = C / heads;
   DRAGD3D_CHECK(C % heads == 0, "attention: {} channels are not divisible by {} heads", C, heads);
   const double scale = 1.0 / std::sqrt(static_cast<double>(D));
-  // Each head is a strided [L, D] matrix of the [B, L, H·D] tensors (row stride H·D), which the
-  // BLAS reads and writes in place: no head_to_batch_dim copies.
   const auto q4 = q.contiguous().view({B, L, heads, D});
   const auto k4 = k.contiguous().view({B, S, heads, D});
   const auto v4 = v.contiguous().view({B, S, heads, D});
   auto out = at::empty({B, L, C}, q.options());
   auto o4 = out.view({B, L, heads, D});
   const int64_t rows = std::clamp<int64_t>(dragd3d::attention_block_scores() / std::max<int64_t>(S, 1), 1, L);
-  auto scores = at::empty({rows, S}, q.options());
   auto probs = at::empty({rows, S}, q.options());
+  // In float32 with oneDNN, both products are 1×1 convolutions (as diffusers::linear): a [n, K]
+  // row-major block is a channels-last [1, K, n, 1] image, and a channels-last [1, N, n, 1] output
+  // is the [n, N] product. kᵀ and vᵀ become the weights ([S, D, 1, 1] and [D, S, 1, 1]), copied
+  // once per head. Otherwise the BLAS reads each head in place as a strided matrix.
+  const bool onednn = q.scalar_type() == at::kFloat && dragd3d::onednn_products();
+  auto scores = onednn ? at::Tensor() : at::empty({rows, S}, q.options());
+  const auto as_image = [](const at::Tensor& m) {  // [n, K] contiguous → [1, K, n, 1] channels-last
+    const int64_t n = m.size(0), K = m.size(1);
+    return m.as_strided({1, K, n, 1}, {n * K, 1, K, K});
+  };
+  const auto as_rows = [](const at::Tensor& y) {  // [1, N, n, 1] → [n, N] (a view when channels-last)
+    return y.permute({0, 2, 3, 1}).reshape({y.size(2), y.size(1)});
+  };
   for (int64_t b = 0; b < B; ++b)
     for (int64_t h = 0; h < heads; ++h) {
       const auto qh = q4.select(0, b).select(1, h);        // [L, D]
-      const auto kt = k4.select(0, b).select(1, h).t();    // [D, S]
+      const auto kh = k4.select(0, b).select(1, h);        // [S, D]
       const auto vh = v4.select(0, b).select(1, h);        // [S, D]
       auto oh = o4.select(0, b).select(1, h);              // [L, D]
+      at::Tensor q_rows, k_weight, vt_weight;
+      if (onednn) {
+        q_rows = qh.contiguous();
+        k_weight = kh.contiguous().view({S, D, 1, 1});
+        vt_weight = vh.t().contiguous().view({D, S, 1, 1});
+      }
       for (int64_t l0 = 0; l0 < L; l0 += rows) {
         const int64_t n = std::min(rows, L - l0);
-        auto s = scores.narrow(0, 0, n), p = probs.narrow(0, 0, n);
-        at::mm_out(s, qh.narrow(0, l0, n), kt);             // as the classic path: q kᵀ, then scale
-        s.mul_(scale);
-        at::_softmax_out(p, s, 1, false);
+        auto p = probs.narrow(0, 0, n);
         auto o = oh.narrow(0, l0, n);
-        at::mm_out(o, p, vh);
+        if (onednn) {
+          auto s = as_rows(at::conv2d(as_image(q_rows.narrow(0, l0, n)), k_weight));  // q kᵀ
+          s.mul_(scale);
+          at::_softmax_out(p, s, 1, false);
+          o.copy_(as_rows(at::conv2d(as_image(p), vt_weight)));                         // p v
+        } else {
+          auto s = scores.narrow(0, 0, n);
+          at::mm_out(s, qh.narrow(0, l0, n), kh.t());        // as the classic path: q kᵀ, then scale
+          s.mul_(scale);
+          at::_softmax_out(p, s, 1, false);
+          at::mm_out(o, p, vh);
+        }
       }
     }
   return out;

@@ -30,6 +30,7 @@ namespace detail {
 /// dragd3d::attention_block_scores()): the same products and softmax per head, computed for blocks
 /// of query rows whose [rows, S] scores stay a few MB and are reused, instead of one [B·H, L, S]
 /// tensor (335 MB per sample and call in SD 2.1 at 64×64 latents) written and read three times.
+/// In float32 the products are oneDNN 1×1 convolutions when dragd3d::onednn_products() is on.
 at::Tensor blocked_attention(const at::Tensor& q, const at::Tensor& k, const at::Tensor& v, int64_t heads);
 }  // namespace detail
 

@@ -25,15 +25,17 @@ AttentionBackend default_attention_backend();
 
 /// The classic path's CPU inference (no gradient, float32/float64) computes attention in blocks of
 /// query rows with at most this many scores each, whenever a call's B·H·L·S scores exceed it; the
-/// block's scores stay in cache and are reused. Initially 2²⁰ (4 MB in float32); a value of
-/// INT64_MAX turns blocking off. Values below 1 are taken as 1.
+/// block's buffers are reused. Initially 2²² (16 MB in float32); a value of INT64_MAX turns
+/// blocking off. Values below 1 are taken as 1.
 void set_attention_block_scores(int64_t scores);
 int64_t attention_block_scores();
 
-/// Whether the Linear layers run on the CPU, in float32 inference, as oneDNN 1×1 convolutions
-/// (diffusers::linear in linear.h); otherwise as LibTorch's linear (OpenBLAS). Initially on.
-void set_onednn_linear(bool on);
-bool onednn_linear();
+/// Whether CPU inference in float32 runs its matrix products as oneDNN 1×1 convolutions: the
+/// Linear layers (diffusers::linear in linear.h) and the blocked attention's q kᵀ and p v;
+/// otherwise as LibTorch's linear and mm (OpenBLAS on Debian). Initially on (when LibTorch has
+/// oneDNN).
+void set_onednn_products(bool on);
+bool onednn_products();
 
 /// Parses "classic" | "sdpa" | "auto". \throw InvalidInput naming the value.
 AttentionBackend parse_attention_backend(const char* name);

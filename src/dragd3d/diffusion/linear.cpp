@@ -11,11 +11,11 @@
 namespace dragd3d {
 
 namespace {
-std::atomic<bool> g_onednn_linear{true};
+std::atomic<bool> g_onednn_products{true};
 }  // namespace
 
-void set_onednn_linear(bool on) { g_onednn_linear.store(on); }
-bool onednn_linear() { return g_onednn_linear.load(); }
+void set_onednn_products(bool on) { g_onednn_products.store(on); }
+bool onednn_products() { return g_onednn_products.load() && at::hasMKLDNN(); }
 
 }  // namespace dragd3d
 
@@ -44,7 +44,7 @@ at::Tensor linear(const torch::nn::Linear& layer, const at::Tensor& x) {
   const auto& b = layer->bias;
   const bool needs_grad = at::GradMode::is_enabled() &&
                           (x.requires_grad() || w.requires_grad() || (b.defined() && b.requires_grad()));
-  if (onednn_linear() && at::hasMKLDNN() && !needs_grad && x.device().is_cpu() && x.dim() >= 1 &&
+  if (onednn_products() && !needs_grad && x.device().is_cpu() && x.dim() >= 1 &&
       x.scalar_type() == at::kFloat && w.scalar_type() == at::kFloat && x.numel() > 0)
     return detail::linear_as_1x1_convolution(x, w, b);
   return at::linear(x, w, b);  // what LinearImpl::forward calls

@@ -11,7 +11,7 @@ namespace dragd3d::diffusers {
 /// [1, C, N, 1] image, give a channels-last [1, C_out, N, 1] output that is the [N, C_out] result.
 /// oneDNN runs that convolution at 2× the speed of the OpenBLAS sgemm Debian's LibTorch calls for
 /// a linear layer (bench/diffusion_bench's two GEMM ceilings). Every other call (a gradient
-/// needed, another device or dtype, a LibTorch without oneDNN, dragd3d::onednn_linear() off) is
+/// needed, another device or dtype, a LibTorch without oneDNN, dragd3d::onednn_products() off) is
 /// the module's own forward (at::linear), which autograd records.
 at::Tensor linear(const torch::nn::Linear& layer, const at::Tensor& x);
 
