@@ -1,5 +1,6 @@
 #include "support/fixtures.h"
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <memory>
@@ -28,11 +29,29 @@ fs::path cgal_mesh_dir() {
 fs::path dragd3d_binary() { return DRAGD3D_BINARY; }
 fs::path source_dir() { return DRAGD3D_SOURCE_DIR; }
 
+namespace {
+std::vector<fs::path>& made_temp_dirs() {
+  static std::vector<fs::path> dirs;
+  return dirs;
+}
+}  // namespace
+
 fs::path temp_dir(const std::string& name) {
   fs::path p = fs::temp_directory_path() / ("dragd3d-test-" + name + "-" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
+  auto& made = made_temp_dirs();
+  if (std::find(made.begin(), made.end(), p) == made.end()) made.push_back(p);
   return p;
+}
+
+size_t remove_temp_dirs() {
+  auto& made = made_temp_dirs();
+  const size_t n = made.size();
+  std::error_code ec;  // a folder a test already removed, or one still busy, is not an error here
+  for (const auto& p : made) fs::remove_all(p, ec);
+  made.clear();
+  return n;
 }
 
 std::vector<std::string> cgal_property_meshes() {

@@ -19,6 +19,10 @@ std::filesystem::path dragd3d_binary();
 std::filesystem::path source_dir();
 /// A fresh empty folder under the system temp folder, unique to this test.
 std::filesystem::path temp_dir(const std::string& name);
+/// Removes every folder temp_dir() made in this process and returns how many there were. The test
+/// main calls it after a run in which every test passed (unless DRAGD3D_KEEP_TEST_DIRS is set); a
+/// failed run keeps them for inspection.
+size_t remove_temp_dirs();
 
 /// The CGAL meshes used by property tests: single-component manifold meshes with >= 500 faces.
 std::vector<std::string> cgal_property_meshes();
