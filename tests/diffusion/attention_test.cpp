@@ -13,6 +13,7 @@
 
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/error.h"
+#include "onednn_products.h"
 
 namespace dragd3d::diffusers {
 namespace {
@@ -59,12 +60,6 @@ struct BlockScores {
   int64_t saved;
 };
 
-struct OneDnnProducts {
-  explicit OneDnnProducts(bool on) : saved(onednn_products()) { set_onednn_products(on); }
-  ~OneDnnProducts() { set_onednn_products(saved); }
-  bool saved;
-};
-
 TEST(Attention, BlockedInferenceEqualsTheWholeScoreMatrix) {
   torch::manual_seed(2);
   // Blocks of 7 (not dividing L), 1 and 19 + 1 query rows; one and several heads; a batch of 2;
@@ -72,7 +67,7 @@ TEST(Attention, BlockedInferenceEqualsTheWholeScoreMatrix) {
   // and float64). Each B·H·L·S is above its block, so the dispatcher takes the blocked path.
   for (auto [L, S, heads, dim, block] : {std::tuple{64, 50, 4, 32, 50 * 7}, {33, 77, 5, 40, 77}, {20, 9, 1, 8, 179}})
     for (auto [onednn, dtype] : {std::pair{true, at::kFloat}, {false, at::kFloat}, {true, at::kDouble}}) {
-      OneDnnProducts products(onednn);
+      test::OneDnnProducts products(onednn);
       const auto o = torch::TensorOptions().dtype(dtype);
       const double tol = dtype == at::kDouble ? 1e-12 : 4e-6;  // float32: rounding of K ≤ 77 sums
       auto q = torch::randn({2, L, dim}, o), k = torch::randn({2, S, dim}, o), v = torch::randn({2, S, dim}, o);

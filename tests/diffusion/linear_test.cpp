@@ -8,7 +8,7 @@
 
 #include <tuple>
 
-#include "dragd3d/diffusion/attention_backend.h"
+#include "onednn_products.h"
 
 namespace dragd3d::diffusers {
 namespace {
@@ -23,12 +23,6 @@ at::Tensor reference(const torch::nn::Linear& layer, const at::Tensor& x) {
   if (layer->bias.defined()) y = y + layer->bias.to(at::kDouble);
   return y;
 }
-
-struct OneDnnProducts {
-  explicit OneDnnProducts(bool on) : saved(onednn_products()) { set_onednn_products(on); }
-  ~OneDnnProducts() { set_onednn_products(saved); }
-  bool saved;
-};
 
 TEST(Linear, OneDnnPathEqualsXWTransposedPlusB) {
   if (!at::hasMKLDNN()) GTEST_SKIP() << "this LibTorch has no oneDNN: linear() is the module's forward";
@@ -75,7 +69,7 @@ TEST(Linear, GradientsDtypesAndTheSwitchKeepTheModuleForward) {
   layer64->to(at::kDouble);
   auto x64 = x.to(at::kDouble);
   EXPECT_TRUE(torch::equal(linear(layer64, x64), layer64->forward(x64)));
-  OneDnnProducts off(false);
+  test::OneDnnProducts off(false);
   EXPECT_TRUE(torch::equal(linear(layer, x), layer->forward(x)));
 }
 
