@@ -2,6 +2,7 @@
 find_package(benchmark REQUIRED)
 set(bench_deps_poisson_bench dragd3d_geometry)
 set(bench_deps_render_bench dragd3d_render)
+set(bench_deps_iteration_bench dragd3d_deform)
 file(GLOB _benches CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
 foreach(_b ${_benches})
   get_filename_component(_name ${_b} NAME_WE)

@@ -1,11 +1,16 @@
 #!/usr/bin/env bash
-# GPU benchmark of the SD 2.1-base UNet and VAE encoder (random weights): builds ONLY what
-# bench/diffusion_bench.cpp needs against the CUDA LibTorch inside the Python PyTorch install
-# (python3 -c 'import torch; print(torch.utils.cmake_prefix_path)'), in its own build folder, then
-# runs the benchmark in bfloat16 and float16 on the first CUDA GPU and prints a table last, then
-# the stage table of one DragD3D iteration's network work (Prior_step/4x512: 4 views at 512²,
-# VAE encoder forward + backward, one UNet batch of all 32 samples, DDS guidance).
-# Unattended; about 2–4 minutes on one GPU (build included).
+# GPU benchmark of the SD 2.1-base UNet and VAE encoder and of one full DragD3D iteration (random
+# weights), against the CUDA LibTorch inside the Python PyTorch install
+# (python3 -c 'import torch; print(torch.utils.cmake_prefix_path)'), in its own build folder:
+#  1. bench/diffusion_bench, built from ONLY the diffusion sources (needs no Debian package beyond
+#     header-only ones, see --pack-deps), in bfloat16 and float16 on the first CUDA GPU: the
+#     networks' table, then the stage table of one iteration's network work (Prior_step/4x512).
+#  2. bench/iteration_bench, built by the project's own CMake (needs the Debian packages that
+#     scripts/setup.sh installs: Eigen, CHOLMOD, spdlog, ...): one full Edit::step with the prior
+#     in bfloat16 (4 views at 512², renderer, VAE encoder forward + backward, one UNet batch of all
+#     32 samples, Poisson, Adan) next to the geometry-only iteration, as a per-stage table.
+#     Without those packages this stage is skipped with a message and the script exits with 3.
+# Unattended; about 3–5 minutes on one GPU (builds included).
 #
 #   scripts/gpu-bench.sh               build + run on CUDA
 #   scripts/gpu-bench.sh --dry-run     build against whatever LibTorch is found (Python's, else
@@ -18,6 +23,8 @@
 #                                      repository root, e.g. carried as an ignored folder)
 # Environment: BUILD_DIR (default build-gpu-bench), JOBS (default nproc), ITERS (default 5),
 #              DTYPES (default "bfloat16 float16"), ATTENTION (default auto = fused SDPA on CUDA),
+#              ITERATION_DTYPE (default bfloat16), ITERATION_SPEC (default: the chair of
+#              ../shared/cases, else examples/elephant_trunk.json),
 #              DRAGD3D_GPU_DEPS (extra include folder root), PYTHON (default python3).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,7 +42,7 @@ while [ $# -gt 0 ]; do
       done
       echo "gpu-bench.sh: packed nlohmann and fmt headers into $2/include (run with DRAGD3D_GPU_DEPS=$2, or pack into .gpu-deps)"
       exit 0 ;;
-    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
     *) echo "gpu-bench.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift
@@ -145,13 +152,48 @@ say "building ($JOBS jobs)"
 cmake --build "$build/out" -j "$JOBS" > "$build/build.log" 2>&1 || { tail -40 "$build/build.log"; exit 1; }
 bench="$build/out/diffusion_bench"
 
-# 4. Run.
+# 4. The full iteration (bench/iteration_bench): the project's own CMake against the same LibTorch,
+#    building only that target, without the CUDA rasteriser (the prior renders on the CPU).
+iteration_bench=""
+skipped=""
+full="$build/full"
+abi=$("$PYTHON" -c 'import torch; print(int(torch._C._GLIBCXX_USE_CXX11_ABI))' 2>/dev/null || echo 1)
+if [ "$abi" = 0 ]; then
+  skipped="this PyTorch is built with the pre-C++11 string ABI, which cannot link Debian's spdlog and tinyobjloader; use a PyTorch >= 2.7 wheel or a cxx11-abi LibTorch"
+else
+  configure_full() {
+    cmake -S "$root" -B "$full" "${generator[@]}" -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH="$prefix" \
+      -DDRAGD3D_BUILD_TESTS=OFF -DDRAGD3D_CUDA=OFF "$@"
+  }
+  say "configuring $full (the project, for bench/iteration_bench)"
+  if configure_full > "$build/full-configure.log" 2>&1 ||
+     configure_full -DUSE_SYSTEM_NVTX=ON > "$build/full-configure.log" 2>&1; then
+    say "building iteration_bench ($JOBS jobs)"
+    cmake --build "$full" -j "$JOBS" --target iteration_bench > "$build/full-build.log" 2>&1 ||
+      { tail -40 "$build/full-build.log"; exit 1; }
+    iteration_bench="$full/bench/iteration_bench"
+  else
+    grep -E "Could NOT find|Could not find|not found|REQUIRED" "$build/full-configure.log" | head -5 || true
+    skipped="the project did not configure against this LibTorch (log: $build/full-configure.log); install what scripts/setup.sh installs (Eigen, CHOLMOD, spdlog, tinyobjloader, stb, CLI11, cpp-httplib, CGAL, Google Benchmark) and rerun"
+  fi
+fi
+[ -z "$skipped" ] || say "SKIPPING the full iteration: $skipped"
+spec_flag=()
+[ -n "${ITERATION_SPEC:-}" ] && spec_flag=(--spec="$ITERATION_SPEC")
+
+# 5. Run.
 if [ "$mode" = dry ]; then
   say "dry run: CPU smoke case"
   "$bench" --device=cpu --dtype=float32 --iters=1 --filter=VAE_encoder_forward/256 --threads="${THREADS:-2}" | tee "$build/dry-run.txt"
   tail -4 "$build/dry-run.txt" | grep -q "VAE_encoder_forward/256" || { echo "gpu-bench.sh: dry run printed no result" >&2; exit 1; }
   "$bench" --device=cpu --dtype=float32 --iters=1 --filter=Prior_step/1x64 --threads="${THREADS:-2}" | tee -a "$build/dry-run.txt"
   grep -q "stage of Prior_step/1x64" "$build/dry-run.txt" || { echo "gpu-bench.sh: the prior-step case printed no stage table" >&2; exit 1; }
+  if [ -n "$iteration_bench" ]; then
+    "$iteration_bench" --device=cpu --dtype=float32 --views=1 --res=64 --iters=1 --threads="${THREADS:-2}" "${spec_flag[@]}" |
+      tee -a "$build/dry-run.txt"
+    grep -q "^| \*\*iteration\*\*" "$build/dry-run.txt" || { echo "gpu-bench.sh: the full iteration printed no stage table" >&2; exit 1; }
+  fi
+  [ -z "$skipped" ] || { say "dry run OK except the full iteration (skipped)"; exit 3; }
   say "dry run OK"
   exit 0
 fi
@@ -162,9 +204,22 @@ for dt in $DTYPES; do
   "$bench" --device=cuda --dtype="$dt" --iters="$ITERS" --attention="$ATTENTION" | tee "$out"
   tables+=("$out")
 done
+if [ -n "$iteration_bench" ]; then
+  say "running one full iteration (${ITERATION_DTYPE:-bfloat16}, 4 views at 512², $ITERS timed steps)"
+  "$iteration_bench" --device=cuda --dtype="${ITERATION_DTYPE:-bfloat16}" --views=4 --res=512 --iters="$ITERS" \
+    "${spec_flag[@]}" | tee "$build/result-iteration.txt"
+fi
 echo
 echo "## diffusion_bench on $(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 || echo CUDA)"
 for t in "${tables[@]}"; do
   echo
   sed -n '/^| benchmark/,$p' "$t"  # the summary table, then the prior step's stage table
 done
+if [ -n "$iteration_bench" ]; then
+  echo
+  sed -n '/^## One DragD3D iteration/,$p' "$build/result-iteration.txt"
+else
+  echo
+  echo "(the full iteration was skipped: $skipped)"
+  exit 3
+fi

@@ -2,7 +2,8 @@
 // gradient the injection produces on the rotations and stretches against finite differences of
 // ⟨g, z(params)⟩ with g fixed (float64, a small sphere), the prior's gradient on the chair case
 // (finite, non-zero), a zero prior weight giving the geometry-only result bit for bit, and the
-// errors for a model path that does not exist and a dtype the CPU cannot run.
+// errors for a model path that does not exist and a dtype the CPU cannot run; and the constructor
+// that takes networks built by the caller giving the same prior as the one that loads a folder.
 #include "dragd3d/deform/diffusion_prior.h"
 
 #include <gtest/gtest.h>
@@ -16,6 +17,7 @@
 #include "deform_test_util.h"
 #include "dragd3d/core/error.h"
 #include "dragd3d/deform/edit_spec.h"
+#include "dragd3d/diffusion/pipeline.h"
 #include "dragd3d/mesh/mesh.h"
 #include "dragd3d/mesh/mesh_io.h"
 #include "support/fixtures.h"
@@ -140,6 +142,43 @@ TEST(DiffusionPrior, VaeCheckpointingGivesTheSameLatentsAndGradient) {
   EXPECT_TRUE(torch::allclose(zs[0], zs[1], 1e-5, 1e-6));
   ASSERT_GT(grads[0].abs().max().item<double>(), 0);
   EXPECT_LE((grads[0] - grads[1]).abs().max().item<double>(), 1e-5 * grads[0].abs().max().item<double>());
+}
+
+TEST(DiffusionPrior, NetworksBuiltByTheCallerGiveTheSameLossAndGradient) {
+  // The constructor the benchmarks use (random SD 2.1-base weights) must be the same prior as the
+  // one that loads a folder: here both get tiny-sd2, and every output is bit-equal.
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const Mesh mesh = sphere(2);
+  const Normalisation n = bounding_box_normalisation(mesh.V);
+  const DiffusionPriorSettings ps = tiny_prior(32, 2);
+  const auto pipe = StableDiffusionPipeline::from_pretrained(tiny_sd2());
+  DiffusionPriorModels models{pipe.unet(), pipe.vae(),
+                              SchedulerConfig::from_json_file(tiny_sd2() / "scheduler" / "scheduler_config.json"),
+                              encode_view_prompts(pipe.tokenizer(), pipe.text_encoder(), ps.prompt, ps.negative_prompt)};
+  DiffusionPrior loaded(mesh, n, ps);
+  DiffusionPrior built(mesh, n, ps, std::move(models));
+  const at::Tensor rest = torch::from_blob(const_cast<double*>(apply_normalisation(mesh.V, n).eval().data()),
+                                           {3, mesh.V.rows()}, torch::kFloat64)
+                              .t()
+                              .contiguous();
+  at::Tensor loss[2], grad[2];
+  DiffusionPrior* priors[2] = {&loaded, &built};
+  for (int i = 0; i < 2; ++i) {
+    const at::Tensor V = rest.clone().requires_grad_(true);
+    PriorInput in;
+    in.roi_vertices = V;
+    in.full_vertices = [](const at::Tensor& v) { return v; };
+    loss[i] = (*priors[i])(in);
+    loss[i].backward();
+    grad[i] = V.grad();
+  }
+  EXPECT_EQ(built.last().timesteps, loaded.last().timesteps);
+  EXPECT_EQ(built.last().unet_batch, loaded.last().unet_batch);
+  EXPECT_GT(loaded.last().grad_norm, 0);
+  EXPECT_EQ(built.last().grad_norm, loaded.last().grad_norm);
+  EXPECT_TRUE(torch::equal(loss[1], loss[0]));
+  ASSERT_GT(grad[0].abs().max().item<double>(), 0);
+  EXPECT_TRUE(torch::equal(grad[1], grad[0]));
 }
 
 TEST(DiffusionPrior, ChairGradientReachesRotationsAndStretches) {

@@ -141,11 +141,32 @@ DiffusionPrior::DiffusionPrior(const Mesh& mesh, const Normalisation& normalisat
   if (s.prompt.empty())
     log::warn("prompt is empty: the prior only sees \", front view\" etc.; give the object's name (e.g. \"an armchair\")");
 
-  auto pipe = std::make_unique<StableDiffusionPipeline>(StableDiffusionPipeline::from_pretrained(s.model_dir));
-  pipe->to(device, dtype);
+  StableDiffusionPipeline pipe = StableDiffusionPipeline::from_pretrained(s.model_dir);
+  pipe.to(device, dtype);
+  // The prompts are encoded once; the text encoder is freed with `pipe` (UNet and VAE handles share
+  // their weights with it).
+  ViewPromptEmbeddings embeddings = encode_view_prompts(pipe.tokenizer(), pipe.text_encoder(), s.prompt, s.negative_prompt);
+  init(mesh, normalisation,
+       {pipe.unet(), pipe.vae(), SchedulerConfig::from_json_file(s.model_dir / "scheduler" / "scheduler_config.json"),
+        std::move(embeddings)});
+}
+
+DiffusionPrior::DiffusionPrior(const Mesh& mesh, const Normalisation& normalisation, DiffusionPriorSettings settings,
+                               DiffusionPriorModels models)
+    : settings_(std::move(settings)) {
+  check_settings(settings_);
+  init(mesh, normalisation, std::move(models));
+}
+
+void DiffusionPrior::init(const Mesh& mesh, const Normalisation& normalisation, DiffusionPriorModels models) {
+  const DiffusionPriorSettings& s = settings_;
+  const c10::ScalarType dtype = parse_dtype(s.dtype);
+  const torch::Device device = s.device == "cpu" ? torch::Device(torch::kCPU) : torch::Device(s.device);
+  models.unet.to(device, dtype);
+  models.vae.to(device, dtype);
   RandomViewOptions cams = s.cameras;
   cams.resolution = s.resolution;
-  impl_ = std::make_unique<Impl>(pipe->unet(), pipe->vae(), RandomViewSampler(s.seed, cams), s.seed ^ 0x9E3779B97F4A7C15ull);
+  impl_ = std::make_unique<Impl>(models.unet, models.vae, RandomViewSampler(s.seed, cams), s.seed ^ 0x9E3779B97F4A7C15ull);
   Impl& m = *impl_;
   m.device = device;
   m.dtype = dtype;
@@ -154,11 +175,10 @@ DiffusionPrior::DiffusionPrior(const Mesh& mesh, const Normalisation& normalisat
   m.render_device = torch::Device(torch::kCPU);
   m.unet.set_requires_grad(false);
   m.vae.set_requires_grad(false);
-  m.schedule = std::make_unique<NoiseSchedule>(
-      SchedulerConfig::from_json_file(s.model_dir / "scheduler" / "scheduler_config.json"));
-  // The prompts are encoded once; the text encoder is freed with `pipe` (UNet and VAE handles share
-  // their weights with it).
-  m.embeddings = encode_view_prompts(pipe->tokenizer(), pipe->text_encoder(), s.prompt, s.negative_prompt);
+  m.schedule = std::make_unique<NoiseSchedule>(models.scheduler);
+  ViewPromptEmbeddings& e = models.embeddings;
+  for (at::Tensor* t : {&e.uncond, &e.prompt, &e.front, &e.side, &e.back}) *t = t->to(device, dtype);
+  m.embeddings = std::move(e);
   m.render_dtype = dtype == torch::kFloat64 ? torch::kFloat64 : torch::kFloat32;
   m.reference = to_device(make_render_mesh(mesh, normalisation, m.render_dtype), m.render_device);
   const double scaling = m.vae.scaling_factor();

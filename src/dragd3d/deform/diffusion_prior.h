@@ -15,8 +15,11 @@
 #include <vector>
 
 #include "dragd3d/deform/edit.h"
+#include "dragd3d/diffusion/autoencoder_kl.h"
 #include "dragd3d/diffusion/guidance.h"
+#include "dragd3d/diffusion/noise_schedule.h"
 #include "dragd3d/diffusion/perp_neg.h"
+#include "dragd3d/diffusion/unet_2d_condition.h"
 #include "dragd3d/render/camera.h"
 #include "dragd3d/render/renderer.h"
 
@@ -41,6 +44,15 @@ struct DiffusionPriorSettings {
   RenderOptions render;            ///< training renders: black background, antialiased
 };
 
+/// The networks of a prior built by the caller instead of loaded from settings.model_dir: the
+/// benchmarks' random weights on the full SD 2.1-base architecture, which no folder on disk holds.
+struct DiffusionPriorModels {
+  UNet2DConditionModel unet;
+  AutoencoderKL vae;
+  SchedulerConfig scheduler;
+  ViewPromptEmbeddings embeddings;  ///< the five view prompts' text states, [77, D] each
+};
+
 /// What the last evaluation did (for logs and previews).
 struct PriorReport {
   std::vector<Camera> cameras;
@@ -57,6 +69,10 @@ class DiffusionPrior {
   /// \throw ModelLoadError for a missing or broken model folder; \throw InvalidInput for a dtype
   /// the device cannot run, a resolution that is not a multiple of 8, or an unknown device.
   DiffusionPrior(const Mesh& mesh, const Normalisation& normalisation, DiffusionPriorSettings settings);
+  /// The same prior on networks already built: moved to the settings' device and dtype and frozen
+  /// here; settings.model_dir and settings.prompt are not read. \throw InvalidInput as above.
+  DiffusionPrior(const Mesh& mesh, const Normalisation& normalisation, DiffusionPriorSettings settings,
+                 DiffusionPriorModels models);
   ~DiffusionPrior();
 
   /// The checks the constructor makes before loading anything (dtype against device, device,
@@ -83,6 +99,7 @@ class DiffusionPrior {
 
  private:
   struct Impl;
+  void init(const Mesh& mesh, const Normalisation& normalisation, DiffusionPriorModels models);
   std::unique_ptr<Impl> impl_;
   DiffusionPriorSettings settings_;
   PriorReport last_;
