@@ -112,7 +112,7 @@ set(src "$root/src/dragd3d")
 add_executable(diffusion_bench
   "$root/bench/diffusion_bench.cpp"
   \${src}/core/atomic_file.cpp \${src}/core/threads.cpp
-  \${src}/diffusion/attention.cpp \${src}/diffusion/autoencoder_kl.cpp \${src}/diffusion/embeddings.cpp
+  \${src}/diffusion/attention.cpp \${src}/diffusion/autoencoder_kl.cpp \${src}/diffusion/embeddings.cpp \${src}/diffusion/linear.cpp
   \${src}/diffusion/modeling_utils.cpp \${src}/diffusion/resnet.cpp \${src}/diffusion/unet_2d_blocks.cpp
   \${src}/diffusion/unet_2d_condition.cpp \${src}/diffusion/safetensors.cpp \${src}/diffusion/state_dict.cpp
   \${src}/diffusion/guidance.cpp \${src}/diffusion/perp_neg.cpp \${src}/diffusion/noise_schedule.cpp
