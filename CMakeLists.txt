@@ -17,9 +17,28 @@ option(DRAGD3D_BUILD_FUZZERS "Build libFuzzer targets for the mesh readers (need
 option(DRAGD3D_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(DRAGD3D_CUDA "Build the CUDA rasteriser (needs a CUDA LibTorch and nvcc)" OFF)
 
+# A folder of unpacked Debian packages (scripts/gpu-pack.sh) to find the dependencies in, for a
+# machine that has a compiler, CMake and LibTorch but none of the Debian -dev packages.
+set(DRAGD3D_DEPS_PREFIX "" CACHE PATH "A carried dependency prefix made by scripts/gpu-pack.sh")
+if(DRAGD3D_DEPS_PREFIX)
+  get_filename_component(DRAGD3D_DEPS_PREFIX "${DRAGD3D_DEPS_PREFIX}" ABSOLUTE)
+  list(PREPEND CMAKE_PREFIX_PATH "${DRAGD3D_DEPS_PREFIX}/usr" "${DRAGD3D_DEPS_PREFIX}/usr/lib/x86_64-linux-gnu/cmake"
+    "${DRAGD3D_DEPS_PREFIX}/usr/share/cmake")
+  list(PREPEND CMAKE_LIBRARY_PATH "${DRAGD3D_DEPS_PREFIX}/usr/lib/x86_64-linux-gnu")
+  list(PREPEND CMAKE_INCLUDE_PATH "${DRAGD3D_DEPS_PREFIX}/usr/include")
+  # The carried shared libraries' own dependencies (CHOLMOD's AMD, METIS, BLAS) are found at run
+  # time through the binaries' RPATH, old-style so that it also covers indirect dependencies.
+  set(CMAKE_BUILD_RPATH "${DRAGD3D_DEPS_PREFIX}/usr/lib/x86_64-linux-gnu"
+    "${DRAGD3D_DEPS_PREFIX}/usr/lib/x86_64-linux-gnu/blas" "${DRAGD3D_DEPS_PREFIX}/usr/lib/x86_64-linux-gnu/lapack")
+  add_link_options(-Wl,--disable-new-dtags)
+endif()
+
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(GNUInstallDirs)
+include(CompileSpeed)
 include(Dependencies)
 include(Warnings)
+include(BuildInfo)
 
 if(DRAGD3D_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
@@ -42,3 +61,4 @@ endif()
 if(DRAGD3D_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
+include(Packaging)

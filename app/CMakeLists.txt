@@ -6,10 +6,16 @@ add_library(dragd3d_app_report STATIC report.cpp)
 target_include_directories(dragd3d_app_report PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dragd3d_app_report PUBLIC dragd3d_core nlohmann_json::nlohmann_json)
 dragd3d_warnings(dragd3d_app_report)
-add_executable(dragd3d main.cpp command.cpp edit_outputs.cpp ${_cmds})
+add_executable(dragd3d main.cpp command.cpp edit_outputs.cpp version.cpp ${_cmds})
 target_include_directories(dragd3d PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dragd3d PRIVATE dragd3d_app_report dragd3d_deform dragd3d_render dragd3d_diffusion dragd3d_geometry
   dragd3d_mesh dragd3d_core dragd3d_baseline CLI11::CLI11 nlohmann_json::nlohmann_json dragd3d_httplib)
-target_compile_definitions(dragd3d PRIVATE DRAGD3D_VERSION="${PROJECT_VERSION}"
-  DRAGD3D_WEB_DIR="${PROJECT_SOURCE_DIR}/web")
+# The generated build-info header (the git commit) is seen by version.cpp alone, so a new commit
+# recompiles that one file and ccache keeps every other object.
+set_source_files_properties(version.cpp PROPERTIES INCLUDE_DIRECTORIES ${PROJECT_BINARY_DIR}/generated)
+if(DRAGD3D_CUDA)
+  set_source_files_properties(version.cpp PROPERTIES COMPILE_DEFINITIONS DRAGD3D_HAVE_CUDA=1)
+endif()
+target_compile_definitions(dragd3d PRIVATE DRAGD3D_VERSION="${PROJECT_VERSION}")
 dragd3d_warnings(dragd3d)
+install(TARGETS dragd3d RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT runtime)

@@ -8,6 +8,7 @@
 #include <map>
 
 #include "command.h"
+#include "version.h"
 #include "dragd3d/core/error.h"
 #include "dragd3d/core/log.h"
 #include "dragd3d/core/threads.h"
@@ -19,7 +20,7 @@ int main(int argc, char** argv) {
                ": drag points of a triangle mesh; the rest of the region follows, rigid parts stay "
                "rigid, and a Stable Diffusion prior keeps the object plausible (DragD3D)."};
   cli.require_subcommand(1);
-  cli.set_version_flag("--version", DRAGD3D_VERSION);
+  cli.set_version_flag("--version", dragd3d::app::version_text(), "Version, git commit, LibTorch version, CUDA");
   int verbose = 0;
   bool quiet = false;
   cli.add_flag("-v,--verbose", verbose, "More log output (debug)");

@@ -7,9 +7,12 @@ include(GoogleTest)
 add_library(dragd3d_test_support STATIC support/test_main.cpp support/fixtures.cpp support/gradcheck.cpp support/mesh_gen.cpp)
 target_include_directories(dragd3d_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
 target_link_libraries(dragd3d_test_support PUBLIC GTest::gtest GTest::gmock dragd3d_core dragd3d_torch Eigen3::Eigen)
-target_compile_definitions(dragd3d_test_support PUBLIC
-  DRAGD3D_SHARED_DIR="${DRAGD3D_SHARED_DIR}" DRAGD3D_DATA_DIR="${DRAGD3D_DATA_DIR}"
-  DRAGD3D_BINARY="$<TARGET_FILE:dragd3d>" DRAGD3D_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# The paths only fixtures.cpp sees (shared_dir(), data_dir(), dragd3d_binary(), source_dir()), so
+# every other test object is the same in any clone and ccache shares it between them.
+set_source_files_properties(support/fixtures.cpp PROPERTIES COMPILE_DEFINITIONS
+  "DRAGD3D_SHARED_DIR=\"${DRAGD3D_SHARED_DIR}\";DRAGD3D_DATA_DIR=\"${DRAGD3D_DATA_DIR}\";DRAGD3D_BINARY=\"$<TARGET_FILE:dragd3d>\";DRAGD3D_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\"")
+dragd3d_warnings(dragd3d_test_support)
+dragd3d_torch_pch(dragd3d_test_support)
 
 function(dragd3d_test_module name)
   file(GLOB _tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${name}/*.cpp)
@@ -19,6 +22,7 @@ function(dragd3d_test_module name)
   add_executable(${name}_tests ${_tests})
   target_link_libraries(${name}_tests PRIVATE dragd3d_test_support ${ARGN})
   dragd3d_warnings(${name}_tests)
+  dragd3d_torch_pch(${name}_tests)  # for its sources that include <torch/torch.h>
   gtest_discover_tests(${name}_tests PROPERTIES LABELS ${name} DISCOVERY_TIMEOUT 120
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 endfunction()
@@ -34,3 +38,11 @@ dragd3d_test_module(e2e dragd3d_mesh dragd3d_render dragd3d_diffusion nlohmann_j
 if(TARGET e2e_tests)
   add_dependencies(e2e_tests dragd3d)
 endif()
+
+# The install tree and the .deb, as a library user and a package user meet them.
+add_test(NAME package.consumer
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package/consumer_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+add_test(NAME package.deb
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package/deb_test.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} ${DRAGD3D_DATA_DIR})
+set_tests_properties(package.consumer package.deb PROPERTIES LABELS package TIMEOUT 600)
+set_tests_properties(package.deb PROPERTIES SKIP_RETURN_CODE 77)

@@ -9,9 +9,14 @@ function(dragd3d_module name)
     file(WRITE ${_srcs} "")
   endif()
   add_library(dragd3d_${name} STATIC ${_srcs})
-  target_include_directories(dragd3d_${name} PUBLIC ${PROJECT_SOURCE_DIR}/src)
+  # Installed and exported as dragd3d::<name> (cmake/Packaging.cmake), headers under include/.
+  set_target_properties(dragd3d_${name} PROPERTIES EXPORT_NAME ${name})
+  target_include_directories(dragd3d_${name} PUBLIC
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
   target_link_libraries(dragd3d_${name} PUBLIC ${M_DEPS} PRIVATE ${M_PRIVATE_DEPS})
   dragd3d_warnings(dragd3d_${name})
+  dragd3d_torch_pch(dragd3d_${name})  # for its sources that include <torch/torch.h>
+  set_property(GLOBAL APPEND PROPERTY DRAGD3D_LIBRARIES dragd3d_${name})
 endfunction()
 
 dragd3d_module(core DEPS spdlog::spdlog Threads::Threads)
@@ -27,10 +32,13 @@ dragd3d_module(render DEPS dragd3d_mesh dragd3d_torch PRIVATE_DEPS dragd3d_stb)
 if(DRAGD3D_CUDA)  # the CUDA rasteriser, in its own target so nvcc never sees the C++ warning flags
   enable_language(CUDA)
   add_library(dragd3d_render_cuda STATIC render/rasterize_cuda.cu)
-  target_include_directories(dragd3d_render_cuda PUBLIC ${PROJECT_SOURCE_DIR}/src)
+  set_target_properties(dragd3d_render_cuda PROPERTIES EXPORT_NAME render_cuda)
+  target_include_directories(dragd3d_render_cuda PUBLIC
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
   target_link_libraries(dragd3d_render_cuda PUBLIC dragd3d_torch)
   set_target_properties(dragd3d_render_cuda PROPERTIES CUDA_STANDARD 17 POSITION_INDEPENDENT_CODE ON)
   target_link_libraries(dragd3d_render PRIVATE dragd3d_render_cuda)
+  set_property(GLOBAL APPEND PROPERTY DRAGD3D_LIBRARIES dragd3d_render_cuda)
   target_compile_definitions(dragd3d_render PRIVATE DRAGD3D_HAVE_CUDA=1)
 endif()
 dragd3d_module(diffusion DEPS dragd3d_core dragd3d_torch PRIVATE_DEPS nlohmann_json::nlohmann_json)

@@ -1,0 +1,55 @@
+# `cmake --install` and `cpack -G DEB`.
+#   PREFIX/bin/dragd3d                               the CLI               (component runtime)
+#   PREFIX/share/dragd3d/{schema,examples}           the spec schema, the example specs
+#   PREFIX/share/doc/dragd3d/                        README, BENCHMARKS, docs/
+#   PREFIX/include/dragd3d/<module>/*.h              the library's headers (component dev)
+#   PREFIX/lib/libdragd3d_<module>.a                 one static library per module
+#   PREFIX/lib/cmake/dragd3d/                        find_package(dragd3d CONFIG): dragd3d::core,
+#                                                    ::mesh, ::geometry, ::render, ::diffusion,
+#                                                    ::deform, ::baseline
+# The .deb packages are `dragd3d` (runtime: Depends computed by dpkg-shlibdeps from what the
+# binary links) and `dragd3d-dev` (headers, libraries, the CMake package; Depends: the -dev
+# packages whose CMake modules dragd3dConfig.cmake finds, which no tool can read off a header).
+include(CMakePackageConfigHelpers)
+
+set(DRAGD3D_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/dragd3d)
+get_property(_libs GLOBAL PROPERTY DRAGD3D_LIBRARIES)
+install(TARGETS ${_libs} dragd3d_torch dragd3d_stb EXPORT dragd3dTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/src/dragd3d DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} COMPONENT dev
+  FILES_MATCHING PATTERN "*.h")
+install(EXPORT dragd3dTargets NAMESPACE dragd3d:: DESTINATION ${DRAGD3D_CMAKE_DIR} COMPONENT dev)
+configure_package_config_file(${CMAKE_CURRENT_LIST_DIR}/dragd3dConfig.cmake.in
+  ${PROJECT_BINARY_DIR}/dragd3dConfig.cmake INSTALL_DESTINATION ${DRAGD3D_CMAKE_DIR})
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/dragd3dConfigVersion.cmake COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/dragd3dConfig.cmake ${PROJECT_BINARY_DIR}/dragd3dConfigVersion.cmake
+  ${CMAKE_CURRENT_LIST_DIR}/dragd3dDependencies.cmake DESTINATION ${DRAGD3D_CMAKE_DIR} COMPONENT dev)
+
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/schema ${PROJECT_SOURCE_DIR}/examples
+  DESTINATION ${CMAKE_INSTALL_DATADIR}/dragd3d COMPONENT runtime)
+install(FILES ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/BENCHMARKS.md
+  DESTINATION ${CMAKE_INSTALL_DOCDIR} COMPONENT runtime)
+install(DIRECTORY ${PROJECT_SOURCE_DIR}/docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR} COMPONENT runtime)
+
+set(CPACK_PACKAGE_NAME dragd3d)
+set(CPACK_PACKAGE_VENDOR "dragd3d")
+set(CPACK_PACKAGE_CONTACT "dragd3d developers <dragd3d@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY
+  "DragD3D mesh editing: drag vertices, keep parts rigid, guided by a Stable Diffusion prior")
+set(CPACK_PACKAGE_DIRECTORY ${PROJECT_BINARY_DIR}/packages)
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_GENERATOR DEB)
+set(CPACK_DEB_COMPONENT_INSTALL ON)
+set(CPACK_COMPONENTS_ALL runtime dev)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)  # dragd3d_<version>_amd64.deb
+set(CPACK_DEBIAN_PACKAGE_SECTION graphics)
+set(CPACK_DEBIAN_RUNTIME_PACKAGE_NAME dragd3d)
+set(CPACK_DEBIAN_RUNTIME_PACKAGE_SHLIBDEPS ON)
+# The example specs read the CGAL demo meshes from ../data/cgal/meshes (README "Install").
+set(CPACK_DEBIAN_RUNTIME_PACKAGE_SUGGESTS libcgal-demo)
+set(CPACK_DEBIAN_DEV_PACKAGE_NAME dragd3d-dev)
+set(CPACK_DEBIAN_DEV_PACKAGE_DEPENDS
+  "libtorch-dev, libeigen3-dev, libsuitesparse-dev, libcgal-dev, libtinyobjloader-dev, nlohmann-json3-dev, libspdlog-dev, libstb-dev")
+set(CPACK_DEBIAN_DEV_PACKAGE_SECTION libdevel)
+include(CPack)

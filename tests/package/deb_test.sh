@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Builds the .deb packages with CPack, checks the runtime package's computed Depends, unpacks it
+# into a temporary root with dpkg -x and runs `dragd3d --version` and the example edit from there.
+#   deb_test.sh BUILD_DIR SOURCE_DIR DATA_DIR
+# Exit 77 (CTest: skipped) when dpkg-deb is not installed.
+set -euo pipefail
+build=$1 src=$2 data=$3
+command -v dpkg-deb >/dev/null || { echo "deb_test: dpkg-deb not installed: skipped"; exit 77; }
+work=$(mktemp -d /tmp/dragd3d-deb-XXXXXX)
+trap 'rm -rf "$work"' EXIT
+(cd "$work" && cpack --config "$build/CPackConfig.cmake" -B "$work/packages" >"$work/cpack.log") \
+  || { cat "$work/cpack.log"; exit 1; }
+version=$(sed -n 's/^set(CPACK_PACKAGE_VERSION "\(.*\)")$/\1/p' "$build/CPackConfig.cmake")
+deb="$work/packages/dragd3d_${version}_amd64.deb"
+test -f "$deb" || { echo "deb_test: no $deb; cpack made: $(ls "$work/packages")"; exit 1; }
+test -f "$work/packages/dragd3d-dev_${version}_amd64.deb"
+depends=$(dpkg-deb -f "$deb" Depends)
+echo "Depends: $depends"
+for lib in libtorch libcholmod libc6 libstdc++; do
+  grep -q "$lib" <<<"$depends" || { echo "deb_test: Depends lacks $lib"; exit 1; }
+done
+dpkg -x "$deb" "$work/root"
+bin="$work/root/usr/bin/dragd3d"
+"$bin" --version | tee "$work/version.txt"
+grep -q "^dragd3d $version (commit " "$work/version.txt"
+grep -q "^LibTorch " "$work/version.txt"
+grep -q "^CUDA: " "$work/version.txt"
+# The packaged example, beside the CGAL demo meshes it reads (as the README's Install section
+# sets it up), run by the packaged binary.
+mkdir -p "$work/edit"
+cp -r "$work/root/usr/share/dragd3d/examples" "$work/edit/examples"
+ln -s "$data" "$work/edit/data"
+"$bin" edit "$work/edit/examples/elephant_trunk.json" --iterations 100 --out "$work/edit/out" --quiet
+test -f "$work/edit/out/elephant.off" || { ls "$work/edit/out"; exit 1; }
+echo "deb_test: example edit from the unpacked package OK"
