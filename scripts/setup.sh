@@ -1,18 +1,21 @@
 #!/usr/bin/env bash
 # One command for a fresh Debian 12 machine: installs every dependency from Debian's archive,
-# extracts the CGAL demo meshes to data/, builds dragd3d (Release) and runs an example edit.
-#   scripts/setup.sh            everything
-#   scripts/setup.sh --no-example   skip the example edit (CI)
-#   scripts/setup.sh --deps-only    only install packages and data
+# extracts the CGAL demo meshes to data/, builds the dragd3d binary (Release; only what it needs:
+# scripts/test.sh builds the tests and benchmarks) and runs an example edit. Prints each phase's
+# wall time at the end. Compiles through ccache (installed here), so a rebuild is quick.
+#   scripts/setup.sh                everything
+#   scripts/setup.sh --no-example   skip the example edit
+#   scripts/setup.sh --deps-only    only install packages and data (CI)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source scripts/phases.sh
 
 run_example=1; build=1
 for arg in "$@"; do
   case "$arg" in
     --no-example) run_example=0 ;;
     --deps-only) build=0; run_example=0 ;;
-    -h|--help) sed -n '2,7p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
     *) echo "setup.sh: unknown option '$arg' (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -26,7 +29,9 @@ packages=(
   libcli11-dev libspdlog-dev libcpp-httplib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev                    # libFuzzer targets
+  ccache dpkg-dev                             # compiler cache; dpkg-shlibdeps for the .deb
 )
+phase "Debian packages"
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -38,6 +43,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
+phase "CGAL demo meshes"
 if [ ! -d data/cgal/meshes ]; then
   echo "==> extracting CGAL demo meshes to data/cgal"
   mkdir -p data/cgal.tmp
@@ -45,13 +51,19 @@ if [ ! -d data/cgal/meshes ]; then
   rm -rf data/cgal && mv data/cgal.tmp data/cgal
 fi
 
-[ "$build" = 1 ] || exit 0
-echo "==> building (Release) in build/"
-cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
-cmake --build build
+if [ "$build" = 1 ]; then
+  phase "configure (Release, build/)"
+  cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+  phase "build the dragd3d binary"
+  cmake --build build --target dragd3d
+fi
 
 if [ "$run_example" = 1 ]; then
-  echo "==> running the example edit: examples/elephant_trunk.json"
+  phase "example edit: examples/elephant_trunk.json"
   ./build/app/dragd3d edit examples/elephant_trunk.json --out out/elephant_trunk
+fi
+phases_done setup.sh
+if [ "$run_example" = 1 ]; then
   echo "==> done: results in out/elephant_trunk (open report.html: before/after, loss curves, timings; the mesh, previews, log.jsonl)"
+  echo "    the binary is build/app/dragd3d; scripts/test.sh runs the test suite; README \"Install\" installs it"
 fi

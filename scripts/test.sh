@@ -1,28 +1,47 @@
 #!/usr/bin/env bash
-# Runs the whole test suite: builds (Release) and runs every CTest test, then the core, mesh
-# (readers, broken-file corpus) and geometry suites again under AddressSanitizer + UBSan.
-#   scripts/test.sh             everything
-#   scripts/test.sh --no-asan   skip the sanitizer pass
+# Runs the whole test suite: builds (Release) the tests and benchmarks and runs every CTest test
+# (the install-tree consumer and the .deb among them), then the core, mesh (readers, broken-file
+# corpus) and geometry suites again under AddressSanitizer + UBSan. Prints each phase's wall time.
+# Last, every CUDA source is compiled for sm_90 (scripts/cuda-compile-check.sh) where CUDA's nvcc is
+# installed; without it that phase says so and is skipped.
+#   scripts/test.sh                  everything
+#   scripts/test.sh --no-asan        skip the sanitizer pass
+#   scripts/test.sh --no-cuda-check  skip the CUDA compile check
 set -euo pipefail
 cd "$(dirname "$0")/.."
-asan=1
+source scripts/phases.sh
+asan=1; cuda=1
 for arg in "$@"; do
   case "$arg" in
     --no-asan) asan=0 ;;
-    -h|--help) sed -n '2,5p' "$0"; exit 0 ;;
+    --no-cuda-check) cuda=0 ;;
+    -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
     *) echo "test.sh: unknown option '$arg' (see --help)" >&2; exit 2 ;;
   esac
 done
 jobs=$(nproc)
 
+phase "configure (Release, build/)"
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+phase "build everything (binary, tests, benchmarks)"
 cmake --build build
+phase "CTest (Release)"
 ctest --test-dir build --output-on-failure -j "$jobs"
 
 if [ "$asan" = 1 ]; then
-  echo "==> AddressSanitizer + UBSan: core, mesh and geometry suites"
+  phase "build core, mesh, geometry suites (ASan + UBSan, build-asan/)"
   cmake --preset asan >/dev/null
   cmake --build build-asan --target core_tests mesh_tests geometry_tests
+  phase "CTest: core, mesh, geometry (ASan + UBSan)"
   ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=print_stacktrace=1 \
     ctest --test-dir build-asan --output-on-failure -j "$jobs" -L 'core|mesh|geometry'
 fi
+if [ "$cuda" = 1 ]; then
+  phase "CUDA compile check (sm_90)"
+  if [ -x "${CUDA_HOME:-/usr/local/cuda}/bin/nvcc" ]; then
+    scripts/cuda-compile-check.sh
+  else
+    echo "    skipped: no nvcc in ${CUDA_HOME:-/usr/local/cuda} (scripts/cuda-compile-check.sh --help)"
+  fi
+fi
+phases_done test.sh
