@@ -101,10 +101,10 @@ std::vector<int64_t> conv_out_shape(const std::vector<int64_t>& in, const std::v
                                     const std::vector<int64_t>& dil) {
   if (in.size() != 4 || w.size() != 4) return {};
   // A one-element list applies to both dimensions (the functional API's `stride=1`).
-  auto at = [](const std::vector<int64_t>& v, int d) { return v.size() == 1 ? v[0] : v.at(d); };
+  auto nth = [](const std::vector<int64_t>& v, int d) { return v.size() == 1 ? v[0] : v.at(d); };
   std::vector<int64_t> out{in[0], w[0], 0, 0};
   for (int d = 0; d < 2; ++d)
-    out[2 + d] = (in[2 + d] + 2 * at(pad, d) - at(dil, d) * (w[2 + d] - 1) - 1) / at(stride, d) + 1;
+    out[2 + d] = (in[2 + d] + 2 * nth(pad, d) - nth(dil, d) * (w[2 + d] - 1) - 1) / nth(stride, d) + 1;
   return out;
 }
 

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 
 #include "dragd3d/mesh/mesh_io.h"
+#include "edit_cli_util.h"
 #include "support/fixtures.h"
 
 namespace dragd3d {
@@ -14,7 +15,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string quoted(const fs::path& p) { return "'" + p.string() + "'"; }
 
 TEST(ArapCli, ChairEditKeepsOutsideBitsAndReachesTargets) {
   const fs::path spec = test::shared_dir().empty() ? fs::path() : test::shared_dir() / "cases/chair/edit.json";
@@ -22,8 +22,8 @@ TEST(ArapCli, ChairEditKeepsOutsideBitsAndReachesTargets) {
   const fs::path out = test::temp_dir("arap-chair") / "out";
   for (const char* method : {"sre_arap", "arap"}) {
     SCOPED_TRACE(method);
-    const auto r = test::run_command(quoted(test::dragd3d_binary()) + " arap " + quoted(spec) + " --method " + method +
-                                     " --out " + quoted(out));
+    const auto r = test::run_command(test::quote(test::dragd3d_binary()) + " arap " + test::quote(spec) + " --method " + method +
+                                     " --out " + test::quote(out));
     ASSERT_EQ(r.exit_code, 0) << r.out;
     ASSERT_TRUE(fs::exists(out / "mesh.obj"));
     ASSERT_TRUE(fs::exists(out / "spec.resolved.json"));
@@ -68,7 +68,7 @@ TEST(ArapCli, ChairEditKeepsOutsideBitsAndReachesTargets) {
 }
 
 TEST(ArapCli, MissingSpecIsOneLineError) {
-  const auto r = test::run_command(quoted(test::dragd3d_binary()) + " arap /nonexistent/spec.json");
+  const auto r = test::run_command(test::quote(test::dragd3d_binary()) + " arap /nonexistent/spec.json");
   EXPECT_EQ(r.exit_code, 1) << r.out;
   EXPECT_EQ(r.out.rfind("dragd3d: error: ", 0), 0u) << r.out;
   EXPECT_EQ(r.out.find('\n'), r.out.size() - 1) << r.out;

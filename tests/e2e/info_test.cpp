@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "edit_cli_util.h"
 #include "support/fixtures.h"
 
 namespace dragd3d {
@@ -15,7 +16,6 @@ namespace fs = std::filesystem;
 
 void write(const fs::path& p, const std::string& s) { std::ofstream(p, std::ios::binary) << s; }
 
-std::string quoted(const fs::path& p) { return "'" + p.string() + "'"; }
 
 struct Case {
   std::string file;
@@ -67,7 +67,11 @@ TEST(InfoCli, BrokenCorpusGivesOneLineEachAndANonZeroExit) {
     SCOPED_TRACE(c.file);
     write(dir / c.file, c.contents);
     // stdout (the report) discarded: what is left is the stderr line.
-    const auto r = test::run_command("(" + quoted(test::dragd3d_binary()) + " info " + quoted(dir / c.file) + " 2>&1 >/dev/null)");
+    // In a subshell, so that run_command's own 2>&1 sees only that line. Built by appending: GCC 12
+    // warns falsely (-Wrestrict) on "(" + std::string.
+    std::string command = "(";
+    command += test::quote(test::dragd3d_binary()) + " info " + test::quote(dir / c.file) + " 2>&1 >/dev/null)";
+    const auto r = test::run_command(command);
     EXPECT_EQ(r.exit_code, c.exit_code) << r.out;
     EXPECT_LT(r.exit_code, 128) << "crashed: " << r.out;
     ASSERT_FALSE(r.out.empty());
@@ -86,10 +90,10 @@ TEST(InfoCli, BrokenCorpusGivesOneLineEachAndANonZeroExit) {
 TEST(InfoCli, CleanMeshExitsZeroAndReportsJson) {
   const fs::path dir = test::temp_dir("info-clean");
   write(dir / "tetra.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 3 1 4\n");
-  const auto text = test::run_command(quoted(test::dragd3d_binary()) + " info " + quoted(dir / "tetra.obj"));
+  const auto text = test::run_command(test::quote(test::dragd3d_binary()) + " info " + test::quote(dir / "tetra.obj"));
   EXPECT_EQ(text.exit_code, 0) << text.out;
   EXPECT_NE(text.out.find("problems        none"), std::string::npos) << text.out;
-  const auto js = test::run_command(quoted(test::dragd3d_binary()) + " info --json " + quoted(dir / "tetra.obj") + " 2>/dev/null");
+  const auto js = test::run_command(test::quote(test::dragd3d_binary()) + " info --json " + test::quote(dir / "tetra.obj") + " 2>/dev/null");
   ASSERT_EQ(js.exit_code, 0) << js.out;
   const auto j = nlohmann::json::parse(js.out);
   EXPECT_EQ(j["vertices"], 4);
@@ -104,7 +108,7 @@ TEST(InfoCli, CleanMeshExitsZeroAndReportsJson) {
 TEST(InfoCli, ChairAndCgalMeshes) {
   const fs::path chair = test::shared_dir().empty() ? fs::path() : test::shared_dir() / "cases/chair/mesh.obj";
   DRAGD3D_REQUIRE_DATA(chair, "the chair case");
-  const auto r = test::run_command(quoted(test::dragd3d_binary()) + " info --json " + quoted(chair) + " 2>/dev/null");
+  const auto r = test::run_command(test::quote(test::dragd3d_binary()) + " info --json " + test::quote(chair) + " 2>/dev/null");
   ASSERT_LT(r.exit_code, 4) << r.out;
   const auto j = nlohmann::json::parse(r.out);
   EXPECT_EQ(j["vertices"], 2749);

@@ -5,6 +5,7 @@
 #include <fstream>
 
 #include "dragd3d/diffusion/safetensors.h"
+#include "edit_cli_util.h"
 #include "support/fixtures.h"
 
 namespace dragd3d {
@@ -14,10 +15,9 @@ namespace fs = std::filesystem;
 
 fs::path golden() { return test::golden_sd_dir(); }
 
-std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
 
 test::CommandResult model_check(const fs::path& model, const fs::path& case_file, const std::string& env = "") {
-  return test::run_command(env + q(test::dragd3d_binary()) + " model-check --model " + q(model) + " --case " + q(case_file));
+  return test::run_command(env + test::quote(test::dragd3d_binary()) + " model-check --model " + test::quote(model) + " --case " + test::quote(case_file));
 }
 
 /// A writable copy of a golden model folder.

@@ -6,6 +6,7 @@
 
 #include "dragd3d/diffusion/safetensors.h"
 #include "dragd3d/render/image_io.h"
+#include "edit_cli_util.h"
 #include "support/fixtures.h"
 
 namespace dragd3d {
@@ -13,7 +14,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
 
 TEST(Txt2ImgCli, ReproducesGoldenPipelineImage) {
   auto s = test::shared_dir();
@@ -21,9 +21,9 @@ TEST(Txt2ImgCli, ReproducesGoldenPipelineImage) {
   const auto g = s / "golden/sd";
   const auto out = test::temp_dir("txt2img") / "cat.png";
   const auto case_file = g / "cases/pipeline_tiny-sd2.safetensors";
-  auto r = test::run_command(q(test::dragd3d_binary()) + " txt2img --model " + q(g / "models/tiny-sd2") +
+  auto r = test::run_command(test::quote(test::dragd3d_binary()) + " txt2img --model " + test::quote(g / "models/tiny-sd2") +
                              " --prompt 'a cat, front view' --steps 3 --guidance 7.5 --size 128 --latents " +
-                             q(case_file) + " --out " + q(out));
+                             test::quote(case_file) + " --out " + test::quote(out));
   ASSERT_EQ(r.exit_code, 0) << r.out;
   EXPECT_NE(r.out.find("step 1/3  t=667"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("step 3/3  t=1"), std::string::npos) << r.out;
@@ -42,8 +42,8 @@ TEST(Txt2ImgCli, ReproducesGoldenPipelineImage) {
 TEST(Txt2ImgCli, HubIdNotInCache) {
   const auto cache = test::temp_dir("txt2img-cache");
   const auto out = cache / "x.png";
-  auto r = test::run_command("HF_HUB_CACHE=" + q(cache) + " " + q(test::dragd3d_binary()) +
-                             " txt2img --model nobody/not-a-model --prompt x --out " + q(out));
+  auto r = test::run_command("HF_HUB_CACHE=" + test::quote(cache) + " " + test::quote(test::dragd3d_binary()) +
+                             " txt2img --model nobody/not-a-model --prompt x --out " + test::quote(out));
   EXPECT_EQ(r.exit_code, 1) << r.out;
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
   EXPECT_NE(r.out.find("dragd3d: error: model 'nobody/not-a-model'"), std::string::npos) << r.out;
@@ -53,8 +53,8 @@ TEST(Txt2ImgCli, HubIdNotInCache) {
 
 TEST(Txt2ImgCli, MissingComponentFolder) {
   const auto dir = test::temp_dir("txt2img-empty");
-  auto r = test::run_command(q(test::dragd3d_binary()) + " txt2img --model " + q(dir) + " --prompt x --out " +
-                             q(dir / "x.png"));
+  auto r = test::run_command(test::quote(test::dragd3d_binary()) + " txt2img --model " + test::quote(dir) + " --prompt x --out " +
+                             test::quote(dir / "x.png"));
   EXPECT_EQ(r.exit_code, 1) << r.out;
   EXPECT_NE(r.out.find("tokenizer"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(dir / "x.png"));
