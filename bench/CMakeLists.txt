@@ -18,4 +18,17 @@ foreach(_b ${_benches})
   target_compile_definitions(${_name} PRIVATE DRAGD3D_SHARED_DIR="${DRAGD3D_SHARED_DIR}"
     DRAGD3D_DATA_DIR="${DRAGD3D_DATA_DIR}")
   dragd3d_warnings(${_name})
+  dragd3d_torch_pch(${_name})
 endforeach()
+
+# On a CUDA LibTorch the GPU benches report peak GPU memory from c10_cuda's caching allocator.
+if(DRAGD3D_CUDA)
+  find_library(DRAGD3D_C10_CUDA_LIBRARY c10_cuda PATHS "${TORCH_INSTALL_PREFIX}/lib" NO_DEFAULT_PATH)
+  if(NOT DRAGD3D_C10_CUDA_LIBRARY)
+    message(FATAL_ERROR "libc10_cuda not found under ${TORCH_INSTALL_PREFIX}/lib: is this a CUDA LibTorch?")
+  endif()
+  foreach(_name diffusion_bench iteration_bench)
+    target_compile_definitions(${_name} PRIVATE DRAGD3D_BENCH_CUDA=1)
+    target_link_libraries(${_name} PRIVATE "${DRAGD3D_C10_CUDA_LIBRARY}")
+  endforeach()
+endif()

@@ -32,6 +32,10 @@
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh_io.h"
 
+#if defined(DRAGD3D_BENCH_CUDA)
+#include <c10/cuda/CUDACachingAllocator.h>
+#endif
+
 namespace fs = std::filesystem;
 using namespace dragd3d;
 
@@ -165,7 +169,17 @@ int run(const Flags& f) {
   std::printf("| **iteration** | **%.1f** | 100%% |\n", step_ms);
   std::printf("| geometry-only iteration (same run) | %.1f | |\n", geometry_ms);
   std::printf("\nthe iteration costs %.1f× the geometry-only one\n", step_ms / geometry_ms);
+  std::printf("\n%.2f iterations per second; a 2000-iteration edit would take %.1f min\n", 1000.0 / step_ms,
+              2000.0 * step_ms / 60000.0);
   std::printf("\npeak RSS %.2f GiB\n", peak_rss_gib());
+#if defined(DRAGD3D_BENCH_CUDA)
+  if (f.device.rfind("cuda", 0) == 0) {
+    // allocated_bytes[0] is StatType::AGGREGATE (an enum whose namespace moved between versions).
+    const auto stats = c10::cuda::CUDACachingAllocator::getDeviceStats(0);
+    std::printf("peak GPU memory %.2f GiB (allocated by tensors; the caching allocator's reserve is more)\n",
+                static_cast<double>(stats.allocated_bytes[0].peak) / (1024.0 * 1024.0 * 1024.0));
+  }
+#endif
   return 0;
 }
 
