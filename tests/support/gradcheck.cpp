@@ -1,13 +1,15 @@
 #include "support/gradcheck.h"
 
+#include <torch/torch.h>
+
 #include <algorithm>
 #include <cmath>
 #include <sstream>
 
 namespace dragd3d::test {
 
-GradcheckResult gradcheck(const std::function<torch::Tensor(const torch::Tensor&)>& f,
-                          const torch::Tensor& x0, const GradcheckOptions& o) {
+GradcheckResult gradcheck(const std::function<at::Tensor(const at::Tensor&)>& f, const at::Tensor& x0,
+                          const GradcheckOptions& o) {
   TORCH_CHECK(x0.scalar_type() == torch::kFloat64, "gradcheck: x must be float64");
   torch::Tensor x = x0.detach().clone().set_requires_grad(true);
   torch::Tensor y = f(x);

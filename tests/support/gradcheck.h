@@ -1,7 +1,7 @@
 // The one finite-difference gradient harness every operator and loss test uses (float64).
 #pragma once
 
-#include <torch/torch.h>
+#include <ATen/core/Tensor.h>
 
 #include <functional>
 #include <string>
@@ -25,7 +25,7 @@ struct GradcheckResult {
 
 /// Compares d f(x)/d x from autograd with central differences, entry by entry. `f` must return a
 /// scalar tensor; `x` a float64 leaf (its requires_grad is set here).
-GradcheckResult gradcheck(const std::function<torch::Tensor(const torch::Tensor&)>& f,
-                          const torch::Tensor& x, const GradcheckOptions& options = {});
+GradcheckResult gradcheck(const std::function<at::Tensor(const at::Tensor&)>& f, const at::Tensor& x,
+                          const GradcheckOptions& options = {});
 
 }  // namespace dragd3d::test
