@@ -29,7 +29,7 @@ phase "CTest (Release)"
 ctest --test-dir build --output-on-failure -j "$jobs"
 
 if [ "$asan" = 1 ]; then
-  phase "build core, mesh, geometry suites (ASan + UBSan, build-asan/)"
+  phase "build ASan + UBSan suites (build-asan/)"
   cmake --preset asan >/dev/null
   cmake --build build-asan --target core_tests mesh_tests geometry_tests
   phase "CTest: core, mesh, geometry (ASan + UBSan)"
