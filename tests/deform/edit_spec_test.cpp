@@ -204,7 +204,13 @@ TEST(EditSpec, SchemaKeySetsMatchTheParser) {
 
 TEST(EditSpec, ExamplesAndChairSpecsUseOnlySchemaKeys) {
   // Every example parses, and the chair specs too (the parser rejects keys outside the key sets
-  // that the schema test above ties to the schema).
+  // that the schema test above ties to the schema). The parser also checks that the mesh exists,
+  // so the examples need the CGAL meshes that scripts/setup.sh extracts.
+  if (!chair_dir().empty()) {
+    EXPECT_NO_THROW(parse_edit_spec(chair_dir() / "edit.json"));
+    EXPECT_NO_THROW(parse_edit_spec(chair_dir() / "edit_screen.json"));
+  }
+  DRAGD3D_REQUIRE_DATA(test::cgal_mesh_dir(), "the CGAL demo meshes the examples read");
   const fs::path ex = test::source_dir() / "examples";
   int count = 0;
   for (const auto& e : fs::directory_iterator(ex))
@@ -213,10 +219,6 @@ TEST(EditSpec, ExamplesAndChairSpecsUseOnlySchemaKeys) {
       ++count;
     }
   EXPECT_GE(count, 3);
-  if (!chair_dir().empty()) {
-    EXPECT_NO_THROW(parse_edit_spec(chair_dir() / "edit.json"));
-    EXPECT_NO_THROW(parse_edit_spec(chair_dir() / "edit_screen.json"));
-  }
 }
 
 }  // namespace
