@@ -17,7 +17,7 @@ if(GIT_FOUND AND EXISTS "${PROJECT_SOURCE_DIR}/.git")
   endif()
   execute_process(COMMAND ${GIT_EXECUTABLE} rev-parse --git-dir --symbolic-full-name HEAD
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} OUTPUT_VARIABLE _git OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-  string(REPLACE "\\n" ";" _git "${_git}")
+  string(REPLACE "\n" ";" _git "${_git}")
   list(LENGTH _git _n)
   if(_n EQUAL 2)
     list(GET _git 0 _git_dir)
