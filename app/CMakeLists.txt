@@ -1,14 +1,9 @@
 # The `dragd3d` executable: main.cpp plus one cmd_*.cpp per subcommand. Each cmd file registers
 # itself (see command.h), so adding a subcommand needs no edit here or in main.cpp.
-file(GLOB _cmds CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/server/*.cpp)
-# report.cpp is a library of its own so tests/e2e can check the page it builds directly.
-add_library(dragd3d_app_report STATIC report.cpp)
-target_include_directories(dragd3d_app_report PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(dragd3d_app_report PUBLIC dragd3d_core nlohmann_json::nlohmann_json)
-dragd3d_warnings(dragd3d_app_report)
-add_executable(dragd3d main.cpp command.cpp edit_outputs.cpp version.cpp ${_cmds})
+file(GLOB _cmds CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp)
+add_executable(dragd3d main.cpp command.cpp version.cpp ${_cmds})
 target_include_directories(dragd3d PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(dragd3d PRIVATE dragd3d_app_report dragd3d_deform dragd3d_render dragd3d_diffusion dragd3d_geometry
+target_link_libraries(dragd3d PRIVATE dragd3d_job dragd3d_deform dragd3d_render dragd3d_diffusion dragd3d_geometry
   dragd3d_mesh dragd3d_core dragd3d_baseline CLI11::CLI11 nlohmann_json::nlohmann_json dragd3d_httplib)
 # The generated build-info header (the git commit) is seen by version.cpp alone, so a new commit
 # recompiles that one file and ccache keeps every other object.

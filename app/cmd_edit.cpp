@@ -2,8 +2,9 @@
 // the deformed mesh (input format, vertex order, UVs and materials kept), log.jsonl (one line per
 // iteration, then a final summary line), spec.resolved.json (every default filled in) and
 // the images and report.html of edit_outputs.h (previews, frames, edit.mp4, before/after) into the
-// output folder. Flags override the specification. Ctrl-C stops after the current iteration
-// and writes the current result, marked partial (exit code 130).
+// output folder. Flags override the specification (as one JSON object of the spec's keys, merged
+// into it before parsing: job/edit_job.h). Ctrl-C stops after the current iteration and writes
+// the current result, marked partial (exit code 130). The loop itself is the library's EditJob.
 //
 // With prior "dds" (default) or "sds" the model (a diffusers folder, or an id found in the local
 // Hugging Face cache; never downloaded) is loaded before anything is written, so a wrong path or
@@ -14,31 +15,20 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
-#include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
-#include <optional>
-#include <set>
 #include <string>
 #include <vector>
 
-#include <c10/util/Exception.h>
-
 #include "command.h"
-#include "edit_outputs.h"
-#include "dragd3d/core/atomic_file.h"
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/log.h"
-#include "dragd3d/deform/diffusion_prior.h"
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
-#include "dragd3d/diffusion/model_dir.h"
-#include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/job/edit_job.h"
 
 namespace dragd3d::app {
 namespace {
 
-namespace fs = std::filesystem;
 using nlohmann::json;
 
 std::atomic<bool> g_interrupted{false};
@@ -63,106 +53,42 @@ struct EditArgs {
               *o_vae_checkpointing = nullptr;
 };
 
-// Removes what a failed run wrote: every file that appeared in the output folder after the
-// snapshot (temporary files, the mesh and its companions, the specification) and the folders it
-// created.
-struct Cleanup {
-  fs::path dir;
-  std::set<fs::path> before;
-  std::vector<fs::path> created_dirs;  // deepest last
-  bool armed = true;
-  void snapshot(const fs::path& d) {
-    dir = d;
-    std::error_code ec;
-    for (const auto& e : fs::directory_iterator(d, ec)) before.insert(e.path());
+// The flags given, as the specification's own keys (one JSON object merged into the spec).
+json flag_overrides(const EditArgs& a) {
+  json o = json::object();
+  if (a.o_prior->count()) o["prior"] = a.prior;
+  if (a.o_iterations->count()) o["iterations"] = a.iterations;
+  if (a.o_out->count()) o["output"] = a.out;
+  if (a.o_seed->count()) {
+    DRAGD3D_CHECK(a.seed >= 0, "--seed = {} must be >= 0", a.seed);
+    o["seed"] = a.seed;
   }
-  ~Cleanup() {
-    if (!armed || dir.empty()) return;
-    std::error_code ec;
-    std::vector<fs::path> added;
-    for (const auto& e : fs::directory_iterator(dir, ec))
-      if (!before.count(e.path()) && e.is_regular_file(ec)) added.push_back(e.path());
-    for (const auto& f : added) fs::remove(f, ec);
-    for (auto it = created_dirs.rbegin(); it != created_dirs.rend(); ++it)
-      if (fs::is_empty(*it, ec)) fs::remove(*it, ec);
+  if (a.o_boundary->count()) {
+    DRAGD3D_CHECK(a.boundary == "soft" || a.boundary == "hard", "--boundary = \"{}\": expected soft or hard", a.boundary);
+    o["boundary"] = a.boundary;
   }
-};
-
-std::vector<fs::path> create_folders(const fs::path& out) {
-  std::vector<fs::path> missing;
-  std::error_code ec;
-  for (fs::path p = fs::absolute(out); !p.empty() && !fs::exists(p, ec); p = p.parent_path()) missing.push_back(p);
-  fs::create_directories(out, ec);
-  DRAGD3D_CHECK_AS(IoError, !ec, "output = {}: cannot create the folder ({})", out.string(), ec.message());
-  return {missing.rbegin(), missing.rend()};
-}
-
-json log_line(const LossTerms& t, const DiffusionPrior* prior = nullptr) {
-  json line{{"iteration", t.iteration},
-              {"loss", t.total},
-              {"user", t.user},
-              {"reg", t.reg},
-              {"boundary", t.boundary},
-              {"prior", t.prior},
-              {"max_handle_error", t.max_handle_error},
-              {"max_handle_error_pct", t.max_handle_error_pct},
-              {"lr", t.learning_rate},
-              {"ms", t.milliseconds}};
-  const StageTimes& st = t.stages;
-  json stages{{"poisson", st.poisson}, {"backward", st.backward}, {"optimiser", st.optimiser}};
-  if (prior) {
-    stages["render"] = st.render;
-    stages["vae_encode"] = st.vae_encode;
-    stages["unet"] = st.unet;
-    line["prior_grad_norm"] = prior->last().grad_norm;
-    line["unet_batch"] = prior->last().unet_batch;
-    line["timesteps"] = prior->last().timesteps;
+  if (a.o_mode->count()) {
+    parse_deform_mode(a.mode, "--mode");  // the flag's own message
+    o["mode"] = a.mode;
   }
-  line["stages"] = stages;
-  return line;
-}
-
-bool is_out_of_memory(const std::string& what) {
-  for (const char* m : {"out of memory", "not enough memory", "can't allocate memory", "Cannot allocate memory"})
-    if (what.find(m) != std::string::npos) return true;
-  return false;
-}
-
-// The prior's settings from the specification (model resolved on disk, never downloaded).
-std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mesh, const Normalisation& n,
-                                           bool quiet) {
-  DiffusionPriorSettings ps;
-  try {
-    ps.model_dir = resolve_model_dir(spec.model);
-  } catch (const ModelLoadError& e) {
-    throw ModelLoadError(fmt::format("{}: {}", spec.name, e.what()));
+  if (a.o_device->count()) o["device"] = a.device;
+  if (a.o_reg_norm->count()) {
+    parse_reg_norm(a.reg_norm, "--reg-norm");
+    o["reg_norm"] = a.reg_norm;
   }
-  ps.prompt = spec.prompt;
-  ps.negative_prompt = spec.negative_prompt;
-  ps.guidance.mode = parse_score_distillation(spec.prior);
-  ps.guidance.guidance_scale = spec.guidance_scale;
-  ps.guidance.grad_scale = spec.grad_scale;
-  ps.guidance.t_min = spec.t_min;
-  ps.guidance.t_max = spec.t_max;
-  ps.weight = spec.weight_prior;
-  ps.views = spec.views;
-  ps.resolution = spec.resolution;
-  ps.front_azimuth_deg = spec.front_azimuth_deg;
-  ps.device = spec.device;
-  ps.dtype = spec.dtype;
-  ps.vae_checkpointing = spec.vae_checkpointing;
-  ps.seed = spec.seed;
-  try {  // dtype against device etc., before the (slow) load; the message names the spec
-    DiffusionPrior::check_settings(ps);
-  } catch (const InvalidInput& e) {
-    throw InvalidInput(fmt::format("{}: {}", spec.name, e.what()));
-  }
-  if (!quiet) {
-    const std::string where = ps.model_dir.string() == spec.model ? "" : " from " + ps.model_dir.string();
-    std::printf("loading %s%s (%s, %s)\n", spec.model.c_str(), where.c_str(), spec.device.c_str(), spec.dtype.c_str());
-    std::fflush(stdout);
-  }
-  return std::make_unique<DiffusionPrior>(mesh, n, ps);
+  if (a.o_preview_every->count()) o["preview_every"] = a.preview_every;
+  if (a.o_frame_every->count()) o["frame_every"] = a.frame_every;
+  if (a.o_model->count()) o["model"] = a.model;
+  if (a.o_negative->count()) o["negative_prompt"] = a.negative;
+  if (a.o_dtype->count()) o["dtype"] = a.dtype;
+  if (a.o_views->count()) o["views"] = a.views;
+  if (a.o_res->count()) o["resolution"] = a.res;
+  if (a.o_guidance_scale->count()) o["guidance_scale"] = a.guidance_scale;
+  if (a.o_grad_scale->count()) o["grad_scale"] = a.grad_scale;
+  if (a.o_prior_weight->count()) o["weights"]["prior"] = a.prior_weight;
+  if (a.o_t_range->count()) o["t_range"] = a.t_range;
+  if (a.o_vae_checkpointing->count()) o["vae_checkpointing"] = a.vae_checkpointing;
+  return o;
 }
 
 class Progress {
@@ -202,60 +128,24 @@ class Progress {
 
 int run_edit(const EditArgs& a) {
   const bool quiet = a.quiet || spdlog::get_level() > spdlog::level::info;
-  EditSpec spec = parse_edit_spec(a.spec);
-  if (a.o_prior->count()) spec.prior = a.prior;
-  if (a.o_iterations->count()) spec.iterations = a.iterations;
-  if (a.o_out->count()) spec.output = fs::path(a.out).lexically_normal();
-  if (a.o_seed->count()) {
-    DRAGD3D_CHECK(a.seed >= 0, "--seed = {} must be >= 0", a.seed);
-    spec.seed = static_cast<std::uint64_t>(a.seed);
-  }
-  if (a.o_boundary->count()) {
-    DRAGD3D_CHECK(a.boundary == "soft" || a.boundary == "hard", "--boundary = \"{}\": expected soft or hard", a.boundary);
-    spec.boundary = a.boundary == "hard" ? BoundaryMode::Hard : BoundaryMode::Soft;
-  }
-  if (a.o_mode->count()) spec.mode = spec.weights.mode = parse_deform_mode(a.mode, "--mode");
-  if (a.o_device->count()) spec.device = a.device;
-  if (a.o_reg_norm->count()) spec.reg_norm = parse_reg_norm(a.reg_norm, "--reg-norm");
-  if (a.o_preview_every->count()) spec.preview_every = a.preview_every;
-  if (a.o_frame_every->count()) spec.frame_every = a.frame_every;
-  if (a.o_model->count()) spec.model = a.model;
-  if (a.o_negative->count()) spec.negative_prompt = a.negative;
-  if (a.o_dtype->count()) spec.dtype = a.dtype;
-  if (a.o_views->count()) spec.views = a.views;
-  if (a.o_res->count()) spec.resolution = a.res;
-  if (a.o_guidance_scale->count()) spec.guidance_scale = a.guidance_scale;
-  if (a.o_grad_scale->count()) spec.grad_scale = a.grad_scale;
-  if (a.o_prior_weight->count()) spec.weight_prior = a.prior_weight;
-  if (a.o_t_range->count()) spec.t_min = a.t_range.at(0), spec.t_max = a.t_range.at(1);
-  if (a.o_vae_checkpointing->count()) spec.vae_checkpointing = a.vae_checkpointing;
-  validate_edit_spec(spec);
-  check_output_folder(spec.output);
-
-  const Mesh mesh = read_mesh(spec.mesh);
-  const ResolvedEdit resolved = resolve_edit_spec(spec, mesh);
-  const json resolved_json = resolved_spec_json(spec, resolved);
-  std::unique_ptr<DiffusionPrior> prior;
-  EditSettings settings = resolved.settings;
-  if (spec.prior != "none") {
-    prior = make_prior(spec, mesh, settings.normalisation, quiet);
-    settings.prior = prior->term();
-  }
-  Edit edit(mesh.V, mesh.F, settings);
+  const EditSpec spec = load_edit_spec(a.spec, flag_overrides(a));
+  EditJobOptions options;
+  options.renders = a.renders;
+  options.report = a.report;
+  options.quiet = quiet;
+  if (!quiet)
+    options.info = [](const std::string& line) {
+      std::printf("%s\n", line.c_str());
+      std::fflush(stdout);
+    };
+  EditJob job(spec, options);
+  const Edit& edit = job.edit();
   if (!quiet)
     std::printf("dragd3d edit: %s, %d vertices, %d faces; region %lld faces (%zu boundary vertices), %zu handle(s), "
                 "%d iterations\n",
-                spec.mesh.filename().string().c_str(), mesh.num_vertices(), mesh.num_faces(),
+                spec.mesh.filename().string().c_str(), job.mesh().num_vertices(), job.mesh().num_faces(),
                 static_cast<long long>(edit.roi().F.rows()), edit.roi().boundary_vertices.size(),
-                resolved.handles.size(), spec.iterations);
-
-  Cleanup cleanup;
-  cleanup.created_dirs = create_folders(spec.output);
-  cleanup.snapshot(spec.output);
-  const fs::path log_path = spec.output / "log.jsonl";
-  const fs::path log_tmp = temporary_path_for(log_path);
-  std::ofstream log(log_tmp, std::ios::binary);
-  DRAGD3D_CHECK_AS(IoError, log.good(), "{}: cannot write", log_path.string());
+                job.resolved().handles.size(), spec.iterations);
 
   g_interrupted.store(false);
   auto previous = std::signal(SIGINT, on_sigint);
@@ -264,70 +154,19 @@ int run_edit(const EditArgs& a) {
     ~Restore() { std::signal(SIGINT, handler); }
   } restore{previous == SIG_ERR ? SIG_DFL : previous};
 
-  EditOutputOptions output_options;
-  output_options.preview_every = spec.preview_every;
-  output_options.frame_every = spec.frame_every;
-  output_options.renders = a.renders;
-  output_options.report = a.report;
-  output_options.quiet = quiet;
-  EditOutputs outputs(spec.output, mesh, spec, resolved, edit, output_options);
-
   Progress progress(spec.iterations, quiet);
-  bool partial = false;
-  for (int it = 0; it < spec.iterations; ++it) {
-    LossTerms t;
-    try {
-      t = edit.step();
-    } catch (const c10::Error& e) {
-      const std::string what = e.what_without_backtrace();
-      if (is_out_of_memory(what))
-        throw Error(fmt::format(
-            "iteration {}: out of memory on {} ({} views at {}²); try --vae-checkpointing, fewer --views, a smaller "
-            "--res, or --dtype float16 / bfloat16 on CUDA",
-            it, spec.device, spec.views, spec.resolution));
-      throw Error(fmt::format("iteration {}: {}", it, what.substr(0, what.find('\n'))));
-    }
-    DRAGD3D_CHECK_AS(SolverError, std::isfinite(t.total),
-                     "iteration {}: the loss is not finite (try a smaller learning_rate)", it);
-    const json line = log_line(t, prior.get());
-    log << line.dump() << '\n';
-    outputs.on_iteration(edit, line);
-    progress.update(t);
-    if (g_interrupted.load() && it + 1 < spec.iterations) {
-      partial = true;
-      break;
-    }
-  }
+  EditJobHooks hooks;
+  hooks.on_iteration = [&](Edit&, const LossTerms& t, const json&) { progress.update(t); };
+  hooks.cancelled = [] { return g_interrupted.load(); };
+  const EditJobResult r = job.run(hooks);
   progress.finish();
-  const LossTerms final_terms = edit.evaluate();
-  const int flips = edit.flipped_faces();
-  json summary = log_line(final_terms);
-  summary.erase("ms");
-  summary.erase("stages");
-  summary["final"] = true;
-  summary["partial"] = partial;
-  summary["iterations_done"] = edit.iteration();
-  summary["flipped_faces"] = flips;
-  summary["roi_faces"] = edit.roi().F.rows();
-  log << summary.dump() << '\n';
-  log.flush();
-  DRAGD3D_CHECK_AS(IoError, log.good(), "{}: write failed (disk full?)", log_path.string());
-  log.close();
-
-  Mesh out_mesh = mesh;
-  out_mesh.V = edit.vertices();
-  write_mesh(out_mesh, spec.output / mesh.source_path.filename());
-  write_text_atomic(spec.output / "spec.resolved.json", resolved_json.dump(1) + "\n");
-  outputs.finish(edit, out_mesh, summary, resolved_json, partial);
-  commit_temporary(log_tmp, log_path);
-  cleanup.armed = false;
-
   if (!quiet)
     std::printf("%s after %lld iterations (%.1f s): max handle error %.4g (%.3g%% of the bounding-box diagonal), "
                 "%d flipped face(s)\nwrote %s\n",
-                partial ? "interrupted" : "done", static_cast<long long>(edit.iteration()), progress.seconds(),
-                final_terms.max_handle_error, final_terms.max_handle_error_pct, flips, spec.output.string().c_str());
-  return partial ? 130 : 0;
+                r.partial ? "interrupted" : "done", static_cast<long long>(r.iterations_done), progress.seconds(),
+                r.final_terms.max_handle_error, r.final_terms.max_handle_error_pct, r.flipped_faces,
+                spec.output.string().c_str());
+  return r.partial ? 130 : 0;
 }
 
 const Registrar registrar(10, [](CLI::App& parent) {

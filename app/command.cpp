@@ -4,8 +4,6 @@
 
 #include <algorithm>
 
-#include "dragd3d/core/check.h"
-
 namespace dragd3d::app {
 
 namespace {
@@ -23,21 +21,6 @@ std::vector<Setup> registered_commands() {
   std::vector<Setup> out;
   for (auto& [order, setup] : r) out.push_back(setup);
   return out;
-}
-
-void check_output_folder(const std::filesystem::path& out) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  if (fs::exists(out, ec)) {
-    DRAGD3D_CHECK_AS(IoError, fs::is_directory(out, ec), "output = {}: exists and is not a folder", out.string());
-    DRAGD3D_CHECK_AS(IoError, ::access(out.c_str(), W_OK | X_OK) == 0, "output = {}: folder is not writable",
-                     out.string());
-    return;
-  }
-  fs::path p = fs::absolute(out).parent_path();
-  while (!p.empty() && !fs::exists(p, ec)) p = p.parent_path();
-  DRAGD3D_CHECK_AS(IoError, !p.empty() && fs::is_directory(p, ec) && ::access(p.c_str(), W_OK | X_OK) == 0,
-                   "output = {}: cannot create the folder ({} is not a writable folder)", out.string(), p.string());
 }
 
 bool stdout_is_tty() { return ::isatty(STDOUT_FILENO) == 1; }

@@ -24,10 +24,6 @@ struct Registrar {
 /// All registered subcommands, sorted by `order` (the order `--help` lists them in).
 std::vector<Setup> registered_commands();
 
-/// Checks, before any work is done, that `out` is a writable folder or can be created.
-/// \throw IoError naming the folder otherwise.
-void check_output_folder(const std::filesystem::path& out);
-
 /// True when stdout is a terminal (progress bars), false for pipes and files (plain lines).
 bool stdout_is_tty();
 

@@ -1,5 +1,5 @@
 # One static library per module; the arrows core <- mesh <- geometry <- deform -> render, diffusion
-# are the only link dependencies, so a wrong include is a link error.
+# and deform <- job are the only link dependencies, so a wrong include is a link error.
 # Each module compiles every .cpp in its folder (new files need no CMake edit).
 function(dragd3d_module name)
   cmake_parse_arguments(M "" "" "DEPS;PRIVATE_DEPS" ${ARGN})
@@ -44,3 +44,6 @@ endif()
 dragd3d_module(diffusion DEPS dragd3d_core dragd3d_torch PRIVATE_DEPS nlohmann_json::nlohmann_json)
 dragd3d_module(deform DEPS dragd3d_geometry dragd3d_render dragd3d_diffusion nlohmann_json::nlohmann_json)
 add_subdirectory(baseline)
+# One edit as a job (spec + overrides, the loop and its hooks, the outputs and report.html), for
+# `dragd3d edit`, `arap`, `serve` and `batch`.
+dragd3d_module(job DEPS dragd3d_deform dragd3d_render dragd3d_mesh dragd3d_core dragd3d_baseline nlohmann_json::nlohmann_json)

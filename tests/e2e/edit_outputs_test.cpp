@@ -16,7 +16,7 @@
 #include <sstream>
 
 #include "dragd3d/render/image_io.h"
-#include "report.h"
+#include "dragd3d/job/report.h"
 #include "edit_cli_util.h"
 #include "support/fixtures.h"
 #include "support/mesh_gen.h"
@@ -157,9 +157,9 @@ TEST_F(EditOutputs, PreviewsFramesVideoAndReport) {
   EXPECT_EQ(count(html, "<svg"), 6u);
   EXPECT_EQ(polyline_sizes(html), std::vector<size_t>(6, 30));
   EXPECT_EQ(count(html, "data:image/png;base64,"), 2u);
-  EXPECT_NE(html.find("data:image/png;base64," + app::base64_encode(read_text(out / "before_after.png")) + "\""),
+  EXPECT_NE(html.find("data:image/png;base64," + base64_encode(read_text(out / "before_after.png")) + "\""),
             std::string::npos);
-  EXPECT_NE(html.find("data:image/png;base64," + app::base64_encode(read_text(out / "preview.png")) + "\""),
+  EXPECT_NE(html.find("data:image/png;base64," + base64_encode(read_text(out / "preview.png")) + "\""),
             std::string::npos);
   // The resolved specification, escaped, in a <pre>.
   EXPECT_NE(html.find("&quot;preview_every&quot;: 10"), std::string::npos);
@@ -257,15 +257,15 @@ TEST_F(EditOutputs, InterruptedRunWritesAnInterruptedReport) {
 // ---- the report page on crafted data ---------------------------------------------------------
 
 TEST(EditReport, Base64AndEscaping) {
-  EXPECT_EQ(app::base64_encode(""), "");
-  EXPECT_EQ(app::base64_encode("f"), "Zg==");
-  EXPECT_EQ(app::base64_encode("fo"), "Zm8=");
-  EXPECT_EQ(app::base64_encode("foo"), "Zm9v");
-  EXPECT_EQ(app::base64_encode("foob"), "Zm9vYg==");
-  EXPECT_EQ(app::base64_encode("fooba"), "Zm9vYmE=");
-  EXPECT_EQ(app::base64_encode("foobar"), "Zm9vYmFy");
-  EXPECT_EQ(app::base64_encode(std::string("\xff\x00\xfe", 3)), "/wD+");
-  EXPECT_EQ(app::html_escape(R"(<a href="x">'&'</a>)"), "&lt;a href=&quot;x&quot;&gt;&#39;&amp;&#39;&lt;/a&gt;");
+  EXPECT_EQ(base64_encode(""), "");
+  EXPECT_EQ(base64_encode("f"), "Zg==");
+  EXPECT_EQ(base64_encode("fo"), "Zm8=");
+  EXPECT_EQ(base64_encode("foo"), "Zm9v");
+  EXPECT_EQ(base64_encode("foob"), "Zm9vYg==");
+  EXPECT_EQ(base64_encode("fooba"), "Zm9vYmE=");
+  EXPECT_EQ(base64_encode("foobar"), "Zm9vYmFy");
+  EXPECT_EQ(base64_encode(std::string("\xff\x00\xfe", 3)), "/wD+");
+  EXPECT_EQ(html_escape(R"(<a href="x">'&'</a>)"), "&lt;a href=&quot;x&quot;&gt;&#39;&amp;&#39;&lt;/a&gt;");
 }
 
 TEST(EditReport, DecimationKeepsEndsAndSpikes) {
@@ -273,9 +273,9 @@ TEST(EditReport, DecimationKeepsEndsAndSpikes) {
   v[1234] = 50;   // a spike
   v[2222] = -7;   // a dip
   v[100] = std::nan("");
-  const std::vector<size_t> keep = app::decimate_series(v);
+  const std::vector<size_t> keep = decimate_series(v);
   // A constant stretch gives one point per bucket (its minimum is its maximum).
-  EXPECT_LE(keep.size(), static_cast<size_t>(app::kReportMaxPoints));
+  EXPECT_LE(keep.size(), static_cast<size_t>(kReportMaxPoints));
   EXPECT_GE(keep.size(), 250u);
   EXPECT_EQ(keep.front(), 0u);
   EXPECT_EQ(keep.back(), 2999u);
@@ -284,11 +284,11 @@ TEST(EditReport, DecimationKeepsEndsAndSpikes) {
   EXPECT_NE(std::find(keep.begin(), keep.end(), 1234u), keep.end());
   EXPECT_NE(std::find(keep.begin(), keep.end(), 2222u), keep.end());
   EXPECT_EQ(std::find(keep.begin(), keep.end(), 100u), keep.end());
-  EXPECT_EQ(app::decimate_series(std::vector<double>(37, 2.0)).size(), 37u);
+  EXPECT_EQ(decimate_series(std::vector<double>(37, 2.0)).size(), 37u);
 }
 
 TEST(EditReport, LongRunWithStages) {
-  app::ReportData d;
+  ReportData d;
   d.name = "chair<1>.json";
   d.prior = "dds";
   d.status = "interrupted";
@@ -310,7 +310,7 @@ TEST(EditReport, LongRunWithStages) {
   d.resolved_spec = {{"prompt", "a chair"}, {"iterations", 5000}, {"mesh", "/data/chair.obj"}, {"model", "m<x>"}};
   d.wall_seconds = 250;
   d.images = {{"before and after", "/nonexistent/before_after.png"}};
-  const std::string html = app::report_html(d);
+  const std::string html = report_html(d);
 
   EXPECT_NE(html.find("dragd3d edit: chair&lt;1&gt;.json"), std::string::npos);
   EXPECT_NE(html.find("class=\"status interrupted\""), std::string::npos);
@@ -345,11 +345,11 @@ TEST(EditReport, LongRunWithStages) {
 }
 
 TEST(EditReport, NoStagesNoTable) {
-  app::ReportData d;
+  ReportData d;
   d.name = "x";
   d.prior = "none";
   for (int i = 0; i < 3; ++i) d.iterations.push_back({{"iteration", i}, {"loss", 1.0}, {"ms", 2.0}});
-  const std::string html = app::report_html(d);
+  const std::string html = report_html(d);
   EXPECT_EQ(html.find("<table class=\"stages\">"), std::string::npos);
   EXPECT_NE(html.find("No per-stage timings"), std::string::npos);
   EXPECT_EQ(polyline_sizes(html), std::vector<size_t>{3});  // a constant series still draws

@@ -51,4 +51,19 @@ void write_text_atomic(const fs::path& path, const std::string& contents) {
   write_file_atomic(path, [&](std::ostream& out) { out << contents; }, true);
 }
 
+void check_output_folder(const std::filesystem::path& out) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::exists(out, ec)) {
+    DRAGD3D_CHECK_AS(IoError, fs::is_directory(out, ec), "output = {}: exists and is not a folder", out.string());
+    DRAGD3D_CHECK_AS(IoError, ::access(out.c_str(), W_OK | X_OK) == 0, "output = {}: folder is not writable",
+                     out.string());
+    return;
+  }
+  fs::path p = fs::absolute(out).parent_path();
+  while (!p.empty() && !fs::exists(p, ec)) p = p.parent_path();
+  DRAGD3D_CHECK_AS(IoError, !p.empty() && fs::is_directory(p, ec) && ::access(p.c_str(), W_OK | X_OK) == 0,
+                   "output = {}: cannot create the folder ({} is not a writable folder)", out.string(), p.string());
+}
+
 }  // namespace dragd3d

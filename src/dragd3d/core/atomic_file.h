@@ -24,4 +24,8 @@ std::filesystem::path temporary_path_for(const std::filesystem::path& path);
 /// Renames `tmp` to `path`, removing `tmp` on failure. \throw IoError on failure.
 void commit_temporary(const std::filesystem::path& tmp, const std::filesystem::path& path);
 
+/// Checks, before any work is done, that `out` is a writable folder or can be created.
+/// \throw IoError naming the folder ("output = DIR: ...") otherwise.
+void check_output_folder(const std::filesystem::path& out);
+
 }  // namespace dragd3d

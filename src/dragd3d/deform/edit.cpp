@@ -247,6 +247,35 @@ LossTerms Edit::terms_of(const LossTensors& f) const {
   return t;
 }
 
+void Edit::set_targets(const std::vector<Eigen::Vector3d>& targets) {
+  const int64_t h = handle_targets_.size(0);
+  DRAGD3D_CHECK(static_cast<int64_t>(targets.size()) == h, "set_targets: {} target(s) for {} handle(s)",
+                targets.size(), h);
+  for (int64_t k = 0; k < h; ++k)
+    DRAGD3D_CHECK(targets[k].allFinite(), "handles[{}].target is not finite", k);
+  const Normalisation& n = settings_.normalisation;
+  double* t = handle_targets_.data_ptr<double>();
+  for (int64_t k = 0; k < h; ++k) {
+    settings_.handles[k].target = targets[k];
+    const Eigen::Vector3d tn = (targets[k] - n.center) * n.scale;
+    for (int c = 0; c < 3; ++c) t[3 * k + c] = tn[c];
+  }
+}
+
+void Edit::restore_parameters(const DeformParameters& from) {
+  DRAGD3D_CHECK(from.kind == params_.kind, "restore_parameters: another parameterisation");
+  torch::NoGradGuard no_grad;
+  auto copy = [](at::Tensor& to, const at::Tensor& src, const char* name) {
+    DRAGD3D_CHECK(to.defined() == src.defined() && (!to.defined() || to.sizes() == src.sizes()),
+                  "restore_parameters: {} has another shape (a different region?)", name);
+    if (to.defined()) to.copy_(src);
+  };
+  copy(params_.rotation, from.rotation, "rotation");
+  copy(params_.stretch, from.stretch, "stretch");
+  copy(params_.free, from.free, "free");
+  copy(params_.translation, from.translation, "translation");
+}
+
 LossTerms Edit::step() {
   const auto t0 = std::chrono::steady_clock::now();
   optimizer_->set_learning_rate(adan_learning_rate(settings_.learning_rate, iteration_, settings_.lr_decay));

@@ -123,6 +123,17 @@ class Edit {
   /// Current tracked handle points, input frame (#handles×3).
   Eigen::MatrixXd handle_positions();
 
+  /// New targets for the handles (input frame, one per handle, in order). Only L_user's data
+  /// changes: the parameters, the optimiser's state, the factorisation and the schedule go on,
+  /// so the next step() continues from the current pose towards the new targets.
+  /// \throw InvalidInput on a count mismatch or a non-finite target.
+  void set_targets(const std::vector<Eigen::Vector3d>& targets);
+
+  /// Starts from another edit's parameters (same ROI faces, same parameterisation), e.g. after a
+  /// handle was added: the pose carries over, the optimiser's moments and the iteration count
+  /// start afresh. \throw InvalidInput when the shapes differ.
+  void restore_parameters(const DeformParameters& from);
+
   /// ROI faces whose normal points against its rest normal at the current parameters.
   int flipped_faces();
 

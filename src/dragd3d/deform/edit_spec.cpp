@@ -268,8 +268,9 @@ const std::map<std::string, std::vector<std::string>>& edit_spec_key_sets() {
        {"$schema", "description", "mesh", "prompt", "negative_prompt", "handles", "reference_view", "normalisation",
         "region", "rigid", "mode", "front_azimuth_deg", "weights", "reg_norm", "parameterisation", "boundary",
         "prior", "model", "views", "resolution", "guidance_scale", "grad_scale", "t_range", "dtype",
-        "vae_checkpointing", "iterations", "seed", "device", "learning_rate", "lr_decay", "preview_every",
+        "vae_checkpointing", "iterations", "target_schedule", "seed", "device", "learning_rate", "lr_decay", "preview_every",
         "frame_every", "output"}},
+      {"target_schedule[]", {"iteration", "targets"}},
       {"handles[]",
        {"vertex", "face", "barycentric", "screen", "target", "offset", "target_screen", "source_position",
         "resolved_from"}},
@@ -437,6 +438,26 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
     const int64_t k = r.integer(j["iterations"], "iterations");
     if (k <= 0 || k > 100000000) r.fail("iterations", fmt::format(" = {} must be positive", k));
     s.iterations = static_cast<int>(k);
+  }
+  if (j.contains("target_schedule")) {
+    const json& ts = j["target_schedule"];
+    if (!ts.is_array()) r.fail("target_schedule", " must be an array of {\"iteration\": k, \"targets\": [[x, y, z], ...]}");
+    for (size_t i = 0; i < ts.size(); ++i) {
+      const std::string f = fmt::format("target_schedule[{}]", i);
+      r.keys(ts[i], f, keys_of("target_schedule[]"));
+      if (!ts[i].contains("iteration") || !ts[i].contains("targets")) r.fail(f, " needs \"iteration\" and \"targets\"");
+      TargetChange c;
+      c.iteration = r.integer(ts[i]["iteration"], f + ".iteration");
+      if (c.iteration < 0) r.fail(f + ".iteration", fmt::format(" = {} must be >= 0", c.iteration));
+      if (!s.target_schedule.empty() && c.iteration <= s.target_schedule.back().iteration)
+        r.fail(f + ".iteration", fmt::format(" = {} must be greater than the previous entry's {}", c.iteration,
+                                             s.target_schedule.back().iteration));
+      const json& t = ts[i]["targets"];
+      if (!t.is_array() || t.size() != s.handles.size())
+        r.fail(f + ".targets", fmt::format(" must list one [x, y, z] per handle ({})", s.handles.size()));
+      for (size_t k = 0; k < t.size(); ++k) c.targets.push_back(r.vec<3>(t[k], fmt::format("{}.targets[{}]", f, k)));
+      s.target_schedule.push_back(std::move(c));
+    }
   }
   if (j.contains("seed")) {
     const int64_t k = r.integer(j["seed"], "seed");
@@ -695,6 +716,15 @@ json resolved_spec_json(const EditSpec& spec, const ResolvedEdit& res) {
   j["dtype"] = spec.dtype;
   j["vae_checkpointing"] = spec.vae_checkpointing;
   j["iterations"] = spec.iterations;
+  if (!spec.target_schedule.empty()) {
+    json ts = json::array();
+    for (const TargetChange& c : spec.target_schedule) {
+      json t = json::array();
+      for (const Eigen::Vector3d& p : c.targets) t.push_back({p[0], p[1], p[2]});
+      ts.push_back({{"iteration", c.iteration}, {"targets", t}});
+    }
+    j["target_schedule"] = ts;
+  }
   j["seed"] = spec.seed;
   j["device"] = spec.device;
   j["learning_rate"] = spec.learning_rate;

@@ -65,6 +65,13 @@ struct ReferenceView {
   Camera camera() const;
 };
 
+/// Targets changed during a run (the editor's drags, replayed by `dragd3d edit`): before
+/// iteration `iteration`, every handle's target becomes `targets` (input frame, handle order).
+struct TargetChange {
+  int64_t iteration = 0;
+  std::vector<Eigen::Vector3d> targets;
+};
+
 /// A parsed specification (defaults filled in, nothing resolved against the mesh yet).
 struct EditSpec {
   std::filesystem::path spec_path;  ///< the file (for messages); empty for in-memory text
@@ -98,6 +105,7 @@ struct EditSpec {
   int preview_every = 100;         ///< preview contact sheet every N iterations (0: none)
   int frame_every = 0;             ///< frame sequence every N iterations (0: none)
   int iterations = 2000;
+  std::vector<TargetChange> target_schedule;  ///< increasing iterations, each with one target per handle
   std::uint64_t seed = 0;
   std::string device = "cpu";
   double learning_rate = 0.005, lr_decay = 0.0002;

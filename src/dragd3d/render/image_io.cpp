@@ -30,22 +30,28 @@ Image read_png(const std::filesystem::path& path) {
   return img;
 }
 
-void write_png(const std::filesystem::path& path, const Image& image) {
+std::string encode_png(const Image& image) {
   DRAGD3D_CHECK(image.width > 0 && image.height > 0 && image.channels >= 1 && image.channels <= 4 &&
                     image.pixels.size() == static_cast<size_t>(image.width) * image.height * image.channels,
-                "write_png: {}: image must be non-empty with 1..4 channels, got {}x{}x{}", path.string(), image.width,
-                image.height, image.channels);
-  std::vector<unsigned char> png;
-  auto sink = [](void* ctx, void* data, int size) {
-    auto* out = static_cast<std::vector<unsigned char>*>(ctx);
-    out->insert(out->end(), static_cast<unsigned char*>(data), static_cast<unsigned char*>(data) + size);
-  };
+                "image must be non-empty with 1..4 channels, got {}x{}x{}", image.width, image.height, image.channels);
+  std::string png;
+  auto sink = [](void* ctx, void* data, int size) { static_cast<std::string*>(ctx)->append(static_cast<char*>(data), size); };
   if (!stbi_write_png_to_func(sink, &png, image.width, image.height, image.channels, image.pixels.data(),
                               image.width * image.channels))
+    throw IoError("PNG encoding failed");
+  return png;
+}
+
+void write_png(const std::filesystem::path& path, const Image& image) {
+  std::string png;
+  try {
+    png = encode_png(image);
+  } catch (const InvalidInput& e) {
+    throw InvalidInput(fmt::format("write_png: {}: {}", path.string(), e.what()));
+  } catch (const IoError&) {
     throw IoError(fmt::format("{}: PNG encoding failed", path.string()));
-  write_file_atomic(path, [&](std::ostream& os) {
-    os.write(reinterpret_cast<const char*>(png.data()), static_cast<std::streamsize>(png.size()));
-  });
+  }
+  write_file_atomic(path, [&](std::ostream& os) { os.write(png.data(), static_cast<std::streamsize>(png.size())); });
 }
 
 at::Tensor image_to_tensor(const Image& image) {

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <string>
 #include <vector>
 
 namespace dragd3d {
@@ -25,6 +26,10 @@ struct Image {
 
 /// Reads an image file with its own channel count. \throw IoError when it cannot be read.
 Image read_png(const std::filesystem::path& path);
+
+/// The PNG file's bytes of `image`. \throw InvalidInput on an empty image or a channel count
+/// outside 1..4.
+std::string encode_png(const Image& image);
 
 /// Writes `image` as PNG atomically (temporary file + rename). \throw IoError on failure,
 /// InvalidInput on an empty image or a channel count outside 1..4.

@@ -1,4 +1,4 @@
-#include "report.h"
+#include "dragd3d/job/report.h"
 
 #include <spdlog/fmt/fmt.h>
 
@@ -12,7 +12,7 @@
 
 #include "dragd3d/core/atomic_file.h"
 
-namespace dragd3d::app {
+namespace dragd3d {
 namespace {
 
 namespace fs = std::filesystem;
@@ -363,4 +363,4 @@ void write_report_html(const fs::path& out_dir, const ReportData& data) {
   write_text_atomic(out_dir / "report.html", report_html(data));
 }
 
-}  // namespace dragd3d::app
+}  // namespace dragd3d

@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-namespace dragd3d::app {
+namespace dragd3d {
 
 /// An image the report embeds, with its caption.
 struct ReportImage {
@@ -56,4 +56,4 @@ std::string base64_encode(const std::string& bytes);
 /// of `values` (non-finite values never chosen), in increasing order.
 std::vector<size_t> decimate_series(const std::vector<double>& values, int max_points = kReportMaxPoints);
 
-}  // namespace dragd3d::app
+}  // namespace dragd3d

@@ -1,4 +1,4 @@
-#include "edit_outputs.h"
+#include "dragd3d/job/edit_outputs.h"
 
 #include <ATen/ATen.h>
 #include <c10/core/GradMode.h>
@@ -20,11 +20,11 @@
 #include "dragd3d/render/contact_sheet.h"
 #include "dragd3d/render/overlay.h"
 #include "dragd3d/render/renderer.h"
-#include "report.h"
+#include "dragd3d/job/report.h"
 
 extern char** environ;
 
-namespace dragd3d::app {
+namespace dragd3d {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -345,4 +345,4 @@ void EditOutputs::finish(Edit& edit, const Mesh& result, const json& summary, co
   finished_ = true;
 }
 
-}  // namespace dragd3d::app
+}  // namespace dragd3d

@@ -24,7 +24,7 @@
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh.h"
 
-namespace dragd3d::app {
+namespace dragd3d {
 
 struct EditOutputOptions {
   int preview_every = 100;      ///< iterations between previews (0: none)
@@ -91,4 +91,4 @@ class EditOutputs {
   bool finished_ = false;
 };
 
-}  // namespace dragd3d::app
+}  // namespace dragd3d

@@ -1,0 +1,284 @@
+#include "dragd3d/job/edit_job.h"
+
+#include <c10/util/Exception.h>
+
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include "dragd3d/core/atomic_file.h"
+#include "dragd3d/core/check.h"
+#include "dragd3d/core/error.h"
+#include "dragd3d/deform/diffusion_prior.h"
+#include "dragd3d/diffusion/model_dir.h"
+#include "dragd3d/job/edit_outputs.h"
+#include "dragd3d/mesh/mesh_io.h"
+
+namespace dragd3d {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// Removes what a failed run wrote: every file that appeared in the output folder after the
+// snapshot (temporary files, the mesh and its companions, the specification) and the folders it
+// created.
+struct Cleanup {
+  fs::path dir;
+  std::set<fs::path> before;
+  std::vector<fs::path> created_dirs;  // deepest last
+  bool armed = true;
+  void snapshot(const fs::path& d) {
+    dir = d;
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(d, ec)) before.insert(e.path());
+  }
+  ~Cleanup() {
+    if (!armed || dir.empty()) return;
+    std::error_code ec;
+    std::vector<fs::path> added;
+    for (const auto& e : fs::directory_iterator(dir, ec))
+      if (!before.count(e.path()) && e.is_regular_file(ec)) added.push_back(e.path());
+    for (const auto& f : added) fs::remove(f, ec);
+    for (auto it = created_dirs.rbegin(); it != created_dirs.rend(); ++it)
+      if (fs::is_empty(*it, ec)) fs::remove(*it, ec);
+  }
+};
+
+std::vector<fs::path> create_folders(const fs::path& out) {
+  std::vector<fs::path> missing;
+  std::error_code ec;
+  for (fs::path p = fs::absolute(out); !p.empty() && !fs::exists(p, ec); p = p.parent_path()) missing.push_back(p);
+  fs::create_directories(out, ec);
+  DRAGD3D_CHECK_AS(IoError, !ec, "output = {}: cannot create the folder ({})", out.string(), ec.message());
+  return {missing.rbegin(), missing.rend()};
+}
+
+bool is_out_of_memory(const std::string& what) {
+  for (const char* m : {"out of memory", "not enough memory", "can't allocate memory", "Cannot allocate memory"})
+    if (what.find(m) != std::string::npos) return true;
+  return false;
+}
+
+// A relative "output" among the overrides is relative to where the overrides came from.
+void apply_override_paths(EditSpec& spec, const json& overrides, const fs::path& overrides_base) {
+  if (!overrides.is_object() || !overrides.contains("output") || !overrides["output"].is_string()) return;
+  const fs::path o = overrides["output"].get<std::string>();
+  spec.output = (o.is_absolute() || overrides_base.empty() ? o : overrides_base / o).lexically_normal();
+}
+
+EditSpec parse_merged(const json& spec, const fs::path& base_dir, const std::string& name, const json& overrides,
+                      const fs::path& overrides_base) {
+  DRAGD3D_CHECK(overrides.is_object(), "{}: the overrides must be a JSON object, got {}", name, overrides.type_name());
+  EditSpec s = parse_edit_spec_text(merge_overrides(spec, overrides).dump(), base_dir, name);
+  apply_override_paths(s, overrides, overrides_base);
+  validate_edit_spec(s);
+  return s;
+}
+
+// The prior's settings from the specification (model resolved on disk, never downloaded).
+std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mesh, const Normalisation& n,
+                                           const EditJobOptions& options) {
+  DiffusionPriorSettings ps;
+  try {
+    ps.model_dir = resolve_model_dir(spec.model);
+  } catch (const ModelLoadError& e) {
+    throw ModelLoadError(fmt::format("{}: {}", spec.name, e.what()));
+  }
+  ps.prompt = spec.prompt;
+  ps.negative_prompt = spec.negative_prompt;
+  ps.guidance.mode = parse_score_distillation(spec.prior);
+  ps.guidance.guidance_scale = spec.guidance_scale;
+  ps.guidance.grad_scale = spec.grad_scale;
+  ps.guidance.t_min = spec.t_min;
+  ps.guidance.t_max = spec.t_max;
+  ps.weight = spec.weight_prior;
+  ps.views = spec.views;
+  ps.resolution = spec.resolution;
+  ps.front_azimuth_deg = spec.front_azimuth_deg;
+  ps.device = spec.device;
+  ps.dtype = spec.dtype;
+  ps.vae_checkpointing = spec.vae_checkpointing;
+  ps.seed = spec.seed;
+  try {  // dtype against device etc., before the (slow) load; the message names the spec
+    DiffusionPrior::check_settings(ps);
+  } catch (const InvalidInput& e) {
+    throw InvalidInput(fmt::format("{}: {}", spec.name, e.what()));
+  }
+  if (options.info) {
+    const std::string where = ps.model_dir.string() == spec.model ? "" : " from " + ps.model_dir.string();
+    options.info(fmt::format("loading {}{} ({}, {})", spec.model, where, spec.device, spec.dtype));
+  }
+  return std::make_unique<DiffusionPrior>(mesh, n, ps);
+}
+
+}  // namespace
+
+json merge_overrides(json target, const json& patch) {
+  if (!patch.is_object()) return patch;
+  if (!target.is_object()) target = json::object();
+  for (auto it = patch.begin(); it != patch.end(); ++it) {
+    if (it.value().is_null())
+      target.erase(it.key());
+    else
+      target[it.key()] = merge_overrides(target.contains(it.key()) ? target[it.key()] : json(), it.value());
+  }
+  return target;
+}
+
+EditSpec load_edit_spec(const fs::path& path, const json& overrides, const fs::path& overrides_base) {
+  // The file alone first, so its own errors read exactly as without overrides.
+  EditSpec s = parse_edit_spec(path);
+  if (overrides.is_object() && overrides.empty()) return s;
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  fs::path base = path.parent_path();
+  if (base.empty()) base = ".";
+  // The file parsed, so it is JSON with finite numbers.
+  s = parse_merged(json::parse(ss.str()), fs::absolute(base), path.filename().string(), overrides, overrides_base);
+  s.spec_path = path;
+  return s;
+}
+
+EditSpec load_edit_spec_json(const json& spec, const fs::path& base_dir, const std::string& name,
+                             const json& overrides, const fs::path& overrides_base) {
+  return parse_merged(spec, base_dir, name, overrides, overrides_base);
+}
+
+json edit_log_line(const LossTerms& t, const DiffusionPrior* prior) {
+  json line{{"iteration", t.iteration},
+            {"loss", t.total},
+            {"user", t.user},
+            {"reg", t.reg},
+            {"boundary", t.boundary},
+            {"prior", t.prior},
+            {"max_handle_error", t.max_handle_error},
+            {"max_handle_error_pct", t.max_handle_error_pct},
+            {"lr", t.learning_rate},
+            {"ms", t.milliseconds}};
+  const StageTimes& st = t.stages;
+  json stages{{"poisson", st.poisson}, {"backward", st.backward}, {"optimiser", st.optimiser}};
+  if (prior) {
+    stages["render"] = st.render;
+    stages["vae_encode"] = st.vae_encode;
+    stages["unet"] = st.unet;
+    line["prior_grad_norm"] = prior->last().grad_norm;
+    line["unet_batch"] = prior->last().unet_batch;
+    line["timesteps"] = prior->last().timesteps;
+  }
+  line["stages"] = stages;
+  return line;
+}
+
+EditJob::EditJob(EditSpec spec, EditJobOptions options)
+    : spec_(std::move(spec)), options_(std::move(options)) {
+  validate_edit_spec(spec_);
+  if (options_.write_outputs) check_output_folder(spec_.output);
+  mesh_ = read_mesh(spec_.mesh);
+  resolved_ = resolve_edit_spec(spec_, mesh_);
+  resolved_json_ = resolved_spec_json(spec_, resolved_);
+  EditSettings settings = resolved_.settings;
+  if (spec_.prior != "none") {
+    prior_ = make_prior(spec_, mesh_, settings.normalisation, options_);
+    settings.prior = prior_->term();
+  }
+  edit_ = std::make_unique<Edit>(mesh_.V, mesh_.F, settings);
+}
+
+EditJob::~EditJob() = default;
+
+EditJobResult EditJob::run(const EditJobHooks& hooks) {
+  DRAGD3D_CHECK(!ran_, "EditJob::run: a job runs once");
+  ran_ = true;
+  Edit& edit = *edit_;
+  const bool write = options_.write_outputs;
+  Cleanup cleanup;
+  std::ofstream log;
+  fs::path log_path, log_tmp;
+  std::unique_ptr<EditOutputs> outputs;
+  if (write) {
+    cleanup.created_dirs = create_folders(spec_.output);
+    cleanup.snapshot(spec_.output);
+    log_path = spec_.output / "log.jsonl";
+    log_tmp = temporary_path_for(log_path);
+    log.open(log_tmp, std::ios::binary);
+    DRAGD3D_CHECK_AS(IoError, log.good(), "{}: cannot write", log_path.string());
+    EditOutputOptions output_options;
+    output_options.preview_every = spec_.preview_every;
+    output_options.frame_every = spec_.frame_every;
+    output_options.renders = options_.renders;
+    output_options.report = options_.report;
+    output_options.quiet = options_.quiet;
+    outputs = std::make_unique<EditOutputs>(spec_.output, mesh_, spec_, resolved_, edit, output_options);
+  }
+
+  const auto start = std::chrono::steady_clock::now();
+  EditJobResult result;
+  size_t next_change = 0;  // the spec's target_schedule, replayed
+  while (next_change < spec_.target_schedule.size() && spec_.target_schedule[next_change].iteration < edit.iteration())
+    ++next_change;
+  for (int64_t it = edit.iteration(); it < spec_.iterations; ++it) {
+    if (next_change < spec_.target_schedule.size() && spec_.target_schedule[next_change].iteration == it)
+      edit.set_targets(spec_.target_schedule[next_change++].targets);
+    if (hooks.new_targets)
+      if (std::optional<std::vector<Eigen::Vector3d>> targets = hooks.new_targets()) edit.set_targets(*targets);
+    LossTerms t;
+    try {
+      t = edit.step();
+    } catch (const c10::Error& e) {
+      const std::string what = e.what_without_backtrace();
+      if (is_out_of_memory(what))
+        throw Error(fmt::format(
+            "iteration {}: out of memory on {} ({} views at {}²); try --vae-checkpointing, fewer --views, a smaller "
+            "--res, or --dtype float16 / bfloat16 on CUDA",
+            it, spec_.device, spec_.views, spec_.resolution));
+      throw Error(fmt::format("iteration {}: {}", it, what.substr(0, what.find('\n'))));
+    }
+    DRAGD3D_CHECK_AS(SolverError, std::isfinite(t.total),
+                     "iteration {}: the loss is not finite (try a smaller learning_rate)", it);
+    const json line = edit_log_line(t, prior_.get());
+    if (write) {
+      log << line.dump() << '\n';
+      outputs->on_iteration(edit, line);
+    }
+    if (hooks.on_iteration) hooks.on_iteration(edit, t, line);
+    if (hooks.cancelled && hooks.cancelled() && it + 1 < spec_.iterations) {
+      result.partial = true;
+      break;
+    }
+  }
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  result.final_terms = edit.evaluate();
+  result.flipped_faces = edit.flipped_faces();
+  result.iterations_done = edit.iteration();
+  json summary = edit_log_line(result.final_terms);
+  summary.erase("ms");
+  summary.erase("stages");
+  summary["final"] = true;
+  summary["partial"] = result.partial;
+  summary["iterations_done"] = edit.iteration();
+  summary["flipped_faces"] = result.flipped_faces;
+  summary["roi_faces"] = edit.roi().F.rows();
+  result.summary = summary;
+  result.vertices = edit.vertices();
+  if (!write) return result;
+
+  log << summary.dump() << '\n';
+  log.flush();
+  DRAGD3D_CHECK_AS(IoError, log.good(), "{}: write failed (disk full?)", log_path.string());
+  log.close();
+  Mesh out_mesh = mesh_;
+  out_mesh.V = result.vertices;
+  write_mesh(out_mesh, spec_.output / mesh_.source_path.filename());
+  write_text_atomic(spec_.output / "spec.resolved.json", resolved_json_.dump(1) + "\n");
+  outputs->finish(edit, out_mesh, summary, resolved_json_, result.partial);
+  commit_temporary(log_tmp, log_path);
+  cleanup.armed = false;
+  return result;
+}
+
+}  // namespace dragd3d
