@@ -1,0 +1,78 @@
+// The server's JSON API (docs/serve.md) and the base64 arrays it sends.
+
+/** An error whose message is the server's one-line `error`, with the HTTP status. */
+export class ApiError extends Error {
+  constructor(status, message) {
+    super(message);
+    this.status = status;
+  }
+}
+
+async function answer(res) {
+  const text = await res.text();
+  let body = null;
+  try { body = text ? JSON.parse(text) : null; } catch { body = null; }
+  if (!res.ok) {
+    const msg = body && body.error ? body.error : `${res.status} ${res.statusText}`;
+    throw new ApiError(res.status, msg);
+  }
+  return body;
+}
+
+export async function getJSON(url) {
+  return answer(await fetch(url, { cache: 'no-store' }));
+}
+
+export async function postJSON(url, body) {
+  return answer(await fetch(url, {
+    method: 'POST',
+    headers: { 'Content-Type': 'application/json' },
+    body: JSON.stringify(body ?? {}),
+  }));
+}
+
+export async function getBinary(url) {
+  const res = await fetch(url, { cache: 'no-store' });
+  if (!res.ok) await answer(res);
+  return res.arrayBuffer();
+}
+
+export function q(path) {
+  return encodeURIComponent(path);
+}
+
+/** base64 -> bytes, in a fresh (so 4-byte aligned) buffer. */
+export function b64Bytes(s) {
+  if (typeof Uint8Array.fromBase64 === 'function') return Uint8Array.fromBase64(s);
+  const bin = atob(s);
+  const out = new Uint8Array(bin.length);
+  for (let i = 0; i < bin.length; i++) out[i] = bin.charCodeAt(i);
+  return out;
+}
+
+export function b64Float32(s) {
+  if (s == null) return null;
+  const b = b64Bytes(s);
+  return new Float32Array(b.buffer, b.byteOffset, b.byteLength >> 2);
+}
+
+export function b64Uint32(s) {
+  if (s == null) return null;
+  const b = b64Bytes(s);
+  return new Uint32Array(b.buffer, b.byteOffset, b.byteLength >> 2);
+}
+
+export function b64Int32(s) {
+  if (s == null) return null;
+  const b = b64Bytes(s);
+  return new Int32Array(b.buffer, b.byteOffset, b.byteLength >> 2);
+}
+
+export function dirname(p) {
+  const i = p.lastIndexOf('/');
+  return i < 0 ? '' : p.slice(0, i);
+}
+
+export function basename(p) {
+  return p.slice(p.lastIndexOf('/') + 1);
+}
