@@ -1,0 +1,490 @@
+#!/usr/bin/env node
+// The editor end to end (issue 15, "Done when", first bullet), in Debian's chromium driven by
+// playwright-core:
+//
+//   node web/test/editor_test.mjs --binary build/app/dragd3d --root data/cgal/meshes --out OUT
+//        [--mesh elephant.off]... [--web-dir web] [--timeout 300]
+//
+// For each --mesh (default elephant.off) under --root: copies it (with an OBJ's materials and
+// textures) into OUT/root, starts `dragd3d serve --root OUT/root` on a free loopback port, opens
+// the page, clicks the surface to place a handle, drags its target with the gizmo (real mouse
+// events), paints a region round it with the brush, runs a geometry-only edit, drags the target
+// again while it runs and checks that the same job follows (same id, iterations growing, the
+// new targets in GET /api/jobs/ID), stops, checks through the API that the handle reached its
+// target within 1 % of the diagonal and that no vertex outside the painted faces moved
+// (bit-equal doubles), saves, replays the saved spec with `dragd3d edit` and compares the
+// vertex lines byte for byte, and screenshots the page (OUT/editor.png for the first mesh)
+// with a pixel test against the rest pose.
+//
+// Exit: 0 pass, 1 fail (one line: the reason), 77 skipped (no /usr/bin/chromium or no
+// web/node_modules/playwright-core).
+import { spawn, spawnSync } from 'node:child_process';
+import fs from 'node:fs';
+import net from 'node:net';
+import path from 'node:path';
+import zlib from 'node:zlib';
+
+const SKIP = 77;
+const CHROMIUM = '/usr/bin/chromium';
+const CHROMIUM_ARGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+  '--disable-background-networking', '--disable-component-update', '--disable-sync',
+  '--enable-unsafe-swiftshader'];
+
+// ---------------------------------------------------------------------------------------------
+// Arguments
+
+function parseArgs(argv) {
+  const a = { binary: null, root: null, out: null, meshes: [], webDir: null, timeout: 300 };
+  for (let i = 0; i < argv.length; i++) {
+    const k = argv[i], v = () => {
+      if (i + 1 >= argv.length) fail(`${k} needs a value`);
+      return argv[++i];
+    };
+    if (k === '--binary') a.binary = path.resolve(v());
+    else if (k === '--root') a.root = path.resolve(v());
+    else if (k === '--out') a.out = path.resolve(v());
+    else if (k === '--mesh') a.meshes.push(v());
+    else if (k === '--web-dir') a.webDir = path.resolve(v());
+    else if (k === '--timeout') a.timeout = Number(v());
+    else if (k === '--help' || k === '-h') {
+      console.log('usage: editor_test.mjs --binary DRAGD3D --root DIR --out DIR [--mesh NAME]... [--web-dir DIR] [--timeout S]');
+      process.exit(0);
+    } else fail(`unknown argument ${k}`);
+  }
+  if (!a.binary || !a.root || !a.out) fail('--binary, --root and --out are required');
+  if (!a.meshes.length) a.meshes.push('elephant.off');
+  return a;
+}
+
+class Failure extends Error {}
+
+function fail(msg) {
+  throw new Failure(msg);
+}
+
+function check(cond, msg) {
+  if (!cond) fail(msg);
+}
+
+const cleanups = [];
+function log(msg) {
+  console.log(`editor_test: ${msg}`);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Files
+
+/** Copies the mesh (and an OBJ's .mtl files and their maps) into dir; returns its name there. */
+function stageMesh(srcRoot, name, dir) {
+  const src = path.join(srcRoot, name);
+  check(fs.existsSync(src), `mesh ${src} does not exist`);
+  fs.mkdirSync(dir, { recursive: true });
+  const base = path.basename(name);
+  fs.copyFileSync(src, path.join(dir, base));
+  if (/\.obj$/i.test(base)) {
+    const srcDir = path.dirname(src);
+    for (const line of fs.readFileSync(src, 'utf8').split('\n')) {
+      const m = line.match(/^\s*mtllib\s+(.+?)\s*$/);
+      if (!m) continue;
+      const mtl = m[1];
+      if (!fs.existsSync(path.join(srcDir, mtl))) continue;
+      fs.mkdirSync(path.dirname(path.join(dir, mtl)), { recursive: true });
+      fs.copyFileSync(path.join(srcDir, mtl), path.join(dir, mtl));
+      for (const ml of fs.readFileSync(path.join(srcDir, mtl), 'utf8').split('\n')) {
+        const mm = ml.match(/^\s*(map_\w+|bump|disp|norm)\s+(.+?)\s*$/i);
+        if (!mm) continue;
+        const tex = mm[2].split(/\s+/).pop();
+        const from = path.join(srcDir, path.dirname(mtl), tex);
+        if (!fs.existsSync(from)) continue;
+        const to = path.join(dir, path.dirname(mtl), tex);
+        fs.mkdirSync(path.dirname(to), { recursive: true });
+        fs.copyFileSync(from, to);
+      }
+    }
+  }
+  return base;
+}
+
+/** The vertex lines of an OFF or OBJ file, as written. */
+function vertexLines(file) {
+  const lines = fs.readFileSync(file, 'utf8').split(/\r?\n/);
+  if (/\.obj$/i.test(file)) return lines.filter((l) => /^v\s/.test(l));
+  if (/\.off$/i.test(file)) {
+    const body = [];
+    for (const l of lines) {
+      const t = l.replace(/#.*/, '').trim();
+      if (t) body.push(l);
+    }
+    let i = 0;
+    let head = body[i++].trim();
+    let counts;
+    const tail = head.replace(/^[A-Z]*OFF/, '').trim();
+    if (tail) counts = tail.split(/\s+/); else counts = body[i++].trim().split(/\s+/);
+    const V = Number(counts[0]);
+    return body.slice(i, i + V);
+  }
+  fail(`vertex lines: unsupported format ${file}`);
+}
+
+/** Rest positions as doubles, parsed as the C++ reader does (correctly rounded decimals). */
+function restPositions(file) {
+  const lines = vertexLines(file);
+  const out = new Float64Array(lines.length * 3);
+  lines.forEach((l, v) => {
+    const t = l.trim().split(/\s+/);
+    const o = /\.obj$/i.test(file) ? 1 : 0;
+    for (let k = 0; k < 3; k++) out[3 * v + k] = Number(t[o + k]);
+  });
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// PNG (Playwright's screenshots: 8-bit RGB or RGBA, not interlaced)
+
+function decodePng(buf) {
+  check(buf.readUInt32BE(0) === 0x89504e47, 'screenshot is not a PNG');
+  let o = 8, w = 0, h = 0, ct = 0, depth = 0, interlace = 0;
+  const idat = [];
+  while (o < buf.length) {
+    const len = buf.readUInt32BE(o), type = buf.toString('ascii', o + 4, o + 8);
+    const data = buf.subarray(o + 8, o + 8 + len);
+    if (type === 'IHDR') { w = data.readUInt32BE(0); h = data.readUInt32BE(4); depth = data[8]; ct = data[9]; interlace = data[12]; }
+    else if (type === 'IDAT') idat.push(data);
+    else if (type === 'IEND') break;
+    o += 12 + len;
+  }
+  check(depth === 8 && (ct === 2 || ct === 6) && !interlace, `unsupported PNG (depth ${depth}, colour type ${ct})`);
+  const bpp = ct === 6 ? 4 : 3, stride = w * bpp;
+  const raw = zlib.inflateSync(Buffer.concat(idat));
+  const px = new Uint8Array(w * h * bpp);
+  for (let y = 0; y < h; y++) {
+    const f = raw[y * (stride + 1)];
+    const line = raw.subarray(y * (stride + 1) + 1, (y + 1) * (stride + 1));
+    const cur = px.subarray(y * stride, (y + 1) * stride);
+    const prev = y ? px.subarray((y - 1) * stride, y * stride) : null;
+    for (let x = 0; x < stride; x++) {
+      const a = x >= bpp ? cur[x - bpp] : 0, b = prev ? prev[x] : 0, c = prev && x >= bpp ? prev[x - bpp] : 0;
+      let v = line[x];
+      if (f === 1) v += a;
+      else if (f === 2) v += b;
+      else if (f === 3) v += (a + b) >> 1;
+      else if (f === 4) {
+        const p = a + b - c, pa = Math.abs(p - a), pb = Math.abs(p - b), pc = Math.abs(p - c);
+        v += pa <= pb && pa <= pc ? a : pb <= pc ? b : c;
+      }
+      cur[x] = v & 255;
+    }
+  }
+  return { w, h, bpp, px };
+}
+
+function countNonBackground(img, bg, tol = 12) {
+  let n = 0;
+  for (let i = 0; i < img.w * img.h; i++) {
+    const o = i * img.bpp;
+    if (Math.abs(img.px[o] - bg[0]) > tol || Math.abs(img.px[o + 1] - bg[1]) > tol || Math.abs(img.px[o + 2] - bg[2]) > tol) n++;
+  }
+  return n;
+}
+
+function countDifferent(a, b, tol = 24) {
+  check(a.w === b.w && a.h === b.h, 'screenshots differ in size');
+  let n = 0;
+  for (let i = 0; i < a.w * a.h; i++) {
+    const oa = i * a.bpp, ob = i * b.bpp;
+    if (Math.abs(a.px[oa] - b.px[ob]) + Math.abs(a.px[oa + 1] - b.px[ob + 1]) + Math.abs(a.px[oa + 2] - b.px[ob + 2]) > tol) n++;
+  }
+  return n;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The server
+
+function freePort() {
+  return new Promise((resolve, reject) => {
+    const s = net.createServer();
+    s.unref();
+    s.on('error', reject);
+    s.listen(0, '127.0.0.1', () => {
+      const { port } = s.address();
+      s.close(() => resolve(port));
+    });
+  });
+}
+
+async function startServer(args, root) {
+  const port = await freePort();
+  const argv = ['serve', '--root', root, '--host', '127.0.0.1', '--port', String(port)];
+  if (args.webDir) argv.push('--web-dir', args.webDir);
+  const child = spawn(args.binary, argv, { stdio: ['ignore', 'pipe', 'pipe'] });
+  let output = '';
+  const exited = new Promise((resolve) => child.on('exit', (code, sig) => resolve({ code, sig })));
+  cleanups.push(async () => {
+    if (child.exitCode == null && child.signalCode == null) {
+      child.kill('SIGTERM');
+      const t = setTimeout(() => child.kill('SIGKILL'), 5000);
+      await exited;
+      clearTimeout(t);
+    }
+  });
+  const url = await new Promise((resolve, reject) => {
+    const timer = setTimeout(() => reject(new Failure(`serve printed no URL in 30 s: ${output.trim().split('\n').pop() || '(nothing)'}`)), 30000);
+    const onData = (d) => {
+      output += d.toString();
+      const m = output.match(/https?:\/\/(?:127\.0\.0\.1|localhost|\[::1\]):\d+\/?/);
+      if (m) { clearTimeout(timer); resolve(m[0].endsWith('/') ? m[0] : `${m[0]}/`); }
+    };
+    child.stdout.on('data', onData);
+    child.stderr.on('data', onData);
+    exited.then(({ code, sig }) => {
+      clearTimeout(timer);
+      reject(new Failure(`serve exited (${code ?? sig}) before printing its URL: ${output.trim().split('\n').pop() || '(nothing)'}`));
+    });
+  });
+  return { url, child, output: () => output };
+}
+
+async function api(url, init) {
+  const res = await fetch(url, init);
+  if (!res.ok) {
+    let msg = `${res.status}`;
+    try { msg += ` ${(await res.json()).error}`; } catch { /* not JSON */ }
+    fail(`${init && init.method || 'GET'} ${new URL(url).pathname}: ${msg}`);
+  }
+  return res;
+}
+
+// ---------------------------------------------------------------------------------------------
+// One mesh, end to end
+
+async function editOne(args, browser, meshName, index) {
+  const stem = path.basename(meshName).replace(/\.[^.]+$/, '');
+  const root = path.join(args.out, index ? `root-${stem}` : 'root');
+  fs.rmSync(root, { recursive: true, force: true });
+  const mesh = stageMesh(args.root, meshName, root);
+  const server = await startServer(args, root);
+  const base = server.url;
+  log(`${mesh}: server at ${base}`);
+
+  const page = await browser.newPage({ viewport: { width: 1280, height: 800 }, deviceScaleFactor: 1 });
+  const pageErrors = [];
+  page.on('pageerror', (e) => pageErrors.push(String(e.message || e).split('\n')[0]));
+  const ed = (expr) => page.evaluate(`window.dragd3dEditor.${expr}`);
+  const until = async (what, fn, arg, timeout = 30000) => {
+    try {
+      await page.waitForFunction(fn, arg, { timeout, polling: 50 });
+    } catch (e) {
+      const err = await page.evaluate(() => window.dragd3dEditor && window.dragd3dEditor.lastError).catch(() => null);
+      fail(`${mesh}: timed out waiting for ${what}` + (err ? ` (page: ${err})` : '') +
+        (pageErrors.length ? ` (page error: ${pageErrors[0]})` : ''));
+    }
+  };
+  const idle = () => until('the page to render', () => window.dragd3dEditor.renderIdle, null, 10000);
+
+  await page.goto(base);
+  await until('the editor', () => !!window.dragd3dEditor, null, 20000);
+  await until('the mesh list', (m) => [...document.querySelectorAll('#mesh-select option')].some((o) => o.value === m), mesh);
+  await page.selectOption('#mesh-select', mesh);
+  await until('the mesh to load', (m) => window.dragd3dEditor.ready && window.dragd3dEditor.meshPath === m, mesh, 60000);
+  const info = await page.evaluate(() => ({ V: window.dragd3dEditor.vertexCount, F: window.dragd3dEditor.faceCount, diag: window.dragd3dEditor.diagonal }));
+  const meshInfo = await (await api(`${base}api/mesh?path=${encodeURIComponent(mesh)}`)).json();
+  const [bmin, bmax] = [meshInfo.bbox_min, meshInfo.bbox_max];
+  const centre = [0, 1, 2].map((k) => (bmin[k] + bmax[k]) / 2);
+
+  // 1. Click the surface: the bounding box centre's pixel, else points spiralling out from it.
+  const c = await ed(`project(${JSON.stringify(centre)})`);
+  let placed = false;
+  for (let i = 0; i < 40 && !placed; i++) {
+    const r = 12 * i, a = 2.4 * i;
+    await page.mouse.click(c.x + r * Math.cos(a), c.y + r * Math.sin(a));
+    placed = await ed('handles.length') === 1;
+  }
+  check(placed, `${mesh}: no click on the surface placed a handle`);
+  const h0 = (await ed('handles'))[0];
+  log(`${mesh}: handle on face ${h0.face}, barycentric ${h0.barycentric.map((x) => x.toFixed(3)).join(' ')}`);
+  await idle();
+
+  // 2. Drag its target with the gizmo: press on the gizmo's centre (the target), move, release.
+  const drag = async (dx, dy) => {
+    const before = (await ed('handles'))[0].target;
+    const p = await ed(`project(${JSON.stringify(before)})`);
+    await page.mouse.move(p.x, p.y);
+    await page.mouse.down();
+    for (let i = 1; i <= 12; i++) await page.mouse.move(p.x + dx * i / 12, p.y + dy * i / 12);
+    await page.mouse.up();
+    const after = (await ed('handles'))[0].target;
+    const moved = Math.hypot(after[0] - before[0], after[1] - before[1], after[2] - before[2]);
+    check(await ed('handles.length') === 1, `${mesh}: the gizmo drag added a handle instead of moving the target`);
+    check(moved > 0.01 * info.diag, `${mesh}: the gizmo drag moved the target by ${moved} (< 1 % of the diagonal ${info.diag})`);
+    return after;
+  };
+  let target = await drag(0, -40);
+  const point = (await ed(`project(${JSON.stringify(h0.target)})`));
+
+  // 3. Paint a region round the handle: the brush, radius 40·1.25³ ≈ 78 px, one stroke.
+  await page.click('#tools label:has(input[value=brush])');
+  for (let i = 0; i < 3; i++) await page.keyboard.press(']');
+  await page.mouse.move(point.x - 60, point.y + 10);
+  await page.mouse.down();
+  for (let i = 1; i <= 16; i++) await page.mouse.move(point.x - 60 + 120 * i / 16, point.y + 10 - 20 * i / 16);
+  await page.mouse.up();
+  const region = await ed('regionFaces');
+  check(region.length > 0, `${mesh}: the brush stroke painted nothing`);
+  check(region.length < info.F, `${mesh}: the brush painted every face`);
+  check(region.includes(h0.face), `${mesh}: the handle's face ${h0.face} is not in the painted region`);
+  log(`${mesh}: painted ${region.length} of ${info.F} faces`);
+  await page.click('#tools label:has(input[value=handle])');
+
+  // 4. Run a geometry-only edit.
+  await page.selectOption('#prior', 'none');
+  await page.fill('#iterations', '3000');
+  await page.click('#run-btn');
+  await until('the job to stream frames', () => window.dragd3dEditor.jobId && window.dragd3dEditor.framesReceived > 0 &&
+    window.dragd3dEditor.iteration > 0, null, 60000);
+  const jobId = await ed('jobId');
+  const it1 = await ed('iteration');
+  log(`${mesh}: job ${jobId} running, iteration ${it1}`);
+
+  // 5. While it runs, drag the target again: the same job follows.
+  const frames1 = await ed('framesReceived');
+  target = await drag(30, 0);
+  await until('the target update to be posted', () => !window.dragd3dEditor.targetsPending && window.dragd3dEditor.targetPosts > 0);
+  const it2 = await ed('iteration');
+  await until('iterations after the target change', (n) => window.dragd3dEditor.iteration > n + 20 ||
+    ['done', 'stopped'].includes(window.dragd3dEditor.jobStatus), it2, 30000);
+  check(await ed('jobId') === jobId, `${mesh}: the job changed from ${jobId} to ${await ed('jobId')} on a target drag`);
+  check(await ed('jobsStarted') === 1, `${mesh}: a target drag started a new job`);
+  check(await ed('framesReceived') > frames1, `${mesh}: no frame arrived after the target change`);
+  const st = await (await api(`${base}api/jobs/${jobId}`)).json();
+  check(Array.isArray(st.targets) && st.targets.length === 1, `${mesh}: GET /api/jobs/${jobId} has no targets`);
+  const tdiff = Math.hypot(...st.targets[0].map((x, k) => x - target[k]));
+  check(tdiff <= 1e-9 * info.diag, `${mesh}: the job's target ${JSON.stringify(st.targets[0])} is not the dragged ${JSON.stringify(target)}`);
+  check(st.iteration > it1, `${mesh}: the iteration count did not grow (${it1} -> ${st.iteration})`);
+  log(`${mesh}: the same job follows the new target (iteration ${it1} -> ${st.iteration})`);
+
+  // Let it converge to the new target, then stop.
+  await until('the handle to reach its target', () => {
+    const p = window.dragd3dEditor.lastProgress;
+    return (p && p.max_handle_error_pct < 0.3) || ['done', 'stopped', 'failed'].includes(window.dragd3dEditor.jobStatus);
+  }, null, 120000);
+  if (!['done', 'stopped', 'failed'].includes(await ed('jobStatus'))) await page.click('#stop-btn');
+  await until('the job to stop', () => ['done', 'stopped', 'failed'].includes(window.dragd3dEditor.jobStatus), null, 30000);
+  const fin = await (await api(`${base}api/jobs/${jobId}`)).json();
+  check(['stopped', 'done'].includes(fin.status), `${mesh}: job ${jobId} ended ${fin.status}: ${fin.error}`);
+
+  // 6. Through the API: the handle reached its target, nothing outside the region moved.
+  const line = fin.summary || fin.last;
+  check(line && Number.isFinite(line.max_handle_error_pct), `${mesh}: job ${jobId} has no max_handle_error_pct`);
+  check(line.max_handle_error_pct < 1, `${mesh}: handle error ${line.max_handle_error_pct} % of the diagonal (>= 1 %)`);
+  const V = new Float64Array(await (await api(`${base}api/jobs/${jobId}/vertices?format=f64`)).arrayBuffer());
+  const rest = restPositions(path.join(root, mesh));
+  check(V.length === rest.length && V.length === 3 * info.V, `${mesh}: vertices: ${V.length / 3} from the job, ${rest.length / 3} in the file, ${info.V} on the page`);
+  const faces = new Uint32Array(Buffer.from(meshInfo.faces, 'base64').buffer.slice(0));
+  const inRegion = new Uint8Array(info.V);
+  for (const f of region) for (let k = 0; k < 3; k++) inRegion[faces[3 * f + k]] = 1;
+  const Vb = new BigUint64Array(V.buffer), Rb = new BigUint64Array(rest.buffer);
+  let movedOutside = 0, movedInside = 0, firstBad = -1;
+  for (let v = 0; v < info.V; v++) {
+    const same = Vb[3 * v] === Rb[3 * v] && Vb[3 * v + 1] === Rb[3 * v + 1] && Vb[3 * v + 2] === Rb[3 * v + 2];
+    if (!inRegion[v] && !same) { movedOutside++; if (firstBad < 0) firstBad = v; }
+    if (inRegion[v] && !same) movedInside++;
+  }
+  check(movedOutside === 0, `${mesh}: ${movedOutside} vertices outside the painted region moved (first: ${firstBad})`);
+  check(movedInside > 0, `${mesh}: no vertex of the painted region moved`);
+  const hp = [0, 1, 2].map((c) => h0.barycentric.reduce((s, w, k) => s + w * V[3 * faces[3 * h0.face + k] + c], 0));
+  const herr = Math.hypot(...hp.map((x, k) => x - target[k])) / info.diag * 100;
+  check(herr < 1, `${mesh}: the handle's point is ${herr} % of the diagonal from its target`);
+  log(`${mesh}: handle error ${line.max_handle_error_pct.toFixed(4)} % (log), ${herr.toFixed(4)} % (vertices); ${movedInside} region vertices moved, none outside`);
+
+  // 7. Save, and replay the saved spec with `dragd3d edit`.
+  await page.click('#save-btn');
+  await until('the save', () => !!window.dragd3dEditor.lastSaved, null, 30000);
+  const saved = await ed('lastSaved');
+  check(fs.existsSync(path.join(root, saved.mesh)) && fs.existsSync(path.join(root, saved.spec)), `${mesh}: saved files missing: ${saved.mesh}, ${saved.spec}`);
+  const replay = path.join(args.out, `replay-${stem}`);
+  fs.rmSync(replay, { recursive: true, force: true });
+  const r = spawnSync(args.binary, ['edit', path.join(root, saved.spec), '--prior', 'none', '--out', replay, '--no-renders', '--quiet'],
+    { encoding: 'utf8', timeout: 300000 });
+  check(r.status === 0, `${mesh}: dragd3d edit ${saved.spec} exited ${r.status ?? r.signal}: ${(r.stderr || '').trim().split('\n').pop()}`);
+  const ext = path.extname(mesh).toLowerCase();
+  const outMesh = fs.readdirSync(replay).find((f) => path.extname(f).toLowerCase() === ext);
+  check(outMesh, `${mesh}: dragd3d edit wrote no ${ext} into ${replay}`);
+  const a = vertexLines(path.join(root, saved.mesh)), b = vertexLines(path.join(replay, outMesh));
+  check(a.length === b.length, `${mesh}: the replay has ${b.length} vertex lines, the saved mesh ${a.length}`);
+  const diff = a.findIndex((l, i) => l !== b[i]);
+  check(diff < 0, `${mesh}: vertex ${diff} differs: saved "${a[diff]}", replayed "${b[diff]}"`);
+  log(`${mesh}: saved ${saved.mesh} and ${saved.spec}; dragd3d edit reproduces its ${a.length} vertex lines byte for byte`);
+
+  // The ARAP result beside (not part of the test's verdict: a note when it does not come).
+  await page.click('#arap-btn');
+  try {
+    await page.waitForFunction(() => window.dragd3dEditor.arapShown || ['failed'].includes(window.dragd3dEditor.arapStatus),
+      null, { timeout: 60000, polling: 100 });
+    if (await ed('arapShown')) log(`${mesh}: ARAP result shown beside`);
+    else log(`${mesh}: note: the ARAP job failed (${await ed('lastError')})`);
+  } catch {
+    log(`${mesh}: note: no ARAP result within 60 s`);
+  }
+
+  // 8. Screenshot, and the pixel test against the rest pose (same camera, same overlays).
+  await page.keyboard.press('f');
+  await idle();
+  const shot = path.join(args.out, index ? `editor-${stem}.png` : 'editor.png');
+  await page.screenshot({ path: shot });
+  const bg = await ed('background');
+  const after = decodePng(await page.locator('#gl').screenshot());
+  await page.keyboard.press('v');
+  await until('the rest pose', () => window.dragd3dEditor.showingRest, null, 5000);
+  await idle();
+  const before = decodePng(await page.locator('#gl').screenshot());
+  await page.keyboard.press('v');
+  const total = after.w * after.h;
+  const visible = countNonBackground(after, bg);
+  const changed = countDifferent(after, before);
+  check(visible > 0.02 * total, `${mesh}: the screenshot shows almost nothing (${visible} of ${total} pixels off the background)`);
+  check(changed > 0.0005 * total, `${mesh}: the deformed mesh looks like the rest pose (${changed} of ${total} pixels differ)`);
+  log(`${mesh}: ${shot}: ${(100 * visible / total).toFixed(1)} % of the view is mesh, ${changed} pixels differ from the rest pose`);
+
+  check(pageErrors.length === 0, `${mesh}: page error: ${pageErrors[0]}`);
+  await page.close();
+}
+
+// ---------------------------------------------------------------------------------------------
+
+async function main() {
+  const args = parseArgs(process.argv.slice(2));
+  if (!fs.existsSync(CHROMIUM)) {
+    console.log(`editor_test: skipped: ${CHROMIUM} is missing (apt-get install chromium)`);
+    return SKIP;
+  }
+  let chromium;
+  try {
+    ({ chromium } = await import('playwright-core'));
+  } catch {
+    console.log('editor_test: skipped: playwright-core is missing (npm ci in web/)');
+    return SKIP;
+  }
+  check(fs.existsSync(args.binary), `no binary ${args.binary}`);
+  fs.mkdirSync(args.out, { recursive: true });
+  const timer = setTimeout(() => {
+    console.log(`editor_test: FAIL: took longer than ${args.timeout} s`);
+    Promise.all(cleanups.map((f) => f().catch(() => {}))).finally(() => process.exit(1));
+  }, args.timeout * 1000);
+  const browser = await chromium.launch({ executablePath: CHROMIUM, args: CHROMIUM_ARGS });
+  cleanups.unshift(() => browser.close());
+  for (let i = 0; i < args.meshes.length; i++) await editOne(args, browser, args.meshes[i], i);
+  clearTimeout(timer);
+  log(`pass (${args.meshes.join(', ')})`);
+  return 0;
+}
+
+let code;
+try {
+  code = await main();
+} catch (e) {
+  const msg = e instanceof Failure ? e.message : `${e && e.stack ? e.stack.split('\n').slice(0, 2).join(' ') : e}`;
+  console.log(`editor_test: FAIL: ${msg.split('\n')[0]}`);
+  code = 1;
+}
+for (const f of cleanups) await f().catch(() => {});
+process.exit(code);
