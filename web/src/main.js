@@ -46,7 +46,16 @@ const S = {
   ready: false,
   loading: false,
   selectionStale: false, // region or mask changed since the running job started
+  frameLog: [],          // the last frames: {t, iteration} (performance.now() ms)
+  targetLog: [],         // the last target posts: {t, answered, iteration applied before}
+  runLog: [],            // {t, id}: when each Run was clicked and the job it started
+  progressLog: [],       // {t, iteration, max_handle_error_pct} of the progress events
 };
+
+function logPush(list, item, max = 2000) {
+  list.push(item);
+  if (list.length > max) list.splice(0, list.length - max);
+}
 
 // ---------------------------------------------------------------------------------------------
 // Scene
@@ -890,7 +899,9 @@ async function run() {
   if (S.job && isRunning(S.job)) { status('a job is running: Stop it first', true); return; }
   if (S.arap && isRunning(S.arap)) { status('the ARAP job is still running', true); return; }
   plot.clear();
-  await startEdit(null);
+  const t = performance.now();
+  const job = await startEdit(null);
+  if (job) logPush(S.runLog, { t, id: job.id });
 }
 
 async function startEdit(resumeId) {
@@ -940,12 +951,14 @@ async function startEdit(resumeId) {
       S.view.setRoiPositions(job.roi, b64Float32(d.positions));
       S.framesReceived++;
       S.lastFrameTime = performance.now();
+      logPush(S.frameLog, { t: S.lastFrameTime, iteration: d.iteration ?? 0 });
       job.iteration = Math.max(job.iteration, d.iteration ?? 0);
       meshDirty = true;
       requestRender();
     },
     progress: (d) => {
       S.lastProgress = d;
+      logPush(S.progressLog, { t: performance.now(), id: job.id, iteration: d.iteration, max_handle_error_pct: d.max_handle_error_pct });
       job.iteration = Math.max(job.iteration, d.iteration ?? 0);
       plot.add(d);
       requestRender();
@@ -1098,8 +1111,10 @@ async function pumpTargets() {
   poster.inflight = true;
   poster.last = performance.now();
   try {
-    await postJSON(`/api/jobs/${j.id}/targets`, { targets: S.handles.map((h) => h.target) });
+    const sent = performance.now();
+    const r = await postJSON(`/api/jobs/${j.id}/targets`, { targets: S.handles.map((h) => h.target) });
     S.targetPosts++;
+    logPush(S.targetLog, { t: sent, answered: performance.now(), iteration: r && r.iteration });
   } catch (e) {
     if (!j.done) status(`targets: ${e.message}`, true);
   } finally {
@@ -1254,6 +1269,11 @@ window.dragd3dEditor = Object.freeze({
   get framesReceived() { return S.framesReceived; },
   get lastFrameTime() { return S.lastFrameTime; },
   get lastProgress() { return S.lastProgress ? { ...S.lastProgress } : null; },
+  get progressLog() { return S.progressLog.slice(); },
+  get frameLog() { return S.frameLog.slice(); },
+  get targetLog() { return S.targetLog.slice(); },
+  get runLog() { return S.runLog.slice(); },
+  get now() { return performance.now(); },
   get targetPosts() { return S.targetPosts; },
   get targetsPending() { return poster.pending || poster.inflight || !!poster.timer; },
   get arapJobId() { return S.arap ? S.arap.id : null; },

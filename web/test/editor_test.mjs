@@ -18,17 +18,15 @@
 //
 // Exit: 0 pass, 1 fail (one line: the reason), 77 skipped (no /usr/bin/chromium or no
 // web/node_modules/playwright-core).
-import { spawn, spawnSync } from 'node:child_process';
+import { spawnSync } from 'node:child_process';
 import fs from 'node:fs';
-import net from 'node:net';
 import path from 'node:path';
 import zlib from 'node:zlib';
+import {
+  CHROMIUM, CHROMIUM_ARGS, Failure, fail, check, stageMesh, vertexLines, restPositions, startServer, api,
+} from './support.mjs';
 
 const SKIP = 77;
-const CHROMIUM = '/usr/bin/chromium';
-const CHROMIUM_ARGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
-  '--disable-background-networking', '--disable-component-update', '--disable-sync',
-  '--enable-unsafe-swiftshader'];
 
 // ---------------------------------------------------------------------------------------------
 // Arguments
@@ -56,86 +54,9 @@ function parseArgs(argv) {
   return a;
 }
 
-class Failure extends Error {}
-
-function fail(msg) {
-  throw new Failure(msg);
-}
-
-function check(cond, msg) {
-  if (!cond) fail(msg);
-}
-
 const cleanups = [];
 function log(msg) {
   console.log(`editor_test: ${msg}`);
-}
-
-// ---------------------------------------------------------------------------------------------
-// Files
-
-/** Copies the mesh (and an OBJ's .mtl files and their maps) into dir; returns its name there. */
-function stageMesh(srcRoot, name, dir) {
-  const src = path.join(srcRoot, name);
-  check(fs.existsSync(src), `mesh ${src} does not exist`);
-  fs.mkdirSync(dir, { recursive: true });
-  const base = path.basename(name);
-  fs.copyFileSync(src, path.join(dir, base));
-  if (/\.obj$/i.test(base)) {
-    const srcDir = path.dirname(src);
-    for (const line of fs.readFileSync(src, 'utf8').split('\n')) {
-      const m = line.match(/^\s*mtllib\s+(.+?)\s*$/);
-      if (!m) continue;
-      const mtl = m[1];
-      if (!fs.existsSync(path.join(srcDir, mtl))) continue;
-      fs.mkdirSync(path.dirname(path.join(dir, mtl)), { recursive: true });
-      fs.copyFileSync(path.join(srcDir, mtl), path.join(dir, mtl));
-      for (const ml of fs.readFileSync(path.join(srcDir, mtl), 'utf8').split('\n')) {
-        const mm = ml.match(/^\s*(map_\w+|bump|disp|norm)\s+(.+?)\s*$/i);
-        if (!mm) continue;
-        const tex = mm[2].split(/\s+/).pop();
-        const from = path.join(srcDir, path.dirname(mtl), tex);
-        if (!fs.existsSync(from)) continue;
-        const to = path.join(dir, path.dirname(mtl), tex);
-        fs.mkdirSync(path.dirname(to), { recursive: true });
-        fs.copyFileSync(from, to);
-      }
-    }
-  }
-  return base;
-}
-
-/** The vertex lines of an OFF or OBJ file, as written. */
-function vertexLines(file) {
-  const lines = fs.readFileSync(file, 'utf8').split(/\r?\n/);
-  if (/\.obj$/i.test(file)) return lines.filter((l) => /^v\s/.test(l));
-  if (/\.off$/i.test(file)) {
-    const body = [];
-    for (const l of lines) {
-      const t = l.replace(/#.*/, '').trim();
-      if (t) body.push(l);
-    }
-    let i = 0;
-    let head = body[i++].trim();
-    let counts;
-    const tail = head.replace(/^[A-Z]*OFF/, '').trim();
-    if (tail) counts = tail.split(/\s+/); else counts = body[i++].trim().split(/\s+/);
-    const V = Number(counts[0]);
-    return body.slice(i, i + V);
-  }
-  fail(`vertex lines: unsupported format ${file}`);
-}
-
-/** Rest positions as doubles, parsed as the C++ reader does (correctly rounded decimals). */
-function restPositions(file) {
-  const lines = vertexLines(file);
-  const out = new Float64Array(lines.length * 3);
-  lines.forEach((l, v) => {
-    const t = l.trim().split(/\s+/);
-    const o = /\.obj$/i.test(file) ? 1 : 0;
-    for (let k = 0; k < 3; k++) out[3 * v + k] = Number(t[o + k]);
-  });
-  return out;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -198,63 +119,6 @@ function countDifferent(a, b, tol = 24) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// The server
-
-function freePort() {
-  return new Promise((resolve, reject) => {
-    const s = net.createServer();
-    s.unref();
-    s.on('error', reject);
-    s.listen(0, '127.0.0.1', () => {
-      const { port } = s.address();
-      s.close(() => resolve(port));
-    });
-  });
-}
-
-async function startServer(args, root) {
-  const port = await freePort();
-  const argv = ['serve', '--root', root, '--host', '127.0.0.1', '--port', String(port)];
-  if (args.webDir) argv.push('--web-dir', args.webDir);
-  const child = spawn(args.binary, argv, { stdio: ['ignore', 'pipe', 'pipe'] });
-  let output = '';
-  const exited = new Promise((resolve) => child.on('exit', (code, sig) => resolve({ code, sig })));
-  cleanups.push(async () => {
-    if (child.exitCode == null && child.signalCode == null) {
-      child.kill('SIGTERM');
-      const t = setTimeout(() => child.kill('SIGKILL'), 5000);
-      await exited;
-      clearTimeout(t);
-    }
-  });
-  const url = await new Promise((resolve, reject) => {
-    const timer = setTimeout(() => reject(new Failure(`serve printed no URL in 30 s: ${output.trim().split('\n').pop() || '(nothing)'}`)), 30000);
-    const onData = (d) => {
-      output += d.toString();
-      const m = output.match(/https?:\/\/(?:127\.0\.0\.1|localhost|\[::1\]):\d+\/?/);
-      if (m) { clearTimeout(timer); resolve(m[0].endsWith('/') ? m[0] : `${m[0]}/`); }
-    };
-    child.stdout.on('data', onData);
-    child.stderr.on('data', onData);
-    exited.then(({ code, sig }) => {
-      clearTimeout(timer);
-      reject(new Failure(`serve exited (${code ?? sig}) before printing its URL: ${output.trim().split('\n').pop() || '(nothing)'}`));
-    });
-  });
-  return { url, child, output: () => output };
-}
-
-async function api(url, init) {
-  const res = await fetch(url, init);
-  if (!res.ok) {
-    let msg = `${res.status}`;
-    try { msg += ` ${(await res.json()).error}`; } catch { /* not JSON */ }
-    fail(`${init && init.method || 'GET'} ${new URL(url).pathname}: ${msg}`);
-  }
-  return res;
-}
-
-// ---------------------------------------------------------------------------------------------
 // One mesh, end to end
 
 async function editOne(args, browser, meshName, index) {
@@ -262,7 +126,7 @@ async function editOne(args, browser, meshName, index) {
   const root = path.join(args.out, index ? `root-${stem}` : 'root');
   fs.rmSync(root, { recursive: true, force: true });
   const mesh = stageMesh(args.root, meshName, root);
-  const server = await startServer(args, root);
+  const server = await startServer(args, root, cleanups);
   const base = server.url;
   log(`${mesh}: server at ${base}`);
 
