@@ -95,10 +95,29 @@ function requestRender() {
   requestAnimationFrame(frame);
 }
 
+// Live frames re-render at most this often: 30/s, 10/s on a software GL (SwiftShader, as in
+// headless tests), where every render takes CPU from the job itself. `?fps=N` overrides.
+const softwareGL = /swiftshader|llvmpipe|software/i.test(glRenderer());
+const liveFps = Number(new URLSearchParams(location.search).get('fps')) || (softwareGL ? 10 : 30);
+let lastRender = 0;
+let liveTimer = null;
+function requestLiveRender() {
+  const wait = 1000 / liveFps - (performance.now() - lastRender);
+  if (wait <= 0) { requestRender(); return; }
+  if (!liveTimer) liveTimer = setTimeout(() => { liveTimer = null; requestRender(); }, wait);
+}
+
+function glRenderer() {
+  const gl = renderer.getContext();
+  const ext = gl.getExtension('WEBGL_debug_renderer_info');
+  return String(gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER) || '');
+}
+
 let meshDirty = false;
 let arapDirty = false;
 function frame() {
   renderPending = false;
+  lastRender = performance.now();
   if (meshDirty && S.view) { S.view.refresh(); meshDirty = false; updateHandleVisuals(); }
   if (arapDirty && S.arapView) { S.arapView.refresh(); arapDirty = false; }
   renderer.render(scene, camera);
@@ -954,14 +973,14 @@ async function startEdit(resumeId) {
       logPush(S.frameLog, { t: S.lastFrameTime, iteration: d.iteration ?? 0 });
       job.iteration = Math.max(job.iteration, d.iteration ?? 0);
       meshDirty = true;
-      requestRender();
+      requestLiveRender();
     },
     progress: (d) => {
       S.lastProgress = d;
       logPush(S.progressLog, { t: performance.now(), id: job.id, iteration: d.iteration, max_handle_error_pct: d.max_handle_error_pct });
       job.iteration = Math.max(job.iteration, d.iteration ?? 0);
       plot.add(d);
-      requestRender();
+      requestLiveRender();
     },
     start: (d) => {
       job.status = 'running';
@@ -1283,7 +1302,8 @@ window.dragd3dEditor = Object.freeze({
   get lastError() { return S.lastError; },
   get showingRest() { return !!(S.view && S.view.showRest); },
   get background() { return BACKGROUND.slice(); },
-  get renderIdle() { return !renderPending && !meshDirty; },
+  get renderIdle() { return !renderPending && !meshDirty && !liveTimer; },
+  get softwareGL() { return softwareGL; },
   /** Page coordinates of a scene point [x, y, z]. */
   project: (p) => project(p),
 });
