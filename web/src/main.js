@@ -1293,6 +1293,7 @@ window.dragd3dEditor = Object.freeze({
   get targetLog() { return S.targetLog.slice(); },
   get runLog() { return S.runLog.slice(); },
   get now() { return performance.now(); },
+  get timeOrigin() { return performance.timeOrigin; },
   get targetPosts() { return S.targetPosts; },
   get targetsPending() { return poster.pending || poster.inflight || !!poster.timer; },
   get arapJobId() { return S.arap ? S.arap.id : null; },

@@ -39,6 +39,41 @@ function parseArgs(argv) {
   return a;
 }
 
+/** Reads a job's event stream in Node, recording when each frame arrives (epoch ms). */
+async function readFrames(url, sink, signal) {
+  try {
+    const res = await fetch(url, { signal });
+    const reader = res.body.getReader();
+    const dec = new TextDecoder();
+    let buf = '';
+    for (;;) {
+      const { value, done } = await reader.read();
+      if (done) return;
+      buf += dec.decode(value, { stream: true });
+      let i;
+      while ((i = buf.indexOf('\n\n')) >= 0) {
+        const block = buf.slice(0, i);
+        buf = buf.slice(i + 2);
+        if (!/^event: ?frame\s*$/m.test(block)) continue;
+        const m = /"iteration"\s*:\s*(\d+)/.exec(block.slice(0, 200));
+        sink.push({ t: Date.now(), iteration: m ? Number(m[1]) : -1 });
+      }
+    }
+  } catch { /* aborted */ }
+}
+
+const latencies = (posts, frames, origin) => {
+  const out = [];
+  for (const p of posts) {
+    const t = p.t + origin;
+    const f = frames.find((fr) => fr.t >= t && fr.iteration >= p.iteration);
+    if (f) out.push(f.t - t);
+  }
+  return out;
+};
+
+const stats = (xs) => ({ median: quantile(xs, 0.5), p90: quantile(xs, 0.9), max: xs.length ? Math.max(...xs) : null, n: xs.length });
+
 const quantile = (xs, q) => {
   if (!xs.length) return null;
   const s = xs.slice().sort((a, b) => a - b);
@@ -120,6 +155,11 @@ async function main() {
   const conv = (await ed('progressLog')).find((p) => p.max_handle_error_pct < 1);
   const firstFrame = (await ed('frameLog'))[0];
   const runToConverged = conv.t - run.t;
+  // The same job's stream, read in Node too: the server's own rate, whatever the page's renders cost.
+  const streamFrames = [];
+  const abort = new AbortController();
+  const streaming = readFrames(`${server.url}api/jobs/${run.id}/events`, streamFrames, abort.signal);
+  await page.waitForTimeout(500);
 
   phase('converged');
   // 2, 3. Gizmo drags while it runs.
@@ -134,13 +174,13 @@ async function main() {
   const t1 = await ed('now');
   const frames = await ed('frameLog');
   const posts = (await ed('targetLog')).slice(postsBefore);
-  const latencies = [];
-  for (const p of posts) {
-    const f = frames.find((fr) => fr.t >= p.t && fr.iteration >= p.iteration);
-    if (f) latencies.push(f.t - p.t);
-  }
-  const dragFrames = frames.filter((f) => f.t >= t0 && f.t <= t1).length;
-  const fps = dragFrames / ((t1 - t0) / 1000);
+  const origin = await ed('timeOrigin');
+  const pageLat = latencies(posts, frames, 0);
+  const streamLat = latencies(posts, streamFrames, origin);
+  const fps = frames.filter((f) => f.t >= t0 && f.t <= t1).length / ((t1 - t0) / 1000);
+  const streamFps = streamFrames.filter((f) => f.t >= t0 + origin && f.t <= t1 + origin).length / ((t1 - t0) / 1000);
+  abort.abort();
+  await streaming;
   const prog = (await ed('progressLog')).filter((p) => p.id === run.id);
   const serverRate = (prog[prog.length - 1].iteration - prog[0].iteration) / ((prog[prog.length - 1].t - prog[0].t) / 1000);
   await page.click('#stop-btn');
@@ -150,30 +190,38 @@ async function main() {
   // The CLI on the same mesh, handle and region.
   const cliOut = path.join(args.out, 'bench-cli');
   fs.rmSync(cliOut, { recursive: true, force: true });
-  const cliStart = Date.now();
-  const r = spawnSync(args.binary, ['edit', exported, '--prior', 'none', '--iterations', String(args.cliIterations),
-    '--out', cliOut, '--no-renders', '--quiet'], { encoding: 'utf8', timeout: 600000 });
-  const cliWall = (Date.now() - cliStart) / 1000;
-  check(r.status === 0, `dragd3d edit exited ${r.status}: ${(r.stderr || '').trim().split('\n').pop()}`);
-  const lines = fs.readFileSync(path.join(cliOut, 'log.jsonl'), 'utf8').trim().split('\n').map((l) => JSON.parse(l)).filter((l) => !l.final);
-  const cliMs = lines.reduce((s, l) => s + l.ms, 0) / lines.length;
-
+  let cli = { error: null, ms: null, iterations: 0, wall: null };
+  try {
+    const cliStart = Date.now();
+    const r = spawnSync(args.binary, ['edit', exported, '--prior', 'none', '--iterations', String(args.cliIterations),
+      '--out', cliOut, '--no-renders', '--quiet'], { encoding: 'utf8', timeout: 600000 });
+    cli.wall = (Date.now() - cliStart) / 1000;
+    check(r.status === 0, `dragd3d edit exited ${r.status}: ${(r.stderr || '').trim().split('\n').pop()}`);
+    const lines = fs.readFileSync(path.join(cliOut, 'log.jsonl'), 'utf8').trim().split('\n').map((l) => JSON.parse(l)).filter((l) => !l.final);
+    cli.ms = lines.reduce((sum, l) => sum + l.ms, 0) / lines.length;
+    cli.iterations = lines.length;
+  } catch (e) {
+    cli.error = String(e.message).split('\n')[0];
+  }
   const result = {
     mesh, faces: F, region_faces: roiFaces, target_offset_pct: offsetPct,
     run_to_under_1pct_ms: runToConverged, run_to_first_frame_ms: firstFrame ? firstFrame.t - run.t : null,
-    target_posts: posts.length, frame_latency_ms: { median: quantile(latencies, 0.5), p90: quantile(latencies, 0.9), max: Math.max(...latencies), n: latencies.length },
-    frames_per_s_while_dragging: fps,
+    target_posts: posts.length,
+    page_latency_ms: stats(pageLat), stream_latency_ms: stats(streamLat),
+    page_frames_per_s_while_dragging: fps, stream_frames_per_s_while_dragging: streamFps,
     server_iterations_per_s: serverRate,
-    cli_iterations_per_s: 1000 / cliMs, cli_ms_per_iteration: cliMs, cli_wall_s: cliWall, cli_iterations: lines.length,
+    cli_iterations_per_s: cli.ms ? 1000 / cli.ms : null, cli_ms_per_iteration: cli.ms, cli_wall_s: cli.wall, cli_iterations: cli.iterations, cli_error: cli.error,
   };
   fs.writeFileSync(path.join(args.out, 'interactivity.json'), JSON.stringify(result, null, 2) + '\n');
   const ok = (b) => (b ? 'meets the target' : 'MISSES the target');
   log(`${mesh}: ${F} faces, region ${roiFaces} faces, target moved ${offsetPct.toFixed(2)} % of the diagonal`);
   log(`Run -> handle error < 1 %: ${runToConverged.toFixed(0)} ms (target < 3000 ms: ${ok(runToConverged < 3000)})`);
-  log(`target change -> first frame with it: median ${result.frame_latency_ms.median?.toFixed(1)} ms, p90 ${result.frame_latency_ms.p90?.toFixed(1)} ms, max ${result.frame_latency_ms.max.toFixed(1)} ms over ${latencies.length} posts (target < 100 ms: ${ok(result.frame_latency_ms.max < 100)})`);
-  log(`frames while dragging: ${fps.toFixed(1)} /s (target >= 20: ${ok(fps >= 20)})`);
-  log(`iterations/s: server job ${serverRate.toFixed(1)}, CLI ${(1000 / cliMs).toFixed(1)} (${lines.length} iterations, ${cliMs.toFixed(2)} ms each)`);
-  return 0;
+  const lat = (name, st) => log(`target change -> first ${name} frame with it: median ${st.median?.toFixed(1)} ms, p90 ${st.p90?.toFixed(1)} ms, max ${st.max?.toFixed(1)} ms over ${st.n} posts (target < 100 ms: ${ok(st.max != null && st.max < 100)})`);
+  lat('streamed (read in Node)', result.stream_latency_ms);
+  lat('page', result.page_latency_ms);
+  log(`frames while dragging: stream ${streamFps.toFixed(1)} /s, page ${fps.toFixed(1)} /s (target >= 20: ${ok(streamFps >= 20)})`);
+  log(`iterations/s: server job ${serverRate.toFixed(1)}, CLI ` + (cli.ms ? `${(1000 / cli.ms).toFixed(1)} (${cli.iterations} iterations, ${cli.ms.toFixed(2)} ms each)` : `failed: ${cli.error}`));
+  return cli.error ? 1 : 0;
 }
 
 let code;
