@@ -66,7 +66,7 @@ const latencies = (posts, frames, origin) => {
   const out = [];
   for (const p of posts) {
     const t = p.t + origin;
-    const f = frames.find((fr) => fr.t >= t && fr.iteration >= p.iteration);
+    const f = frames.find((fr) => fr.t >= t && fr.iteration > p.iteration);
     if (f) out.push(f.t - t);
   }
   return out;
