@@ -3,24 +3,26 @@
 // playwright-core:
 //
 //   node web/test/editor_test.mjs --binary build/app/dragd3d --root data/cgal/meshes --out OUT
-//        [--mesh elephant.off]... [--web-dir web] [--timeout 300]
+//        [--mesh elephant.off]... [--no-chair] [--web-dir web] [--timeout 800]
 //
-// For each --mesh (default elephant.off) under --root: copies it (with an OBJ's materials and
-// textures) into OUT/root, starts `dragd3d serve --root OUT/root` on a free loopback port, opens
-// the page, clicks the surface to place a handle, drags its target with the gizmo (real mouse
-// events), paints a region round it with the brush, runs a geometry-only edit, drags the target
-// again while it runs and checks that the same job follows (same id, iterations growing, the
-// new targets in GET /api/jobs/ID), stops, checks through the API that the handle reached its
-// target within 1 % of the diagonal and that no vertex outside the painted faces moved
-// (bit-equal doubles), saves, replays the saved spec with `dragd3d edit` and compares the
-// vertex lines byte for byte, and screenshots the page (OUT/editor.png for the first mesh)
-// with a pixel test against the rest pose.
+// For each --mesh (default elephant.off; a name under --root or a path), and the chair case
+// when ../shared/cases/chair exists beside the checkout (unless --no-chair): copies it (with an
+// OBJ's materials and textures) into OUT/root, starts `dragd3d serve --root OUT/root` on a free
+// loopback port, opens the page, clicks the surface to place a handle, drags its target with
+// the gizmo (real mouse events), paints a region round it with the brush, runs a geometry-only
+// edit, drags the target again while it runs and checks that the same job follows (same id,
+// iterations growing, the new targets in GET /api/jobs/ID), stops, checks through the API that
+// the handle reached its target within 1 % of the diagonal and that no vertex outside the
+// painted faces moved (bit-equal doubles), saves, replays the saved spec with `dragd3d edit`
+// and compares the vertex lines byte for byte, and screenshots the page (OUT/editor.png for
+// the first mesh, OUT/editor-NAME.png for the others) with a pixel test against the rest pose.
 //
 // Exit: 0 pass, 1 fail (one line: the reason), 77 skipped (no /usr/bin/chromium or no
 // web/node_modules/playwright-core).
 import { spawnSync } from 'node:child_process';
 import fs from 'node:fs';
 import path from 'node:path';
+import { fileURLToPath } from 'node:url';
 import zlib from 'node:zlib';
 import {
   CHROMIUM, CHROMIUM_ARGS, Failure, fail, check, stageMesh, vertexLines, restPositions, startServer, api,
@@ -32,7 +34,7 @@ const SKIP = 77;
 // Arguments
 
 function parseArgs(argv) {
-  const a = { binary: null, root: null, out: null, meshes: [], webDir: null, timeout: 300 };
+  const a = { binary: null, root: null, out: null, meshes: [], webDir: null, timeout: 800, chair: true };
   for (let i = 0; i < argv.length; i++) {
     const k = argv[i], v = () => {
       if (i + 1 >= argv.length) fail(`${k} needs a value`);
@@ -44,13 +46,17 @@ function parseArgs(argv) {
     else if (k === '--mesh') a.meshes.push(v());
     else if (k === '--web-dir') a.webDir = path.resolve(v());
     else if (k === '--timeout') a.timeout = Number(v());
+    else if (k === '--no-chair') a.chair = false;
     else if (k === '--help' || k === '-h') {
-      console.log('usage: editor_test.mjs --binary DRAGD3D --root DIR --out DIR [--mesh NAME]... [--web-dir DIR] [--timeout S]');
+      console.log('usage: editor_test.mjs --binary DRAGD3D --root DIR --out DIR [--mesh NAME]... [--no-chair] [--web-dir DIR] [--timeout S]');
       process.exit(0);
     } else fail(`unknown argument ${k}`);
   }
   if (!a.binary || !a.root || !a.out) fail('--binary, --root and --out are required');
   if (!a.meshes.length) a.meshes.push('elephant.off');
+  // The chair case, when the checkout has ../shared beside it.
+  const chair = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '../../../shared/cases/chair/mesh.obj');
+  if (a.chair && fs.existsSync(chair)) a.meshes.push(chair);
   return a;
 }
 
@@ -122,7 +128,9 @@ function countDifferent(a, b, tol = 24) {
 // One mesh, end to end
 
 async function editOne(args, browser, meshName, index) {
-  const stem = path.basename(meshName).replace(/\.[^.]+$/, '');
+  // A case's mesh (cases/chair/mesh.obj) is named after its folder.
+  let stem = path.basename(meshName).replace(/\.[^.]+$/, '');
+  if (stem === 'mesh') stem = path.basename(path.dirname(path.resolve(args.root, meshName)));
   const root = path.join(args.out, index ? `root-${stem}` : 'root');
   fs.rmSync(root, { recursive: true, force: true });
   const mesh = stageMesh(args.root, meshName, root);

@@ -22,7 +22,7 @@ export function check(cond, msg) {
 
 /** Copies the mesh (and an OBJ's .mtl files and their maps) into dir; returns its name there. */
 export function stageMesh(srcRoot, name, dir) {
-  const src = path.join(srcRoot, name);
+  const src = path.resolve(srcRoot, name);
   check(fs.existsSync(src), `mesh ${src} does not exist`);
   fs.mkdirSync(dir, { recursive: true });
   const base = path.basename(name);
