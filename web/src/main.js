@@ -348,6 +348,9 @@ function applyForm(spec, specDir, meshDir) {
   $('views').value = f.views;
   $('resolution').value = f.resolution;
   $('iterations').value = f.iterations;
+  $('learning-rate').value = f.learning_rate;
+  $('lr-decay').value = f.lr_decay;
+  $('seed').value = f.seed;
   S.extra = splitExtra(spec);
   if (spec.weights && spec.weights.overrides) S.extra.weights_overrides = spec.weights.overrides;
   updateWeightPlaceholders();
@@ -366,6 +369,9 @@ function readForm() {
     views: Math.max(1, parseInt($('views').value, 10) || 4),
     resolution: Math.max(8, parseInt($('resolution').value, 10) || 512),
     iterations: Math.max(1, parseInt($('iterations').value, 10) || 2000),
+    learning_rate: $('learning-rate').value.trim(),
+    lr_decay: $('lr-decay').value.trim(),
+    seed: $('seed').value.trim(),
   };
 }
 

@@ -11,7 +11,7 @@ export const MODE_WEIGHTS = {
 
 /** Fields the page owns; the others of an opened spec are kept as they were ("extra"). */
 const OWNED = new Set(['mesh', 'handles', 'region', 'rigid', 'mode', 'weights', 'prompt',
-  'negative_prompt', 'prior', 'model', 'views', 'resolution', 'iterations']);
+  'negative_prompt', 'prior', 'model', 'views', 'resolution', 'iterations', 'learning_rate', 'lr_decay', 'seed']);
 /** Fields never carried over: the output folder, the record of a past run. */
 const DROPPED = new Set(['output', 'target_schedule', 'description', '$schema']);
 
@@ -70,6 +70,9 @@ export function buildSpec({ meshPath, handles, region, rigid, form, extra }) {
   spec.views = form.views;
   spec.resolution = form.resolution;
   spec.iterations = form.iterations;
+  for (const k of ['learning_rate', 'lr_decay', 'seed']) {
+    if (form[k] !== '' && form[k] != null) spec[k] = Number(form[k]);
+  }
   delete spec.weights_overrides;
   return spec;
 }
@@ -91,6 +94,9 @@ export function formFromSpec(spec) {
     views: spec.views ?? 4,
     resolution: spec.resolution ?? 512,
     iterations: spec.iterations ?? 2000,
+    learning_rate: spec.learning_rate ?? '',
+    lr_decay: spec.lr_decay ?? '',
+    seed: spec.seed ?? '',
   };
 }
 

@@ -29,6 +29,7 @@ import {
 } from './support.mjs';
 
 const SKIP = 77;
+const ITERATIONS = 500000; // ends by the Stop button, not by itself
 
 // ---------------------------------------------------------------------------------------------
 // Arguments
@@ -61,8 +62,9 @@ function parseArgs(argv) {
 }
 
 const cleanups = [];
+const T0 = Date.now();
 function log(msg) {
-  console.log(`editor_test: ${msg}`);
+  console.log(`editor_test: [${((Date.now() - T0) / 1000).toFixed(0)} s] ${msg}`);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -193,12 +195,12 @@ async function editOne(args, browser, meshName, index) {
   let target = await drag(0, -40);
   const point = (await ed(`project(${JSON.stringify(h0.target)})`));
 
-  // 3. Paint a region round the handle: the brush, radius 40·1.25³ ≈ 78 px, one stroke.
+  // 3. Paint a region round the handle: the brush, radius 40·1.25⁴ ≈ 98 px, one stroke.
   await page.click('#tools label:has(input[value=brush])');
-  for (let i = 0; i < 3; i++) await page.keyboard.press(']');
-  await page.mouse.move(point.x - 60, point.y + 10);
+  for (let i = 0; i < 4; i++) await page.keyboard.press(']');
+  await page.mouse.move(point.x - 80, point.y + 10);
   await page.mouse.down();
-  for (let i = 1; i <= 16; i++) await page.mouse.move(point.x - 60 + 120 * i / 16, point.y + 10 - 20 * i / 16);
+  for (let i = 1; i <= 16; i++) await page.mouse.move(point.x - 80 + 160 * i / 16, point.y + 10 - 40 * i / 16);
   await page.mouse.up();
   const region = await ed('regionFaces');
   check(region.length > 0, `${mesh}: the brush stroke painted nothing`);
@@ -209,7 +211,12 @@ async function editOne(args, browser, meshName, index) {
 
   // 4. Run a geometry-only edit.
   await page.selectOption('#prior', 'none');
-  await page.fill('#iterations', '3000');
+  // Enough iterations that it still runs at the second drag (it is stopped once converged),
+  // and a constant learning rate: the default decay (10× every 5000 iterations) freezes a long
+  // run, so a target dragged after a few seconds at ~1000 iterations/s is never reached.
+  await page.fill('#iterations', String(ITERATIONS));
+  await page.click('summary:has-text("Optimiser")');
+  await page.fill('#lr-decay', '0');
   await page.click('#run-btn');
   await until('the job to stream frames', () => window.dragd3dEditor.jobId && window.dragd3dEditor.framesReceived > 0 &&
     window.dragd3dEditor.iteration > 0, null, 60000);
@@ -220,6 +227,7 @@ async function editOne(args, browser, meshName, index) {
   // 5. While it runs, drag the target again: the same job follows.
   const frames1 = await ed('framesReceived');
   target = await drag(30, 0);
+  check(await ed('jobStatus') === 'running', `${mesh}: job ${jobId} was ${await ed('jobStatus')} before the second drag ended`);
   await until('the target update to be posted', () => !window.dragd3dEditor.targetsPending && window.dragd3dEditor.targetPosts > 0);
   const it2 = await ed('iteration');
   await until('iterations after the target change', (n) => window.dragd3dEditor.iteration > n + 20 ||
@@ -235,10 +243,19 @@ async function editOne(args, browser, meshName, index) {
   log(`${mesh}: the same job follows the new target (iteration ${it1} -> ${st.iteration})`);
 
   // Let it converge to the new target, then stop.
-  await until('the handle to reach its target', () => {
-    const p = window.dragd3dEditor.lastProgress;
-    return (p && p.max_handle_error_pct < 0.3) || ['done', 'stopped', 'failed'].includes(window.dragd3dEditor.jobStatus);
-  }, null, 120000);
+  // (The error settles where the user term balances the regulariser: a few tenths of a percent.)
+  try {
+    await page.waitForFunction(() => {
+      const p = window.dragd3dEditor.lastProgress;
+      return (p && p.max_handle_error_pct < 0.9) || ['done', 'stopped', 'failed'].includes(window.dragd3dEditor.jobStatus);
+    }, null, { timeout: 120000, polling: 100 });
+    const it = await ed('iteration');
+    await page.waitForFunction((n) => window.dragd3dEditor.iteration > n + 1000 ||
+      ['done', 'stopped', 'failed'].includes(window.dragd3dEditor.jobStatus), it, { timeout: 60000, polling: 100 });
+  } catch {
+    const p = await ed('lastProgress');
+    fail(`${mesh}: the handle error is still ${p && p.max_handle_error_pct} % of the diagonal after 120 s (iteration ${p && p.iteration}, lr ${p && p.lr}, loss ${p && p.loss})`);
+  }
   if (!['done', 'stopped', 'failed'].includes(await ed('jobStatus'))) await page.click('#stop-btn');
   await until('the job to stop', () => ['done', 'stopped', 'failed'].includes(window.dragd3dEditor.jobStatus), null, 30000);
   const fin = await (await api(`${base}api/jobs/${jobId}`)).json();
