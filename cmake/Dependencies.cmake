@@ -29,10 +29,13 @@ add_library(dragd3d_stb INTERFACE)
 set_target_properties(dragd3d_stb PROPERTIES EXPORT_NAME stb)
 target_include_directories(dragd3d_stb SYSTEM INTERFACE "$<BUILD_INTERFACE:${STB_INCLUDE_DIR}>")
 
-# cpp-httplib (header-only) for `dragd3d serve`.
-find_path(HTTPLIB_INCLUDE_DIR httplib.h REQUIRED)
+# cpp-httplib for `dragd3d serve`. Debian's is a compiled library (libcpp-httplib.so) built with
+# OpenSSL, zlib and brotli: its pkg-config file carries the matching CPPHTTPLIB_*_SUPPORT
+# defines, without which the header's classes differ from the library's and requests crash.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CPPHTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 add_library(dragd3d_httplib INTERFACE)
-target_include_directories(dragd3d_httplib SYSTEM INTERFACE "${HTTPLIB_INCLUDE_DIR}")
+target_link_libraries(dragd3d_httplib INTERFACE PkgConfig::CPPHTTPLIB)
 
 # tinygltf (header-only in Debian) for glTF 2.0.
 find_path(TINYGLTF_INCLUDE_DIR tiny_gltf.h)

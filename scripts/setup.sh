@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One command for a fresh Debian 12 machine: installs every dependency from Debian's archive,
-# extracts the CGAL demo meshes to data/, builds the dragd3d binary (Release; only what it needs:
+# extracts the CGAL demo meshes to data/, installs the editor's npm packages (web/), builds the dragd3d binary (Release; only what it needs:
 # scripts/test.sh builds the tests and benchmarks) and runs an example edit. Prints each phase's
 # wall time at the end. Compiles through ccache (installed here), so a rebuild is quick.
 #   scripts/setup.sh                everything
@@ -30,7 +30,11 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   clang libclang-rt-14-dev                    # libFuzzer targets
   ccache dpkg-dev                             # compiler cache; dpkg-shlibdeps for the .deb
+  chromium                                    # the editor's browser test (Playwright drives it)
 )
+# The editor's npm packages need Node.js and npm: Debian's, unless the machine already has both
+# (a NodeSource nodejs bundles npm and conflicts with Debian's npm package).
+if ! command -v node >/dev/null || ! command -v npm >/dev/null; then packages+=(nodejs npm); fi
 phase "Debian packages"
 missing=()
 for p in "${packages[@]}"; do
@@ -49,6 +53,14 @@ if [ ! -d data/cgal/meshes ]; then
   mkdir -p data/cgal.tmp
   tar -xzf /usr/share/doc/libcgal-dev/data.tar.gz -C data/cgal.tmp --strip-components=1 data/meshes
   rm -rf data/cgal && mv data/cgal.tmp data/cgal
+fi
+
+phase "the editor's npm packages (web/)"
+if [ -f web/package-lock.json ]; then
+  if [ ! -d web/node_modules ] || [ web/package-lock.json -nt web/node_modules/.package-lock.json ]; then
+    echo "==> npm ci in web/ (three.js, playwright-core; versions from web/package-lock.json)"
+    (cd web && npm ci --no-audit --no-fund --loglevel=error)
+  fi
 fi
 
 if [ "$build" = 1 ]; then

@@ -35,6 +35,7 @@ dragd3d_test_module(diffusion dragd3d_diffusion nlohmann_json::nlohmann_json)
 dragd3d_test_module(deform dragd3d_deform)
 dragd3d_test_module(baseline dragd3d_baseline)
 dragd3d_test_module(job dragd3d_job)
+dragd3d_test_module(serve dragd3d_serve dragd3d_httplib nlohmann_json::nlohmann_json)
 dragd3d_test_module(e2e dragd3d_mesh dragd3d_render dragd3d_diffusion nlohmann_json::nlohmann_json dragd3d_job)
 if(TARGET e2e_tests)
   add_dependencies(e2e_tests dragd3d)
@@ -48,3 +49,12 @@ add_test(NAME package.deb
 set_tests_properties(package.consumer package.deb PROPERTIES LABELS package TIMEOUT 600)
 set_tests_properties(package.deb PROPERTIES SKIP_RETURN_CODE 77)
 
+# The browser editor end to end: playwright-core (web/node_modules) driving Debian's chromium
+# (web/test/editor_test.mjs), on a copy of a CGAL demo mesh the setup extracts, plus the chair case
+# when ../shared exists. Skipped (exit 77, with the reason) without chromium or node_modules.
+find_program(DRAGD3D_NODE node)
+if(DRAGD3D_NODE)
+  add_test(NAME web.editor COMMAND ${DRAGD3D_NODE} ${PROJECT_SOURCE_DIR}/web/test/editor_test.mjs
+    --binary $<TARGET_FILE:dragd3d> --root ${DRAGD3D_DATA_DIR}/cgal/meshes --out ${CMAKE_CURRENT_BINARY_DIR}/web_editor)
+  set_tests_properties(web.editor PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL TRUE)
+endif()

@@ -47,3 +47,12 @@ add_subdirectory(baseline)
 # One edit as a job (spec + overrides, the loop and its hooks, the outputs and report.html), for
 # `dragd3d edit`, `arap`, `serve` and `batch`.
 dragd3d_module(job DEPS dragd3d_deform dragd3d_render dragd3d_mesh dragd3d_core dragd3d_baseline nlohmann_json::nlohmann_json)
+# The editor's HTTP server (`dragd3d serve`) and the web page built into it. Not installed: a
+# front end of the binary, with cpp-httplib linked privately.
+include(WebAssets)
+dragd3d_web_assets(_web_assets_cpp)
+file(GLOB _serve_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/serve/*.cpp)
+add_library(dragd3d_serve STATIC ${_serve_srcs} ${_web_assets_cpp})
+target_include_directories(dragd3d_serve PUBLIC ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(dragd3d_serve PUBLIC dragd3d_job PRIVATE dragd3d_httplib nlohmann_json::nlohmann_json)
+dragd3d_warnings(dragd3d_serve)

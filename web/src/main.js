@@ -3,7 +3,7 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { TransformControls } from 'three/addons/controls/TransformControls.js';
-import { getJSON, postJSON, getBinary, q, b64Float32, b64Uint32, dirname, basename } from './api.js';
+import { getJSON, postJSON, getBinary, q, b64Uint32, dirname, basename } from './api.js';
 import { MeshView, decodeMesh } from './meshview.js';
 import * as sel from './selection.js';
 import { Plot } from './plot.js';
@@ -92,7 +92,11 @@ let renderPending = false;
 function requestRender() {
   if (renderPending) return;
   renderPending = true;
-  requestAnimationFrame(frame);
+  // On a software GL every render costs tens of milliseconds of CPU: the gizmo and the orbit
+  // re-render at most liveFps times a second too, so the job's events are not queued behind them.
+  const wait = softwareGL ? 1000 / liveFps - (performance.now() - lastRender) : 0;
+  if (wait > 0) setTimeout(() => requestAnimationFrame(frame), wait);
+  else requestAnimationFrame(frame);
 }
 
 // Live frames re-render at most this often: 30/s, 10/s on a software GL (SwiftShader, as in
@@ -973,13 +977,9 @@ async function startEdit(resumeId) {
   listen(job, {
     frame: (d) => {
       if (!job.roi) return;
-      S.view.setRoiPositions(job.roi, b64Float32(d.positions));
-      S.framesReceived++;
-      S.lastFrameTime = performance.now();
-      logPush(S.frameLog, { t: S.lastFrameTime, iteration: d.iteration ?? 0 });
       job.iteration = Math.max(job.iteration, d.iteration ?? 0);
-      meshDirty = true;
-      requestLiveRender();
+      job.frameWanted = Math.max(job.frameWanted ?? -1, d.iteration ?? 0);
+      pullFrame(job);
     },
     progress: (d) => {
       S.lastProgress = d;
@@ -1030,9 +1030,36 @@ async function startEdit(resumeId) {
   return job;
 }
 
+/** Fetches the job's latest ROI positions while the stream announces newer frames than the page
+ * shows: one request at a time, so a page that renders slowly skips frames instead of queueing
+ * them (the stream itself carries only their iterations). */
+async function pullFrame(job) {
+  if (job.pulling) return;
+  job.pulling = true;
+  try {
+    while (!job.done && job.frameWanted > (job.frameShown ?? -1)) {
+      const wanted = job.frameWanted;
+      const res = await fetch(`/api/jobs/${job.id}/frame`, { cache: 'no-store' });
+      if (!res.ok || job.done) break;
+      const iteration = Number(res.headers.get('X-Iteration'));
+      const positions = new Float32Array(await res.arrayBuffer());
+      if (job.done) break;
+      job.frameShown = Math.max(iteration, wanted);  // the latest frame, at least the one announced
+      if (positions.length !== job.roi.length * 3) break;
+      S.view.setRoiPositions(job.roi, positions);
+      S.framesReceived++;
+      S.lastFrameTime = performance.now();
+      logPush(S.frameLog, { t: S.lastFrameTime, iteration });
+      meshDirty = true;
+      requestLiveRender();
+    }
+  } catch { /* the job went away; its done event says how */ }
+  job.pulling = false;
+}
+
 /** Opens the job's event stream; `on` maps event names to handlers of the parsed data. */
 function listen(job, on) {
-  const es = new EventSource(`/api/jobs/${job.id}/events`);
+  const es = new EventSource(`/api/jobs/${job.id}/events?positions=0`);
   job.es = es;
   for (const name of ['start', 'progress', 'frame', 'preview']) {
     es.addEventListener(name, (ev) => {

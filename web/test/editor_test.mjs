@@ -202,11 +202,16 @@ async function editOne(args, browser, meshName, index) {
   await page.mouse.down();
   for (let i = 1; i <= 16; i++) await page.mouse.move(point.x - 80 + 160 * i / 16, point.y + 10 - 40 * i / 16);
   await page.mouse.up();
+  // The brush paints the faces it sees; grow the region by two rings (G) so it also holds the
+  // faces just behind them (a thin part such as a chair's seat moves as a whole).
+  const painted = (await ed('regionFaces')).length;
+  for (let i = 0; i < 2; i++) await page.keyboard.press('g');
+  await until('the region to grow', (n) => window.dragd3dEditor.regionFaces.length > n, painted);
   const region = await ed('regionFaces');
   check(region.length > 0, `${mesh}: the brush stroke painted nothing`);
   check(region.length < info.F, `${mesh}: the brush painted every face`);
   check(region.includes(h0.face), `${mesh}: the handle's face ${h0.face} is not in the painted region`);
-  log(`${mesh}: painted ${region.length} of ${info.F} faces`);
+  log(`${mesh}: painted ${painted} faces, ${region.length} of ${info.F} after growing by two rings`);
   await page.click('#tools label:has(input[value=handle])');
 
   // 4. Run a geometry-only edit.

@@ -1,0 +1,119 @@
+// `dragd3d serve [MESH|SPEC]`: the browser editor on this machine (docs/serve.md). Serves the
+// files under one root folder and the editor built into the binary; prints the URL to open.
+// Ctrl-C stops the server and the jobs it runs.
+#include <unistd.h>
+
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "command.h"
+#include "dragd3d/core/check.h"
+#include "dragd3d/core/log.h"
+#include "dragd3d/serve/file_access.h"
+#include "dragd3d/serve/server.h"
+
+namespace dragd3d::app {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct ServeArgs {
+  std::string path, root, host = "127.0.0.1", web_dir;
+  int port = 8080, orphan_timeout = 30;
+  bool open = false;
+};
+
+serve::EditorServer* g_server = nullptr;
+extern "C" void on_signal(int) {
+  if (g_server) g_server->stop();
+}
+
+// Opens `url` in the desktop's browser when there is one (xdg-open), without waiting for it.
+void open_browser(const std::string& url) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::execlp("xdg-open", "xdg-open", url.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  if (pid < 0) log::warn("--open: could not start xdg-open; open {} yourself", url);
+}
+
+int run_serve(const ServeArgs& a) {
+  serve::ServerOptions o;
+  std::error_code ec;
+  if (!a.path.empty()) {
+    DRAGD3D_CHECK(fs::exists(a.path, ec), "{}: no such file (a mesh or an edit specification)", a.path);
+    DRAGD3D_CHECK(fs::is_regular_file(a.path, ec), "{}: expected a mesh or an edit specification file", a.path);
+  }
+  if (!a.root.empty())
+    o.root = a.root;
+  else if (!a.path.empty())
+    o.root = fs::absolute(a.path).parent_path();
+  else
+    o.root = fs::current_path();
+  DRAGD3D_CHECK(fs::is_directory(o.root, ec), "--root = {}: not a folder", o.root.string());
+  const serve::FileAccess files(o.root);
+  if (!a.path.empty()) {
+    DRAGD3D_CHECK(files.contains(fs::absolute(a.path)), "{}: not under --root {}", a.path, files.root().string());
+    o.open = files.relative(fs::absolute(a.path));
+  }
+  DRAGD3D_CHECK(a.port >= 0 && a.port <= 65535, "--port = {}: expected 0 to 65535 (0: any free port)", a.port);
+  DRAGD3D_CHECK(a.orphan_timeout >= 1, "--orphan-timeout = {} must be >= 1 second", a.orphan_timeout);
+  o.host = a.host;
+  o.port = a.port;
+  o.orphan_timeout = std::chrono::seconds(a.orphan_timeout);
+  if (!a.web_dir.empty()) o.web_dir = a.web_dir;
+  if (!serve::is_loopback(o.host))
+    log::warn("--host {}: anyone who can reach this address can read the meshes under {} and start jobs",
+              o.host, files.root().string());
+
+  serve::EditorServer server(o);
+  const int port = server.bind();
+  const std::string shown = o.host.find(':') != std::string::npos ? "[" + o.host + "]" : o.host;
+  const std::string url = fmt::format("http://{}:{}/", shown == "0.0.0.0" ? "127.0.0.1" : shown, port);
+  std::printf("dragd3d serve: %s (files under %s); Ctrl-C stops\nopen %s\n", url.c_str(),
+              files.root().string().c_str(), url.c_str());
+  std::fflush(stdout);
+  g_server = &server;
+  auto prev_int = std::signal(SIGINT, on_signal);
+  auto prev_term = std::signal(SIGTERM, on_signal);
+  if (a.open) open_browser(url);
+  server.run();
+  std::signal(SIGINT, prev_int == SIG_ERR ? SIG_DFL : prev_int);
+  std::signal(SIGTERM, prev_term == SIG_ERR ? SIG_DFL : prev_term);
+  g_server = nullptr;
+  std::printf("dragd3d serve: stopped\n");
+  return 0;
+}
+
+const Registrar registrar(60, [](CLI::App& parent) {
+  auto args = std::make_shared<ServeArgs>();
+  CLI::App* sub = parent.add_subcommand(
+      "serve", "The editor in the browser: click handles, drag them live, paint the region and the rigidity mask, "
+               "run the edit with or without the prior, compare with ARAP (docs/serve.md)");
+  sub->add_option("path", args->path,
+                  "A mesh or an edit specification to open first; its folder is the root unless --root is given");
+  sub->add_option("--root", args->root,
+                  "The folder whose meshes and specifications are served; nothing outside it is read (default: "
+                  "the folder of PATH, else the current folder)");
+  sub->add_option("--host", args->host,
+                  "Address to listen on (default 127.0.0.1: this machine only; any other address warns that "
+                  "anyone on that network can read the meshes and start jobs)");
+  sub->add_option("--port", args->port, "Port (default 8080; 0: any free port, printed)");
+  sub->add_flag("--open", args->open, "Open the URL in the desktop's browser (xdg-open)");
+  sub->add_option("--orphan-timeout", args->orphan_timeout,
+                  "Seconds after the last browser tab watching a job went away before the job is cancelled "
+                  "(default 30)");
+  sub->add_option("--web-dir", args->web_dir,
+                  "Serve the page from this folder (laid out like web/, with node_modules) instead of the files "
+                  "built into the binary: for working on the editor");
+  return std::pair<CLI::App*, Action>{sub, [args] { return run_serve(*args); }};
+});
+
+}  // namespace
+}  // namespace dragd3d::app

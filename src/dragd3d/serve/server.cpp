@@ -1,0 +1,516 @@
+#include "dragd3d/serve/server.h"
+
+
+#include <cctype>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <sstream>
+
+#include "dragd3d/core/atomic_file.h"
+#include "dragd3d/core/check.h"
+#include "dragd3d/core/error.h"
+#include "dragd3d/core/log.h"
+#include "dragd3d/job/edit_job.h"
+#include "dragd3d/job/report.h"
+#include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/serve/file_access.h"
+#include "dragd3d/serve/jobs.h"
+#include "dragd3d/serve/mesh_payload.h"
+#include "dragd3d/serve/web_assets.h"
+
+// Last: it includes <resolv.h>, whose `_res` macro breaks Eigen's headers.
+#include <httplib.h>
+
+namespace dragd3d::serve {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+constexpr auto kProgressInterval = std::chrono::milliseconds(50);  // ≤ 20 progress events a second
+constexpr int kServerThreads = 16;  // event streams hold a thread each
+
+// An HTTP error with its status and one-line message.
+struct HttpError : std::runtime_error {
+  int status;
+  HttpError(int s, const std::string& m) : std::runtime_error(m), status(s) {}
+};
+
+void send_json(httplib::Response& res, const json& j, int status = 200) {
+  res.status = status;
+  res.set_content(j.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");  // a path may not be UTF-8
+}
+
+void send_error(httplib::Response& res, int status, const std::string& message) {
+  const std::string line = message.substr(0, message.find('\n'));
+  send_json(res, json{{"error", line}}, status);
+}
+
+json parse_body(const httplib::Request& req) {
+  if (req.body.empty()) return json::object();
+  try {
+    json j = json::parse(req.body);
+    if (!j.is_object()) throw HttpError(400, "request body: expected a JSON object, got " + std::string(j.type_name()));
+    return j;
+  } catch (const json::parse_error& e) {
+    std::string what = e.what();
+    const auto pos = what.find("syntax error");
+    throw HttpError(400, "request body: not valid JSON (" + (pos == std::string::npos ? what : what.substr(pos)) + ")");
+  }
+}
+
+std::string string_field(const json& body, const char* key, const std::string& fallback = "") {
+  if (!body.contains(key) || body[key].is_null()) return fallback;
+  if (!body[key].is_string()) throw HttpError(400, fmt::format("{}: expected a string", key));
+  return body[key].get<std::string>();
+}
+
+std::string sse(const std::string& event, const json& data) {
+  return "event: " + event + "\ndata: " + data.dump(-1, ' ', false, json::error_handler_t::replace) + "\n\n";
+}
+
+json status_json(const ServerJob& job) {
+  const JobSnapshot s = job.snapshot();
+  json targets = json::array();
+  for (const Eigen::Vector3d& t : job.targets()) targets.push_back({t[0], t[1], t[2]});
+  json schedule = json::array();
+  for (const TargetChange& c : job.target_schedule()) {
+    json t = json::array();
+    for (const Eigen::Vector3d& p : c.targets) t.push_back({p[0], p[1], p[2]});
+    schedule.push_back({{"iteration", c.iteration}, {"targets", t}});
+  }
+  return json{{"id", job.id()},
+              {"method", job.method()},
+              {"mesh", job.mesh_path().filename().string()},
+              {"status", s.status},
+              {"error", s.error},
+              {"resumed_from", s.resumed_from.empty() ? json(nullptr) : json(s.resumed_from)},
+              {"iteration", s.iteration},
+              {"iterations", job.spec().iterations},
+              {"last", s.last_line},
+              {"summary", s.summary},
+              {"targets", targets},
+              {"target_schedule", schedule}};
+}
+
+// A file stem the user may choose: letters, digits, '.', '_', '-', not starting with '.'.
+bool valid_stem(const std::string& s) {
+  if (s.empty() || s.size() > 120 || s[0] == '.') return false;
+  for (char c : s)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-')) return false;
+  return true;
+}
+
+}  // namespace
+
+bool is_loopback(const std::string& host) {
+  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
+}
+
+struct EditorServer::Impl {
+  ServerOptions options;
+  FileAccess files;
+  JobRegistry jobs;
+  httplib::Server http;
+  std::unique_ptr<FileAccess> web;  // --web-dir
+
+  explicit Impl(ServerOptions o)
+      : options(std::move(o)), files(options.root), jobs(options.orphan_timeout) {
+    if (options.web_dir) web = std::make_unique<FileAccess>(*options.web_dir);
+    http.new_task_queue = [] { return new httplib::ThreadPool(kServerThreads); };
+    http.set_payload_max_length(options.max_body);
+    http.set_read_timeout(10);
+    http.set_write_timeout(10);
+    http.set_keep_alive_max_count(1000);
+    routes();
+  }
+
+  // Every handler's errors become {"error": one line} with the right status.
+  template <typename F>
+  httplib::Server::Handler guarded(F f) {
+    return [f](const httplib::Request& req, httplib::Response& res) {
+      try {
+        f(req, res);
+      } catch (const HttpError& e) {
+        send_error(res, e.status, e.what());
+      } catch (const Conflict& e) {
+        send_error(res, 409, e.what());
+      } catch (const InvalidInput& e) {
+        send_error(res, 400, e.what());
+      } catch (const ModelLoadError& e) {
+        send_error(res, 400, e.what());
+      } catch (const IoError& e) {
+        send_error(res, 400, e.what());
+      } catch (const std::exception& e) {
+        send_error(res, 500, e.what());
+      }
+    };
+  }
+
+  fs::path under_root(const std::string& rel, const char* what, bool must_exist = true) const {
+    if (rel.empty() && !must_exist) return files.root();
+    const std::optional<fs::path> p = files.resolve(rel, must_exist);
+    if (!p) {
+      // Outside the root (or hidden behind a symlink that leaves it): 403. Missing: 404.
+      const fs::path relp(rel);
+      bool escapes = relp.is_absolute() || rel.find('\0') != std::string::npos || rel.find('\\') != std::string::npos;
+      for (const fs::path& part : relp) escapes = escapes || part == "..";
+      std::error_code ec;
+      if (!escapes && fs::exists(files.root() / relp, ec)) escapes = true;  // exists, so a symlink led out
+      throw HttpError(escapes ? 403 : 404,
+                      fmt::format("{} = \"{}\": {}", what, rel, escapes ? "outside the served folder" : "not found"));
+    }
+    return *p;
+  }
+
+  std::shared_ptr<ServerJob> job_of(const httplib::Request& req) const {
+    const std::string id = req.matches[1];
+    std::shared_ptr<ServerJob> job = jobs.find(id);
+    if (!job) throw HttpError(404, fmt::format("job {}: no such job", id));
+    return job;
+  }
+
+  std::string file_url(const fs::path& p) const {
+    if (!files.contains(p)) return "";
+    std::string rel = files.relative(p);
+    return "/api/file?path=" + httplib::detail::encode_query_param(rel);
+  }
+
+  void routes() {
+    http.Get("/api/files", guarded([this](const httplib::Request&, httplib::Response& res) {
+      const FileAccess::Listing l = files.list();
+      send_json(res, json{{"root", files.root().string()},
+                          {"meshes", l.meshes},
+                          {"specs", l.specs},
+                          {"truncated", l.truncated},
+                          {"open", options.open.empty() ? json(nullptr) : json(options.open)}});
+    }));
+
+    http.Get("/api/mesh", guarded([this](const httplib::Request& req, httplib::Response& res) {
+      const fs::path p = under_root(req.get_param_value("path"), "path");
+      const Mesh mesh = read_mesh(p);
+      send_json(res, mesh_payload(mesh, files.relative(p), [this](const fs::path& t) { return file_url(t); }));
+    }));
+
+    http.Get("/api/file", guarded([this](const httplib::Request& req, httplib::Response& res) {
+      const fs::path p = under_root(req.get_param_value("path"), "path");
+      std::error_code ec;
+      if (!fs::is_regular_file(p, ec)) throw HttpError(404, fmt::format("path = \"{}\": not a file", req.get_param_value("path")));
+      std::ifstream in(p, std::ios::binary);
+      std::stringstream ss;
+      ss << in.rdbuf();
+      res.set_content(ss.str(), content_type_for(p).c_str());
+    }));
+
+    http.Get("/api/spec", guarded([this](const httplib::Request& req, httplib::Response& res) {
+      const fs::path p = under_root(req.get_param_value("path"), "path");
+      const EditSpec spec = load_edit_spec(p);
+      if (!files.contains(spec.mesh)) throw HttpError(403, fmt::format("{}: mesh {} is outside the served folder", spec.name, spec.mesh.string()));
+      const Mesh mesh = read_mesh(spec.mesh);
+      const ResolvedEdit r = resolve_edit_spec(spec, mesh);
+      json handles = json::array();
+      for (size_t k = 0; k < r.settings.handles.size(); ++k) {
+        const SurfaceHandle& h = r.settings.handles[k];
+        const Eigen::Vector3d& q = r.handle_points[k];
+        handles.push_back({{"face", h.face},
+                           {"barycentric", {h.barycentric[0], h.barycentric[1], h.barycentric[2]}},
+                           {"target", {h.target[0], h.target[1], h.target[2]}},
+                           {"point", {q[0], q[1], q[2]}}});
+      }
+      std::ifstream in(p, std::ios::binary);
+      send_json(res, json{{"path", files.relative(p)},
+                          {"spec", json::parse(in)},
+                          {"mesh", files.relative(spec.mesh)},
+                          {"resolved",
+                           {{"handles", handles},
+                            {"region_faces", r.settings.region_faces.empty() ? json("all") : json(r.settings.region_faces)},
+                            {"rigid_faces", r.settings.rigid_faces}}}});
+    }));
+
+    http.Post("/api/jobs", guarded([this](const httplib::Request& req, httplib::Response& res) { start_job(req, res); }));
+
+    http.Get("/api/jobs", guarded([this](const httplib::Request&, httplib::Response& res) {
+      json list = json::array();
+      for (const auto& j : jobs.all()) list.push_back(status_json(*j));
+      send_json(res, json{{"jobs", list}});
+    }));
+
+    http.Get(R"(/api/jobs/(\d+))", guarded([this](const httplib::Request& req, httplib::Response& res) {
+      send_json(res, status_json(*job_of(req)));
+    }));
+
+    http.Get(R"(/api/jobs/(\d+)/vertices)", guarded([this](const httplib::Request& req, httplib::Response& res) {
+      const auto job = job_of(req);
+      job->wait_started(std::chrono::seconds(10));
+      const std::string format = req.has_param("format") ? req.get_param_value("format") : "f32";
+      if (format != "f32" && format != "f64") throw HttpError(400, "format = \"" + format + "\": expected f32 or f64");
+      const Eigen::MatrixXd V = job->vertices();
+      std::string bytes;
+      if (format == "f64") {
+        for (Eigen::Index i = 0; i < V.rows(); ++i)
+          for (int c = 0; c < 3; ++c) {
+            const double d = V(i, c);
+            bytes.append(reinterpret_cast<const char*>(&d), sizeof d);
+          }
+      } else {
+        for (Eigen::Index i = 0; i < V.rows(); ++i)
+          for (int c = 0; c < 3; ++c) {
+            const float f = static_cast<float>(V(i, c));
+            bytes.append(reinterpret_cast<const char*>(&f), sizeof f);
+          }
+      }
+      res.set_content(bytes, "application/octet-stream");
+    }));
+
+    http.Post(R"(/api/jobs/(\d+)/targets)", guarded([this](const httplib::Request& req, httplib::Response& res) {
+      const auto job = job_of(req);
+      const json body = parse_body(req);
+      if (!body.contains("targets") || !body["targets"].is_array())
+        throw HttpError(400, "targets: expected [[x, y, z], ...], one per handle");
+      std::vector<Eigen::Vector3d> t;
+      for (size_t k = 0; k < body["targets"].size(); ++k) {
+        const json& v = body["targets"][k];
+        if (!v.is_array() || v.size() != 3 || !v[0].is_number() || !v[1].is_number() || !v[2].is_number())
+          throw HttpError(400, fmt::format("targets[{}]: expected [x, y, z]", k));
+        t.emplace_back(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+      }
+      job->set_targets(t);
+      send_json(res, json{{"iteration", job->snapshot().iteration}});
+    }));
+
+    http.Post(R"(/api/jobs/(\d+)/cancel)", guarded([this](const httplib::Request& req, httplib::Response& res) {
+      const auto job = job_of(req);
+      job->cancel();
+      send_json(res, json{{"id", job->id()}, {"status", job->snapshot().status}});
+    }));
+
+    http.Post(R"(/api/jobs/(\d+)/save)", guarded([this](const httplib::Request& req, httplib::Response& res) { save(req, res); }));
+
+    http.Get(R"(/api/jobs/(\d+)/events)", [this](const httplib::Request& req, httplib::Response& res) {
+      const std::shared_ptr<ServerJob> job = jobs.find(req.matches[1]);
+      if (!job) return send_error(res, 404, fmt::format("job {}: no such job", std::string(req.matches[1])));
+      // ?positions=0: frame events carry only their iteration; the page pulls the positions from
+      // /frame when it is ready for them, so a slow page never queues a backlog of frames.
+      events(job, res, !(req.has_param("positions") && req.get_param_value("positions") == "0"));
+    });
+
+    http.Get(R"(/api/jobs/(\d+)/frame)", guarded([this](const httplib::Request& req, httplib::Response& res) {
+      const JobSnapshot s = job_of(req)->snapshot();
+      if (s.roi_positions.empty()) throw HttpError(404, fmt::format("job {}: no frame yet", std::string(req.matches[1])));
+      res.set_header("X-Iteration", std::to_string(s.frame_iteration));
+      res.set_header("Access-Control-Expose-Headers", "X-Iteration");
+      res.set_header("Cache-Control", "no-store");
+      res.set_content(std::string(reinterpret_cast<const char*>(s.roi_positions.data()), s.roi_positions.size() * sizeof(float)),
+                      "application/octet-stream");
+    }));
+
+    http.Get(".*", guarded([this](const httplib::Request& req, httplib::Response& res) { static_file(req, res); }));
+    http.set_error_handler([](const httplib::Request&, httplib::Response& res) {
+      if (res.body.empty()) {
+        const char* what = res.status == 413 ? "request body too large (the limit is 8 MiB)" : "request failed";
+        send_error(res, res.status, fmt::format("{} ({})", what, res.status));
+      }
+    });
+  }
+
+  void static_file(const httplib::Request& req, httplib::Response& res) {
+    const std::string& path = req.path;
+    if (path.rfind("/api/", 0) == 0) return send_error(res, 404, "no such API endpoint: " + path);
+    if (web) {
+      std::string rel = path == "/" ? "index.html" : path.substr(1);
+      if (rel.rfind("vendor/", 0) == 0) rel = "node_modules/" + rel.substr(7);
+      const std::optional<fs::path> p = web->resolve(rel);
+      std::error_code ec;
+      if (!p || !fs::is_regular_file(*p, ec)) return send_error(res, 404, "not found: " + path);
+      std::ifstream in(*p, std::ios::binary);
+      std::stringstream ss;
+      ss << in.rdbuf();
+      res.set_header("Cache-Control", "no-store");
+      return res.set_content(ss.str(), content_type_for(*p).c_str());
+    }
+    const WebAsset* a = find_web_asset(path);
+    if (!a) return send_error(res, 404, "not found: " + path);
+    res.set_content(std::string(a->data), content_type_for(std::string(a->path)).c_str());
+  }
+
+  void start_job(const httplib::Request& req, httplib::Response& res) {
+    const json body = parse_body(req);
+    if (!body.contains("spec") || !body["spec"].is_object())
+      throw HttpError(400, "spec: expected the edit specification (a JSON object)");
+    const std::string method = string_field(body, "method", "edit");
+    if (method != "edit" && method != "arap")
+      throw HttpError(400, fmt::format("method = \"{}\": expected \"edit\" or \"arap\"", method));
+    const fs::path base = under_root(string_field(body, "base"), "base", false);
+    std::error_code ec;
+    if (!fs::is_directory(base, ec)) throw HttpError(400, fmt::format("base = \"{}\": not a folder", string_field(body, "base")));
+    const json overrides = body.contains("overrides") ? body["overrides"] : json::object();
+    if (!overrides.is_object()) throw HttpError(400, "overrides: expected a JSON object");
+    const std::string name = string_field(body, "name", "editor spec");
+    EditSpec spec = load_edit_spec_json(body["spec"], base, name, overrides);
+    if (!files.contains(spec.mesh))
+      throw HttpError(403, fmt::format("{}: mesh = \"{}\": outside the served folder", name, spec.mesh.string()));
+    const fs::path mesh = fs::weakly_canonical(spec.mesh, ec);
+    const std::shared_ptr<ServerJob> job = jobs.start(method, std::move(spec), mesh, string_field(body, "resume"));
+    // A geometry-only edit starts in well under a second: answer with its ROI, or its error.
+    job->wait_started(std::chrono::seconds(5));
+    const JobSnapshot s = job->snapshot();
+    if (s.status == "failed") throw HttpError(400, s.error);
+    json out = status_json(*job);
+    out["handles"] = job->handle_count();
+    out["roi_vertices"] = base64_u32(job->roi_vertices());
+    send_json(res, out, 201);
+  }
+
+  void save(const httplib::Request& req, httplib::Response& res) {
+    const auto job = job_of(req);
+    const JobSnapshot s = job->snapshot();
+    if (s.status != "done" && s.status != "stopped")
+      throw Conflict(fmt::format("job {} is {}: save a job that is done or stopped", job->id(), s.status));
+    const json body = parse_body(req);
+    const fs::path input = job->mesh_path();
+    const std::string stem = string_field(body, "name", input.stem().string() + "-edit");
+    if (!valid_stem(stem))
+      throw HttpError(400, fmt::format("name = \"{}\": use letters, digits, '.', '_' and '-' (not starting with '.')", stem));
+    const fs::path dir = input.parent_path();
+    const std::string ext = input.extension().string();
+    std::error_code ec;
+    fs::path mesh_out, spec_out;
+    for (int n = 1;; ++n) {
+      const std::string cand = n == 1 ? stem : fmt::format("{}-{}", stem, n);
+      mesh_out = dir / (cand + ext);
+      spec_out = dir / (cand + ".spec.json");
+      const bool mtl = !job->mesh().materials.empty() && ext == ".obj";
+      if (!fs::exists(mesh_out, ec) && !fs::exists(spec_out, ec) && !(mtl && fs::exists(dir / (cand + ".mtl"), ec))) break;
+      if (n > 10000) throw HttpError(409, "no free file name for the result");
+    }
+    json spec = job->resolved_spec();
+    spec["mesh"] = input.filename().string();
+    spec.erase("output");
+    std::string note;
+    if (job->method() == "edit") {
+      spec["iterations"] = s.iteration;
+      const std::vector<TargetChange> schedule = job->target_schedule();
+      if (!schedule.empty()) {
+        json ts = json::array();
+        for (const TargetChange& c : schedule) {
+          json t = json::array();
+          for (const Eigen::Vector3d& p : c.targets) t.push_back({p[0], p[1], p[2]});
+          ts.push_back({{"iteration", c.iteration}, {"targets", t}});
+        }
+        spec["target_schedule"] = ts;
+      }
+      note = s.resumed_from.empty()
+                 ? "saved by dragd3d serve: `dragd3d edit` on this file reproduces the saved mesh"
+                 : "saved by dragd3d serve from a job that resumed job " + s.resumed_from +
+                       "'s pose: `dragd3d edit` on this file starts from the rest pose instead";
+    } else {
+      note = "saved by dragd3d serve from an ARAP run: `dragd3d arap` on this file reproduces the saved mesh";
+    }
+    spec["description"] = note;
+    Mesh out = job->mesh();
+    out.V = job->vertices();
+    write_mesh(out, mesh_out);
+    try {
+      write_text_atomic(spec_out, spec.dump(1, ' ', false, json::error_handler_t::replace) + "\n");
+    } catch (...) {
+      fs::remove(mesh_out, ec);
+      throw;
+    }
+    send_json(res, json{{"mesh", files.relative(mesh_out)}, {"spec", files.relative(spec_out)}, {"note", note}}, 201);
+  }
+
+  void events(const std::shared_ptr<ServerJob>& job, httplib::Response& res, bool with_positions) {
+    struct Stream {
+      bool started = false;
+      uint64_t line = 0, frame = 0, preview = 0;
+      Clock::time_point last_progress{};
+      bool done = false;
+    };
+    auto st = std::make_shared<Stream>();
+    job->stream_opened();
+    res.set_header("Cache-Control", "no-store");
+    res.set_chunked_content_provider(
+        "text/event-stream",
+        [job, st, with_positions](size_t, httplib::DataSink& sink) {
+          std::string out;
+          if (!st->started) {
+            job->wait_started(std::chrono::seconds(1));
+            const JobSnapshot s = job->snapshot();
+            if (s.status == "loading") return sink.write(": loading\n\n", 11);
+            st->started = true;
+            out += sse("start", json{{"id", job->id()},
+                                     {"method", job->method()},
+                                     {"iterations", job->spec().iterations},
+                                     {"vertex_count", job->mesh().num_vertices()},
+                                     {"roi_vertices", base64_u32(job->roi_vertices())}});
+          }
+          // Progress is throttled: while it is, only frames, previews and the end wake us.
+          const auto since = Clock::now() - st->last_progress;
+          const bool throttled = since < kProgressInterval;
+          JobSnapshot s = job->snapshot();
+          if (out.empty()) {
+            const auto timeout = throttled ? std::chrono::duration_cast<std::chrono::milliseconds>(kProgressInterval - since)
+                                           : std::chrono::milliseconds(1000);
+            s = job->wait(throttled ? s.line_seq : st->line, st->frame, st->preview, timeout);
+          }
+          if (s.frame_seq != st->frame && !s.roi_positions.empty()) {
+            st->frame = s.frame_seq;
+            if (with_positions) {
+              const std::string bytes(reinterpret_cast<const char*>(s.roi_positions.data()), s.roi_positions.size() * sizeof(float));
+              out += sse("frame", json{{"iteration", s.frame_iteration}, {"positions", base64_encode(bytes)}});
+            } else {
+              out += sse("frame", json{{"iteration", s.frame_iteration}});
+            }
+          }
+          if (s.line_seq != st->line && (Clock::now() - st->last_progress >= kProgressInterval || s.finished())) {
+            st->line = s.line_seq;
+            st->last_progress = Clock::now();
+            out += sse("progress", s.last_line);
+          }
+          if (s.preview_seq != st->preview) {
+            st->preview = s.preview_seq;
+            out += sse("preview", json{{"iteration", s.preview_iteration}, {"png", base64_encode(s.preview_png)}});
+          }
+          if (s.finished() && s.line_seq == st->line && s.frame_seq == st->frame) {
+            out += sse("done", json{{"status", s.status}, {"error", s.error}, {"summary", s.summary}});
+            if (!sink.write(out.data(), out.size())) return false;
+            sink.done();
+            return true;
+          }
+          if (out.empty()) out = ": ping\n\n";
+          return sink.write(out.data(), out.size());
+        },
+        [job](bool) { job->stream_closed(); });
+  }
+};
+
+EditorServer::EditorServer(ServerOptions options) : impl_(std::make_unique<Impl>(std::move(options))) {}
+
+EditorServer::~EditorServer() { stop(); }
+
+int EditorServer::bind() {
+  const ServerOptions& o = impl_->options;
+  int port = o.port;
+  if (port == 0) {
+    port = impl_->http.bind_to_any_port(o.host);
+    DRAGD3D_CHECK_AS(IoError, port > 0, "--host {}: cannot bind any port", o.host);
+  } else {
+    DRAGD3D_CHECK_AS(IoError, impl_->http.bind_to_port(o.host, port),
+                     "--host {} --port {}: cannot bind (in use, or not an address of this machine?)", o.host, port);
+  }
+  impl_->options.port = port;
+  return port;
+}
+
+void EditorServer::run() { impl_->http.listen_after_bind(); }
+
+void EditorServer::stop() {
+  if (impl_ && impl_->http.is_running()) impl_->http.stop();
+}
+
+const ServerOptions& EditorServer::options() const { return impl_->options; }
+
+}  // namespace dragd3d::serve
