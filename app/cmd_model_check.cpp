@@ -7,7 +7,8 @@
 
 #include "command.h"
 #include "dragd3d/diffusion/model_check.h"
-#include "dragd3d/diffusion/model_dir.h"
+#include "dragd3d/diffusion/model_source.h"
+#include "model_options.h"
 
 namespace dragd3d::app {
 namespace {
@@ -17,19 +18,20 @@ constexpr int kExitAboveTolerance = 3;
 Registrar reg(60, [](CLI::App& parent) {
   struct Args {
     std::string model, case_file;
+    ModelOptions options;
   };
   auto args = std::make_shared<Args>();
   CLI::App* sub = parent.add_subcommand(
       "model-check", "Compare the diffusion components with a golden case file (max|Δ|/max|golden| per output; "
                      "exit 3 above tolerance)");
   sub->add_option("--model", args->model,
-                  "Diffusers model folder (or Hugging Face id in the local cache) the case was made with; for "
-                  "tokenizer cases a tokenizer folder")
+                  "Diffusers model folder (or Hugging Face id in the local cache), or single-file checkpoint, the "
+                  "case was made with; for tokenizer cases a tokenizer folder")
       ->required();
+  add_model_options(sub, args->options);
   sub->add_option("--case", args->case_file, "Case file (cases/<kind>_*.safetensors or tokenizer_*.json)")->required();
   return std::make_pair(sub, Action([args]() {
-    const auto model_dir = resolve_model_dir(args->model);
-    const auto results = check_case(model_dir, args->case_file);
+    const auto results = check_case(ModelSource::open(args->model, args->options), args->case_file);
     int failed = 0;
     std::printf("%-40s %12s %10s\n", "output", "rel_error", "tolerance");
     for (const auto& r : results) {

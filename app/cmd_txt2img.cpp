@@ -12,10 +12,11 @@
 #include "command.h"
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/log.h"
-#include "dragd3d/diffusion/model_dir.h"
+#include "dragd3d/diffusion/model_source.h"
 #include "dragd3d/diffusion/pipeline.h"
 #include "dragd3d/diffusion/safetensors.h"
 #include "dragd3d/render/image_io.h"
+#include "model_options.h"
 
 namespace dragd3d::app {
 namespace {
@@ -26,16 +27,21 @@ Registrar reg(50, [](CLI::App& parent) {
     int64_t steps = 30, size = 512;
     double guidance = 7.5;
     uint64_t seed = 0;
+    ModelOptions options;
   };
   auto args = std::make_shared<Args>();
   CLI::App* sub = parent.add_subcommand("txt2img", "Make an image from a text prompt with a Stable Diffusion model");
-  sub->add_option("--model", args->model, "Diffusers folder or Hugging Face id ORG/NAME (local cache only)")->required();
+  sub->add_option("--model", args->model,
+                  "Diffusers folder, single-file checkpoint (.safetensors, .ckpt) or Hugging Face id ORG/NAME (local "
+                  "cache only)")
+      ->required();
+  add_model_options(sub, args->options);
   sub->add_option("--prompt", args->prompt, "Text prompt")->required();
   sub->add_option("--negative", args->negative, "Negative prompt")->capture_default_str();
   sub->add_option("--steps", args->steps, "DDIM steps")->capture_default_str();
   sub->add_option("--guidance", args->guidance, "Classifier-free guidance scale (off at <= 1)")->capture_default_str();
   sub->add_option("--seed", args->seed, "Seed of the initial latents")->capture_default_str();
-  sub->add_option("--size", args->size, "Image width and height in pixels (a multiple of 8)")->capture_default_str();
+  sub->add_option("--size", args->size, "Image width and height in pixels (a multiple of the model's VAE factor, 8 for SD)")->capture_default_str();
   sub->add_option("--latents", args->latents,
                   "Initial latents from a safetensors file (tensor 'latents_init'), e.g. to reproduce a golden run");
   sub->add_option("--device", args->device, "cpu or cuda")->capture_default_str();
@@ -49,9 +55,9 @@ Registrar reg(50, [](CLI::App& parent) {
     else if (args->dtype == "float16") dtype = torch::kFloat16;
     else if (args->dtype == "bfloat16") dtype = torch::kBFloat16;
     else DRAGD3D_CHECK(args->dtype == "auto", "--dtype must be auto, float32, float16 or bfloat16, got '{}'", args->dtype);
-    const auto model_dir = resolve_model_dir(args->model);
-    log::info("loading {}", model_dir.string());
-    auto pipe = StableDiffusionPipeline::from_pretrained(model_dir);
+    const auto source = ModelSource::open(args->model, args->options);
+    log::info("loading {}", source.path().string());
+    auto pipe = StableDiffusionPipeline::from_source(source);
     if (args->device == "cuda") {
       DRAGD3D_CHECK(torch::cuda::is_available(), "--device cuda: this build of LibTorch has no CUDA device");
       pipe.to(torch::Device(torch::kCUDA), dtype);

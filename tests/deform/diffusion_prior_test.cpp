@@ -22,6 +22,7 @@
 #include "dragd3d/mesh/mesh_io.h"
 #include "support/fixtures.h"
 #include "support/mesh_gen.h"
+#include "support/three_level_vae_model.h"
 
 namespace dragd3d {
 namespace {
@@ -264,8 +265,65 @@ TEST(DiffusionPrior, ClearErrorsForAMissingModelAndACpuHalfDtype) {
     EXPECT_NE(std::string(e.what()).find("float32"), std::string::npos) << e.what();
   }
   ps.dtype = "float32";
-  ps.resolution = 36;
+  ps.resolution = 0;
   EXPECT_THROW(DiffusionPrior(mesh, n, ps), InvalidInput);
+}
+
+// The resolution is checked against the model's own VAE factor, before the model loads, and the
+// message names the factor: 8 for tiny-sd2's four levels, 4 for three.
+TEST(DiffusionPrior, ResolutionMustBeAMultipleOfTheModelsVaeFactor) {
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const std::filesystem::path vae3 = test::make_three_level_vae_model("prior-vae3-res");
+  auto message = [](const DiffusionPriorSettings& ps) -> std::string {
+    try {
+      DiffusionPrior::check_settings(ps);
+    } catch (const InvalidInput& e) {
+      return e.what();
+    }
+    return "";
+  };
+  DiffusionPriorSettings ps = tiny_prior(36, 1);
+  EXPECT_NE(message(ps).find("resolution = 36: the VAE of " + tiny_sd2().string() + " has 4 levels and needs a multiple of 8"),
+            std::string::npos)
+      << message(ps);
+  ps.model_dir = vae3;
+  EXPECT_EQ(message(ps), "");  // 36 = 9 × 4
+  ps.resolution = 30;
+  EXPECT_NE(message(ps).find("resolution = 30: the VAE of " + vae3.string() + " has 3 levels and needs a multiple of 4"),
+            std::string::npos)
+      << message(ps);
+}
+
+// A three-level VAE (diffusers' vae_scale_factor 4): the prior's posterior noise, its latents and
+// its DDS noise are R/4 × R/4, and edit iterations run (before: "eps must be [2, 4, 16, 16], got
+// [2, 4, 8, 8]" at the first step).
+TEST(DiffusionPrior, ThreeLevelVaeGivesQuarterSizeLatentsAndRuns) {
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const std::filesystem::path model = test::make_three_level_vae_model("prior-vae3");
+  const Mesh mesh = sphere(2);
+  EditSettings es = cap_edit(mesh);
+  DiffusionPriorSettings ps = tiny_prior(64, 2);
+  ps.model_dir = model;
+  DiffusionPrior prior(mesh, es.normalisation, ps);
+  EXPECT_EQ(prior.latent_shape(2), (std::vector<int64_t>{2, 4, 16, 16}));
+  const std::vector<Camera> cameras = {canonical_view("front", 64), canonical_view("side", 64)};
+  {
+    torch::NoGradGuard no_grad;
+    const at::Tensor rest = torch::from_blob(const_cast<double*>(apply_normalisation(mesh.V, es.normalisation).eval().data()),
+                                             {3, mesh.V.rows()}, torch::kFloat64)
+                                .t()
+                                .contiguous();
+    const at::Tensor z = prior.latents(rest, cameras, torch::zeros(prior.latent_shape(2)));
+    EXPECT_EQ(z.sizes(), at::IntArrayRef({2, 4, 16, 16}));
+  }
+  es.prior = prior.term();
+  Edit edit(mesh.V, mesh.F, es);
+  for (int i = 0; i < 2; ++i) {
+    const LossTerms t = edit.step();
+    ASSERT_TRUE(std::isfinite(t.total));
+    EXPECT_GT(t.stages.unet, 0);
+  }
+  EXPECT_GT(prior.last().grad_norm, 0);
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include "dragd3d/core/error.h"
 #include "dragd3d/diffusion/model_check.h"
 #include "support/fixtures.h"
+#include "support/three_level_vae_model.h"
 
 namespace dragd3d {
 namespace {
@@ -48,6 +49,31 @@ TEST(StableDiffusionPipeline, SeededRunIsDeterministicAndFinite) {
   EXPECT_LE(a.image.max().item<float>(), 1.0f);
   o.height = 60;
   EXPECT_THROW(pipe.txt2img(o), InvalidInput);
+}
+
+// A three-level VAE (built here): latents are H/4 × W/4 and sizes need multiples of 4, not 8.
+TEST(StableDiffusionPipeline, ThreeLevelVaeUsesItsScaleFactor) {
+  const fs::path model = test::make_three_level_vae_model("pipeline-vae3");
+  DRAGD3D_REQUIRE_DATA(model, "golden tiny-sd2 model (the base of the three-level VAE model)");
+  auto pipe = StableDiffusionPipeline::from_pretrained(model);
+  EXPECT_EQ(pipe.vae_scale_factor(), 4);
+  EXPECT_EQ(pipe.vae().config().scale_factor(), 4);
+  EXPECT_EQ(AutoencoderKLConfig::sd_vae().scale_factor(), 8);
+  Txt2ImgOptions o;
+  o.prompt = "an armchair";
+  o.num_inference_steps = 1;
+  o.height = o.width = 32;
+  const auto r = pipe.txt2img(o);
+  EXPECT_EQ(r.image.sizes(), (std::vector<int64_t>{1, 3, 32, 32}));
+  ASSERT_EQ(r.latents_after_step.size(), 1u);
+  EXPECT_EQ(r.latents_after_step[0].sizes(), (std::vector<int64_t>{1, 4, 8, 8}));
+  o.height = o.width = 30;
+  try {
+    pipe.txt2img(o);
+    FAIL() << "30 px accepted";
+  } catch (const InvalidInput& e) {
+    EXPECT_NE(std::string(e.what()).find("multiples of 4"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace

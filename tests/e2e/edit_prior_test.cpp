@@ -11,6 +11,7 @@
 
 #include "edit_cli_util.h"
 #include "support/fixtures.h"
+#include "support/three_level_vae_model.h"
 
 namespace dragd3d {
 namespace {
@@ -89,6 +90,24 @@ TEST(EditPrior, ZeroPriorWeightWritesTheGeometryOnlyMeshByteForByte) {
   EXPECT_NE(read_text(dir / "one" / "mesh.obj"), read_text(dir / "none" / "mesh.obj"));
 }
 
+// The issue-19 command: a diffusers model whose VAE has three levels (latents H/4, built here) at
+// --res 64 (before: "DiagonalGaussianDistribution::sample: eps must be [4, 4, 16, 16], got
+// [4, 4, 8, 8]"); 36 px, a multiple of 4 but not of 8, is accepted for it.
+TEST(EditPrior, ThreeLevelVaeModelRuns) {
+  DRAGD3D_REQUIRE_DATA(chair_spec(), "chair case");
+  const fs::path model = test::make_three_level_vae_model("edit-prior-vae3");
+  DRAGD3D_REQUIRE_DATA(model, "golden tiny-sd2 model (the base of the three-level VAE model)");
+  const fs::path dir = model.parent_path();
+  for (const char* res : {"64", "36"}) {
+    const auto r = edit(quote(chair_spec()) + " --prior dds --model " + quote(model) + " --res " + res +
+                        " --iterations 2 --no-renders --no-report --quiet --out " + quote(dir / (std::string("out") + res)));
+    ASSERT_EQ(r.exit_code, 0) << r.out;
+    const auto log = read_log(dir / (std::string("out") + res) / "log.jsonl");
+    ASSERT_EQ(log.size(), 3u);
+    EXPECT_GT(log[0]["prior_grad_norm"].get<double>(), 0);
+  }
+}
+
 TEST(EditPrior, BadInputsGiveOneClearLine) {
   DRAGD3D_REQUIRE_DATA(chair_spec(), "chair case");
   DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
@@ -105,6 +124,9 @@ TEST(EditPrior, BadInputsGiveOneClearLine) {
   expect_error("--model nobody/nothing", "--model /path/to/diffusers-folder");
   expect_error("--model " + quote(tiny_sd2()) + " --dtype float16 --res 32", "edit.json: dtype = \"float16\": the CPU runs");
   expect_error("--model " + quote(tiny_sd2()) + " --device cuda --res 32", "edit.json: device = \"cuda\"");
+  // The model's VAE factor (tiny-sd2: four levels, 8), named in the message.
+  expect_error("--model " + quote(tiny_sd2()) + " --res 36",
+               "edit.json: resolution = 36: the VAE of " + tiny_sd2().string() + " has 4 levels and needs a multiple of 8");
   // Out of memory (here: the CPU allocator under a 2 GB address-space limit, 4 views at 2048²)
   // names the memory options and leaves nothing behind.
   const auto oom = test::run_command("ulimit -v 2000000 && " + quote(test::dragd3d_binary()) + " edit " +

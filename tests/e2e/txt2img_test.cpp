@@ -56,7 +56,7 @@ TEST(Txt2ImgCli, MissingComponentFolder) {
   auto r = test::run_command(test::quote(test::dragd3d_binary()) + " txt2img --model " + test::quote(dir) + " --prompt x --out " +
                              test::quote(dir / "x.png"));
   EXPECT_EQ(r.exit_code, 1) << r.out;
-  EXPECT_NE(r.out.find("tokenizer"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("text_encoder: missing the text_encoder/ folder of a diffusers Stable Diffusion model"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(dir / "x.png"));
 }
 

@@ -7,6 +7,7 @@
 #include <torch/torch.h>
 
 #include <chrono>
+#include <filesystem>
 #include <functional>
 
 #include "dragd3d/core/check.h"
@@ -104,9 +105,26 @@ struct DiffusionPrior::Impl {
 
 DiffusionPrior::~DiffusionPrior() = default;
 
+namespace {
+
+// Renders of `resolution` pixels encode to latents of resolution / f with f the VAE's scale factor.
+void check_resolution(int resolution, const AutoencoderKLConfig& vae, const std::string& where) {
+  const int64_t f = vae.scale_factor();
+  DRAGD3D_CHECK(resolution % f == 0,
+                "resolution = {}: the VAE of {} has {} levels and needs a multiple of {} (2^({} - 1))", resolution,
+                where, vae.block_out_channels.size(), f, vae.block_out_channels.size());
+}
+
+}  // namespace
+
 void DiffusionPrior::check_settings(const DiffusionPriorSettings& s) {
-  DRAGD3D_CHECK(s.resolution >= 8 && s.resolution % 8 == 0,
-                "resolution = {}: the VAE needs a multiple of 8", s.resolution);
+  DRAGD3D_CHECK(s.resolution >= 1, "resolution = {} must be positive", s.resolution);
+  // The VAE's scale factor from its config (cheap), before anything slow is loaded.
+  if (!s.model_dir.empty()) {
+    const std::filesystem::path vae_config = s.model_dir / "vae" / "config.json";
+    if (std::filesystem::is_regular_file(vae_config))
+      check_resolution(s.resolution, AutoencoderKLConfig::from_json_file(vae_config), s.model_dir.string());
+  }
   DRAGD3D_CHECK(s.views >= 1, "views = {} must be at least 1", s.views);
   DRAGD3D_CHECK(s.weight >= 0 && std::isfinite(s.weight), "weights.prior = {} must be >= 0", s.weight);
   const c10::ScalarType dtype = parse_dtype(s.dtype);
@@ -147,7 +165,7 @@ DiffusionPrior::DiffusionPrior(const Mesh& mesh, const Normalisation& normalisat
   // their weights with it).
   ViewPromptEmbeddings embeddings = encode_view_prompts(pipe.tokenizer(), pipe.text_encoder(), s.prompt, s.negative_prompt);
   init(mesh, normalisation,
-       {pipe.unet(), pipe.vae(), SchedulerConfig::from_json_file(s.model_dir / "scheduler" / "scheduler_config.json"),
+       {pipe.unet(), pipe.vae(), pipe.scheduler().config(),
         std::move(embeddings)});
 }
 
@@ -160,6 +178,7 @@ DiffusionPrior::DiffusionPrior(const Mesh& mesh, const Normalisation& normalisat
 
 void DiffusionPrior::init(const Mesh& mesh, const Normalisation& normalisation, DiffusionPriorModels models) {
   const DiffusionPriorSettings& s = settings_;
+  check_resolution(s.resolution, models.vae.config(), s.model_dir.empty() ? "the given model" : s.model_dir.string());
   const c10::ScalarType dtype = parse_dtype(s.dtype);
   const torch::Device device = s.device == "cpu" ? torch::Device(torch::kCPU) : torch::Device(s.device);
   models.unet.to(device, dtype);
@@ -193,7 +212,9 @@ PriorTerm DiffusionPrior::term() {
 }
 
 std::vector<int64_t> DiffusionPrior::latent_shape(int64_t cameras) const {
-  return {cameras, impl_->vae.config().latent_channels, settings_.resolution / 8, settings_.resolution / 8};
+  const AutoencoderKLConfig& c = impl_->vae.config();
+  const int64_t side = settings_.resolution / c.scale_factor();
+  return {cameras, c.latent_channels, side, side};
 }
 
 at::Tensor DiffusionPrior::latents(const at::Tensor& full_vertices, const std::vector<Camera>& cameras,

@@ -28,13 +28,13 @@ namespace dragd3d {
 struct Mesh;
 
 struct DiffusionPriorSettings {
-  std::filesystem::path model_dir;  ///< a diffusers folder (diffusion/model_dir.h resolves ids)
+  std::filesystem::path model_dir;  ///< a diffusers folder (diffusion/model_dir.h resolves ids) or a single-file checkpoint
   std::string prompt, negative_prompt;
   GuidanceOptions guidance;
   PerpNegOptions perp_neg;
   double weight = 1;               ///< scales g (0: the gradient is exactly zero)
   int views = 4;                   ///< cameras per iteration
-  int resolution = 512;            ///< render size (a multiple of 8)
+  int resolution = 512;            ///< render size (a multiple of the VAE's scale factor: 8 for SD)
   double front_azimuth_deg = 0;    ///< the camera azimuth that sees the object's front
   std::string device = "cpu";      ///< "cpu", "cuda" or "cuda:N"
   std::string dtype = "float32";   ///< float32; float16 / bfloat16 on CUDA; float64 (CPU, for gradient checks)
@@ -67,7 +67,8 @@ class DiffusionPrior {
   /// Loads the model (tokenizer, text encoder, UNet, VAE, scheduler) onto the device in the dtype,
   /// encodes the view prompts once and prepares the undeformed mesh for the reference renders.
   /// \throw ModelLoadError for a missing or broken model folder; \throw InvalidInput for a dtype
-  /// the device cannot run, a resolution that is not a multiple of 8, or an unknown device.
+  /// the device cannot run, a resolution that is not a multiple of the VAE's scale factor
+  /// (AutoencoderKLConfig::scale_factor, 8 for SD), or an unknown device.
   DiffusionPrior(const Mesh& mesh, const Normalisation& normalisation, DiffusionPriorSettings settings);
   /// The same prior on networks already built: moved to the settings' device and dtype and frozen
   /// here; settings.model_dir and settings.prompt are not read. \throw InvalidInput as above.
@@ -76,7 +77,9 @@ class DiffusionPrior {
   ~DiffusionPrior();
 
   /// The checks the constructor makes before loading anything (dtype against device, device,
-  /// resolution, views, weight), so a caller can fail fast. \throw InvalidInput.
+  /// resolution, views, weight), so a caller can fail fast; the resolution is checked against the
+  /// VAE factor of model_dir/vae/config.json when that file exists. \throw InvalidInput
+  /// (ModelLoadError for an unreadable VAE config).
   static void check_settings(const DiffusionPriorSettings& settings);
   DiffusionPrior(const DiffusionPrior&) = delete;
   DiffusionPrior& operator=(const DiffusionPrior&) = delete;
@@ -88,10 +91,10 @@ class DiffusionPrior {
 
   /// The differentiable half of the chain: renders the full normalised mesh `full_vertices`
   /// [n, 3] from `cameras` and encodes the images to scaled latents z = s·(mean + std·eps),
-  /// eps [B, C, R/8, R/8]. What operator() injects g into (tests check it against finite differences).
+  /// eps [B, C, R/f, R/f] (f the VAE's scale factor). What operator() injects g into (tests check it against finite differences).
   at::Tensor latents(const at::Tensor& full_vertices, const std::vector<Camera>& cameras, const at::Tensor& eps,
                      StageTimes* times = nullptr);
-  /// [B, C, R/8, R/8]: the latents' shape for B cameras.
+  /// [B, C, R/f, R/f]: the latents' shape for B cameras (f the VAE's scale factor).
   std::vector<int64_t> latent_shape(int64_t cameras) const;
 
   const PriorReport& last() const { return last_; }

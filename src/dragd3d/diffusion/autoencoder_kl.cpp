@@ -246,6 +246,14 @@ AutoencoderKL AutoencoderKL::from_pretrained(const fs::path& vae_dir) {
   return AutoencoderKL(impl);
 }
 
+AutoencoderKL AutoencoderKL::from_weights(const AutoencoderKLConfig& config, const TensorSource& weights) {
+  auto impl = std::make_shared<Impl>();
+  impl->module = std::make_shared<diffusers::AutoencoderKLImpl>(config);
+  load_state_dict_strict(*impl->module, weights);
+  impl->module->eval();
+  return AutoencoderKL(impl);
+}
+
 AutoencoderKL AutoencoderKL::from_config(const AutoencoderKLConfig& config, uint64_t seed) {
   auto impl = std::make_shared<Impl>();
   impl->module = std::make_shared<diffusers::AutoencoderKLImpl>(config);

@@ -23,6 +23,8 @@
 
 namespace dragd3d {
 
+class TensorSource;
+
 /// AutoencoderKL config.json fields (diffusers v0.24 defaults).
 struct AutoencoderKLConfig {
   int64_t in_channels = 3;
@@ -36,6 +38,11 @@ struct AutoencoderKLConfig {
   int64_t sample_size = 32;
   double scaling_factor = 0.18215;
   bool force_upcast = true;
+
+  /// How much smaller the latents are than the image, per side: 2^(len(block_out_channels) − 1)
+  /// (diffusers' vae_scale_factor; 8 for the SD VAEs, 4 for a three-level VAE). Image sizes must
+  /// be multiples of it.
+  int64_t scale_factor() const { return int64_t{1} << (static_cast<int64_t>(block_out_channels.size()) - 1); }
 
   /// \throw ModelLoadError naming the file and field (e.g. an unknown block type).
   static AutoencoderKLConfig from_json_file(const std::filesystem::path& path);
@@ -62,6 +69,9 @@ class AutoencoderKL {
   /// Loads `<vae_dir>/config.json` and `diffusion_pytorch_model.safetensors` strictly (float32, CPU),
   /// mapping the deprecated attention names query/key/value/proj_attn to to_q/to_k/to_v/to_out.0.
   static AutoencoderKL from_pretrained(const std::filesystem::path& vae_dir);
+  /// Builds the model from `config` and loads it strictly from `weights` (current diffusers names,
+  /// Linear attention weights). \throw ModelLoadError listing every bad key.
+  static AutoencoderKL from_weights(const AutoencoderKLConfig& config, const TensorSource& weights);
   /// Random weights (N(0, 1/fan_in) scheme), float32, CPU.
   static AutoencoderKL from_config(const AutoencoderKLConfig& config, uint64_t seed = 0);
 

@@ -193,6 +193,15 @@ CLIPTextModel CLIPTextModel::from_pretrained(const std::filesystem::path& dir) {
   return CLIPTextModel(impl);
 }
 
+CLIPTextModel CLIPTextModel::from_weights(const CLIPTextConfig& config, const TensorSource& weights) {
+  auto impl = std::make_shared<Impl>();
+  impl->config = config;
+  impl->module = std::make_shared<CLIPTextModelModule>(impl->config);
+  load_state_dict_strict(*impl->module, weights);
+  impl->module->eval();
+  return CLIPTextModel(impl);
+}
+
 CLIPTextOutput CLIPTextModel::forward(const at::Tensor& input_ids, bool output_hidden_states) const {
   const auto& c = impl_->config;
   DRAGD3D_CHECK(input_ids.dim() == 2, "CLIPTextModel: input_ids must have shape [B, S], got {} dims", input_ids.dim());

@@ -20,6 +20,8 @@ class Module;
 
 namespace dragd3d {
 
+class TensorSource;
+
 /// CLIPTextConfig fields the encoder uses (transformers' defaults).
 struct CLIPTextConfig {
   int64_t vocab_size = 49408;
@@ -53,6 +55,9 @@ class CLIPTextModel {
   /// `text_model.embeddings.position_ids` in the checkpoint is accepted and ignored.
   /// \throw ModelLoadError naming the file and key.
   static CLIPTextModel from_pretrained(const std::filesystem::path& dir);
+  /// Builds the model from `config` and loads it strictly from `weights` (Hugging Face key names).
+  /// \throw ModelLoadError listing every bad key.
+  static CLIPTextModel from_weights(const CLIPTextConfig& config, const TensorSource& weights);
   /// Random weights (N(0, 1/fan_in) weights, norm weights 1 + N(0, 0.2²), biases N(0, 0.1²);
   /// embeddings N(0, 1)), float32, CPU. For benchmarks and tests.
   static CLIPTextModel from_config(const CLIPTextConfig& config, uint64_t seed = 0);

@@ -5,6 +5,7 @@
 #include <torch/torch.h>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/diffusion/model_source.h"
 
 namespace dragd3d {
 
@@ -22,10 +23,14 @@ double relative_error(const at::Tensor& actual, const at::Tensor& golden) {
 }
 
 std::vector<CheckResult> check_case(const std::filesystem::path& model_dir, const std::filesystem::path& case_file) {
+  return check_case(ModelSource::open(model_dir.string()), case_file);
+}
+
+std::vector<CheckResult> check_case(const ModelSource& model_dir, const std::filesystem::path& case_file) {
   const std::string name = case_file.filename().string();
   auto starts = [&](const char* prefix) { return name.rfind(prefix, 0) == 0; };
   if (starts("tokenizer_")) return check_tokenizer_case(model_dir, case_file);
-  const std::vector<std::pair<const char*, std::vector<CheckResult> (*)(const std::filesystem::path&,
+  const std::vector<std::pair<const char*, std::vector<CheckResult> (*)(const ModelSource&,
                                                                         const SafeTensorsFile&)>>
       kinds = {{"text_encoder_", check_text_encoder_case}, {"scheduler_", check_scheduler_case},
                {"unet_", check_unet_case},                 {"vae_", check_vae_case},

@@ -5,13 +5,14 @@
 
 #include "dragd3d/core/check.h"
 #include "dragd3d/diffusion/model_check.h"
+#include "dragd3d/diffusion/model_source.h"
 #include "dragd3d/diffusion/pipeline.h"
 
 namespace dragd3d {
 
-std::vector<CheckResult> check_pipeline_case(const std::filesystem::path& model_dir, const SafeTensorsFile& c) {
+std::vector<CheckResult> check_pipeline_case(const ModelSource& model, const SafeTensorsFile& c) {
   const auto info = nlohmann::json::parse(c.metadata().at("case_info"));
-  auto pipe = StableDiffusionPipeline::from_pretrained(model_dir);
+  auto pipe = StableDiffusionPipeline::from_source(model);
   Txt2ImgOptions o;
   o.prompt = info.at("prompt").get<std::string>();
   o.negative_prompt = "";

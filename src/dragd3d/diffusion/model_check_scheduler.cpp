@@ -1,21 +1,23 @@
 // model-check for scheduler_*.safetensors: schedule tensors, add_noise, v conversions, DDIM
-// timesteps and steps under the ε config (model_dir) and the v_prediction config (the sibling
-// tiny-sd2-v folder when present, else model_dir's config with prediction_type v_prediction).
+// timesteps and steps under the ε config (the model's) and the v_prediction config (for a folder the
+// sibling tiny-sd2-v folder when present, else the model's config with prediction_type v_prediction).
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
 #include "dragd3d/core/check.h"
 #include "dragd3d/diffusion/ddim.h"
 #include "dragd3d/diffusion/model_check.h"
+#include "dragd3d/diffusion/model_source.h"
 
 namespace dragd3d {
 
-std::vector<CheckResult> check_scheduler_case(const std::filesystem::path& model_dir, const SafeTensorsFile& c) {
+std::vector<CheckResult> check_scheduler_case(const ModelSource& model, const SafeTensorsFile& c) {
   torch::NoGradGuard no_grad;
-  const auto eps_config = SchedulerConfig::from_json_file(model_dir / "scheduler" / "scheduler_config.json");
+  const auto eps_config = model.scheduler_config();
   SchedulerConfig v_config = eps_config;
+  const auto& model_dir = model.path();
   const auto v_dir = model_dir.parent_path() / (model_dir.filename().string() + "-v") / "scheduler";
-  if (std::filesystem::exists(v_dir / "scheduler_config.json"))
+  if (model.single_file() == nullptr && std::filesystem::exists(v_dir / "scheduler_config.json"))
     v_config = SchedulerConfig::from_json_file(v_dir / "scheduler_config.json");
   else
     v_config.prediction_type = "v_prediction";

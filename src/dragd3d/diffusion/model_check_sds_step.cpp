@@ -14,6 +14,7 @@
 #include "dragd3d/diffusion/clip_tokenizer.h"
 #include "dragd3d/diffusion/guidance.h"
 #include "dragd3d/diffusion/model_check.h"
+#include "dragd3d/diffusion/model_source.h"
 #include "dragd3d/diffusion/noise_schedule.h"
 #include "dragd3d/diffusion/unet_2d_condition.h"
 
@@ -28,10 +29,10 @@ constexpr double kCaseAzimuths[2] = {30.0, 157.5};
 
 }  // namespace
 
-std::vector<CheckResult> check_sds_step_case(const std::filesystem::path& model_dir, const SafeTensorsFile& c) {
+std::vector<CheckResult> check_sds_step_case(const ModelSource& model, const SafeTensorsFile& c) {
   const auto info = nlohmann::json::parse(c.metadata().at("case_info"));
-  const auto unet = UNet2DConditionModel::from_pretrained(model_dir / "unet");
-  const NoiseSchedule schedule(SchedulerConfig::from_json_file(model_dir / "scheduler" / "scheduler_config.json"));
+  const auto unet = model.unet();
+  const NoiseSchedule schedule(model.scheduler_config());
   torch::NoGradGuard no_grad;
   const int64_t B = info.at("B").get<int64_t>(), K = info.at("K").get<int64_t>();
   const double guidance_scale = info.at("guidance_scale").get<double>();
@@ -53,8 +54,8 @@ std::vector<CheckResult> check_sds_step_case(const std::filesystem::path& model_
 
   // The conditioning layout from the case's prompts (B = 2 cameras at the azimuths above).
   if (B == 2 && info.contains("prompts")) {
-    const CLIPTokenizer tokenizer(model_dir / "tokenizer");
-    const auto encoder = CLIPTextModel::from_pretrained(model_dir / "text_encoder");
+    const CLIPTokenizer tokenizer = model.tokenizer();
+    const auto encoder = model.text_encoder();
     const auto& p = info.at("prompts");
     std::string subject = p.at("front").get<std::string>();
     subject = subject.substr(0, subject.rfind(", front view"));

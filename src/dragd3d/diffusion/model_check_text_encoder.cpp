@@ -4,12 +4,13 @@
 #include "dragd3d/core/check.h"
 #include "dragd3d/diffusion/clip_text_model.h"
 #include "dragd3d/diffusion/model_check.h"
+#include "dragd3d/diffusion/model_source.h"
 
 namespace dragd3d {
 
-std::vector<CheckResult> check_text_encoder_case(const std::filesystem::path& model_dir, const SafeTensorsFile& c) {
+std::vector<CheckResult> check_text_encoder_case(const ModelSource& source, const SafeTensorsFile& c) {
   torch::NoGradGuard no_grad;
-  auto model = CLIPTextModel::from_pretrained(model_dir / "text_encoder");
+  auto model = source.text_encoder();
   std::vector<CheckResult> results;
   auto add = [&](const std::string& name, const at::Tensor& actual) {
     results.push_back({name, relative_error(actual, c.tensor(name)), 1e-5});

@@ -7,10 +7,11 @@
 #include "dragd3d/core/check.h"
 #include "dragd3d/diffusion/clip_tokenizer.h"
 #include "dragd3d/diffusion/model_check.h"
+#include "dragd3d/diffusion/model_source.h"
 
 namespace dragd3d {
 
-std::vector<CheckResult> check_tokenizer_case(const std::filesystem::path& model_dir,
+std::vector<CheckResult> check_tokenizer_case(const ModelSource& model,
                                               const std::filesystem::path& case_file) {
   auto json_path = case_file;
   json_path.replace_extension(".json");
@@ -24,8 +25,7 @@ std::vector<CheckResult> check_tokenizer_case(const std::filesystem::path& model
   } catch (const nlohmann::json::exception& e) {
     throw IoError(fmt::format("{}: invalid JSON ({})", json_path.string(), e.what()));
   }
-  const auto tok_dir = std::filesystem::exists(model_dir / "tokenizer" / "vocab.json") ? model_dir / "tokenizer" : model_dir;
-  CLIPTokenizer tok(tok_dir);
+  CLIPTokenizer tok = model.tokenizer();
   const auto prompts = doc.at("prompts").get<std::vector<std::string>>();
   std::unique_ptr<SafeTensorsFile> st;
   if (std::filesystem::exists(st_path)) st = std::make_unique<SafeTensorsFile>(st_path);
@@ -57,6 +57,11 @@ std::vector<CheckResult> check_tokenizer_case(const std::filesystem::path& model
     }
   }
   return results;
+}
+
+std::vector<CheckResult> check_tokenizer_case(const std::filesystem::path& model_dir,
+                                              const std::filesystem::path& case_file) {
+  return check_tokenizer_case(ModelSource::open(model_dir.string()), case_file);
 }
 
 }  // namespace dragd3d

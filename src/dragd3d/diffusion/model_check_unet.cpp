@@ -6,12 +6,13 @@
 
 #include "dragd3d/core/check.h"
 #include "dragd3d/diffusion/model_check.h"
+#include "dragd3d/diffusion/model_source.h"
 #include "dragd3d/diffusion/unet_2d_condition.h"
 
 namespace dragd3d {
 
-std::vector<CheckResult> check_unet_case(const std::filesystem::path& model_dir, const SafeTensorsFile& c) {
-  const auto unet = UNet2DConditionModel::from_pretrained(model_dir / "unet");
+std::vector<CheckResult> check_unet_case(const ModelSource& model, const SafeTensorsFile& c) {
+  const auto unet = model.unet();
   torch::NoGradGuard no_grad;
   const auto sample = c.tensor("sample");                       // [B, 4, H, W]
   const auto ehs = c.tensor("encoder_hidden_states");           // [B, 77, D]

@@ -8,11 +8,12 @@
 #include "dragd3d/core/check.h"
 #include "dragd3d/diffusion/autoencoder_kl.h"
 #include "dragd3d/diffusion/model_check.h"
+#include "dragd3d/diffusion/model_source.h"
 
 namespace dragd3d {
 
-std::vector<CheckResult> check_vae_case(const std::filesystem::path& model_dir, const SafeTensorsFile& c) {
-  auto vae = AutoencoderKL::from_pretrained(model_dir / "vae");
+std::vector<CheckResult> check_vae_case(const ModelSource& model, const SafeTensorsFile& c) {
+  auto vae = model.vae();
   vae.set_requires_grad(false);  // only d/dx is checked
   std::vector<CheckResult> results;
   auto compare = [&](const std::string& key, const at::Tensor& actual) {

@@ -50,7 +50,7 @@ fs::path find_in_hf_cache(const fs::path& cache_dir, const std::string& repo_id,
 fs::path resolve_model_dir(const std::string& model) {
   DRAGD3D_CHECK_AS(ModelLoadError, !model.empty(), "--model is empty: give a diffusers folder or a model id ORG/NAME");
   std::error_code ec;
-  if (fs::is_directory(model, ec)) return fs::path(model);
+  if (fs::is_directory(model, ec) || fs::is_regular_file(model, ec)) return fs::path(model);
   std::string repo_id = model, revision = "main";
   if (const auto at = model.find('@'); at != std::string::npos) {
     repo_id = model.substr(0, at);
@@ -59,8 +59,9 @@ fs::path resolve_model_dir(const std::string& model) {
   const bool looks_like_id = std::count(repo_id.begin(), repo_id.end(), '/') == 1 && repo_id.front() != '/' &&
                              repo_id.front() != '.' && repo_id.back() != '/';
   if (!looks_like_id)
-    throw ModelLoadError(fmt::format("model '{}': no such folder (give a diffusers folder with model_index.json, "
-                                     "or a Hugging Face id ORG/NAME that is in the local cache)",
+    throw ModelLoadError(fmt::format("model '{}': no such folder or file (give a diffusers folder with model_index.json, "
+                                     "a single-file checkpoint, or a Hugging Face id ORG/NAME that is in the local "
+                                     "cache)",
                                      model));
   std::vector<std::string> looked;
   for (const auto& dir : hf_hub_cache_dirs()) {

@@ -14,7 +14,8 @@ namespace dragd3d {
 /// ~/.cache/huggingface/hub. Duplicates removed.
 std::vector<std::filesystem::path> hf_hub_cache_dirs();
 
-/// Resolves `model`: an existing folder is returned as it is; otherwise an id "ORG/NAME"
+/// Resolves `model`: an existing folder (a diffusers folder) or file (a single-file checkpoint,
+/// diffusion/single_file.h) is returned as it is; otherwise an id "ORG/NAME"
 /// (optionally "ORG/NAME@REVISION", a ref name or a commit) is looked up in hf_hub_cache_dirs().
 /// \throw ModelLoadError naming every place it looked and how to point at weights on disk.
 std::filesystem::path resolve_model_dir(const std::string& model);

@@ -5,6 +5,7 @@
 #include <torch/torch.h>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/diffusion/model_source.h"
 
 namespace dragd3d {
 
@@ -19,6 +20,7 @@ StableDiffusionPipeline::StableDiffusionPipeline(CLIPTokenizer tokenizer, CLIPTe
       scheduler_(std::move(scheduler)) {}
 
 StableDiffusionPipeline StableDiffusionPipeline::from_pretrained(const fs::path& model_dir) {
+  if (fs::is_regular_file(model_dir)) return from_source(ModelSource::open(model_dir.string()));
   if (!fs::is_directory(model_dir))
     throw ModelLoadError(fmt::format("{}: not a folder (expected a diffusers model folder)", model_dir.string()));
   for (const char* sub : {"tokenizer", "text_encoder", "unet", "vae", "scheduler"})
@@ -31,6 +33,18 @@ StableDiffusionPipeline StableDiffusionPipeline::from_pretrained(const fs::path&
                                  DDIMScheduler::from_pretrained(model_dir / "scheduler"));
 }
 
+StableDiffusionPipeline StableDiffusionPipeline::from_source(const ModelSource& source) {
+  if (source.single_file() == nullptr) {
+    const auto& dir = source.path();
+    for (const char* sub : {"text_encoder", "unet", "vae", "scheduler"})
+      if (!fs::is_directory(dir / sub))
+        throw ModelLoadError(fmt::format("{}: missing the {}/ folder of a diffusers Stable Diffusion model",
+                                         (dir / sub).string(), sub));
+  }
+  return StableDiffusionPipeline(source.tokenizer(), source.text_encoder(), source.unet(), source.vae(),
+                                 DDIMScheduler(source.scheduler_config()));
+}
+
 void StableDiffusionPipeline::to(c10::Device device, c10::ScalarType dtype) {
   text_encoder_.to(device, dtype);
   unet_.to(device, dtype);
@@ -38,7 +52,7 @@ void StableDiffusionPipeline::to(c10::Device device, c10::ScalarType dtype) {
 }
 
 int64_t StableDiffusionPipeline::vae_scale_factor() const {
-  return int64_t{1} << (static_cast<int64_t>(vae_.config().block_out_channels.size()) - 1);
+  return vae_.config().scale_factor();
 }
 
 at::Tensor StableDiffusionPipeline::encode_prompt(const std::string& prompt) const {
@@ -52,7 +66,8 @@ Txt2ImgResult StableDiffusionPipeline::txt2img(const Txt2ImgOptions& o) {
   torch::NoGradGuard no_grad;
   const int64_t f = vae_scale_factor();
   DRAGD3D_CHECK(o.height > 0 && o.width > 0 && o.height % f == 0 && o.width % f == 0,
-                "txt2img: size {}x{} must be positive multiples of {}", o.width, o.height, f);
+                "txt2img: size {}x{} must be positive multiples of {} (the VAE's scale factor, 2^({} levels − 1))",
+                o.width, o.height, f, vae_.config().block_out_channels.size());
   DRAGD3D_CHECK(o.num_inference_steps >= 1, "txt2img: steps = {} must be at least 1", o.num_inference_steps);
   const auto device = unet_.device();
   const auto dtype = unet_.dtype();
@@ -69,7 +84,7 @@ Txt2ImgResult StableDiffusionPipeline::txt2img(const Txt2ImgOptions& o) {
   // 2. timesteps
   scheduler_.set_timesteps(o.num_inference_steps);
   r.timesteps = scheduler_.timesteps();
-  // 3. initial latents [1, C, H/8, W/8]
+  // 3. initial latents [1, C, H/f, W/f]
   const std::vector<int64_t> shape{1, unet_.config().in_channels, o.height / f, o.width / f};
   at::Tensor latents;
   if (o.latents) {

@@ -23,6 +23,8 @@
 
 namespace dragd3d {
 
+class ModelSource;
+
 struct Txt2ImgOptions {
   std::string prompt;
   std::string negative_prompt;  ///< "" as diffusers' None
@@ -31,7 +33,7 @@ struct Txt2ImgOptions {
   uint64_t seed = 0;            ///< initial latents ~ N(0, 1) from a CPU generator with this seed
   int64_t height = 512, width = 512;
   double eta = 0.0;  ///< DDIM η (0: deterministic)
-  /// Initial latents [1, latent, H/8, W/8] instead of drawing them (reproducing a golden run).
+  /// Initial latents [1, latent, H/f, W/f] (f = vae_scale_factor()) instead of drawing them (reproducing a golden run).
   std::optional<at::Tensor> latents;
   /// Called after each denoising step with (step index from 0, number of steps, timestep).
   std::function<void(int64_t, int64_t, int64_t)> on_step;
@@ -40,7 +42,7 @@ struct Txt2ImgOptions {
 struct Txt2ImgResult {
   at::Tensor image;                            ///< [1, 3, H, W] float32 in [0, 1], CPU
   std::vector<int64_t> timesteps;              ///< the DDIM timesteps used
-  std::vector<at::Tensor> latents_after_step;  ///< [1, latent, H/8, W/8] after each step
+  std::vector<at::Tensor> latents_after_step;  ///< [1, latent, H/f, W/f] after each step
   at::Tensor prompt_embeds, negative_prompt_embeds;  ///< [1, 77, D]
 };
 
@@ -48,7 +50,10 @@ class StableDiffusionPipeline {
  public:
   /// Loads tokenizer/, text_encoder/, unet/, vae/ and scheduler/ of a diffusers folder (the
   /// scheduler config is read as a DDIMScheduler's). \throw ModelLoadError naming the file and key.
+  /// A regular file is read as a single-file checkpoint with the presets (ModelSource).
   static StableDiffusionPipeline from_pretrained(const std::filesystem::path& model_dir);
+  /// The five parts from wherever `source` finds them (a diffusers folder or a single file).
+  static StableDiffusionPipeline from_source(const ModelSource& source);
 
   /// The text encoder's last_hidden_state for `prompt`, tokenized to 77 ids (truncated, padded).
   at::Tensor encode_prompt(const std::string& prompt) const;
@@ -58,6 +63,7 @@ class StableDiffusionPipeline {
 
   /// Moves every model: float32 on the CPU; float16/bfloat16 on CUDA.
   void to(c10::Device device, c10::ScalarType dtype);
+  /// 2^(VAE levels − 1): image side / latent side (AutoencoderKLConfig::scale_factor).
   int64_t vae_scale_factor() const;
 
   const CLIPTokenizer& tokenizer() const { return tokenizer_; }

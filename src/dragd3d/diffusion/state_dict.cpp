@@ -19,6 +19,10 @@ bool is_float_dtype(const std::string& d) { return d == "F32" || d == "F16" || d
 }  // namespace
 
 void load_state_dict_strict(torch::nn::Module& module, const SafeTensorsFile& file, const StateDictOptions& options) {
+  load_state_dict_strict(module, SafeTensorsSource(file), options);
+}
+
+void load_state_dict_strict(torch::nn::Module& module, const TensorSource& file, const StateDictOptions& options) {
   std::unordered_map<std::string, at::Tensor> targets;
   std::vector<std::string> target_order;
   for (const auto& p : module.named_parameters(/*recurse=*/true)) {
@@ -33,17 +37,18 @@ void load_state_dict_strict(torch::nn::Module& module, const SafeTensorsFile& fi
 
   std::vector<std::string> unexpected, mismatched, wrong_dtype, duplicate;
   std::unordered_map<std::string, std::string> source_of;  // module key -> checkpoint key
-  for (const auto& ckey : file.keys()) {
+  for (const auto& ckey : file.keys(target_order)) {
     const std::string mkey = options.rename ? options.rename(ckey) : ckey;
     if (targets.count(mkey) == 0) {
-      if (ignored.count(ckey) == 0 && ignored.count(mkey) == 0) unexpected.push_back(ckey);
+      if (ignored.count(ckey) == 0 && ignored.count(mkey) == 0) unexpected.push_back(file.describe(ckey));
       continue;
     }
-    if (!source_of.emplace(mkey, ckey).second) duplicate.push_back(fmt::format("{} (also {})", ckey, source_of[mkey]));
+    if (!source_of.emplace(mkey, ckey).second)
+      duplicate.push_back(fmt::format("{} (also {})", file.describe(ckey), file.describe(source_of[mkey])));
   }
   std::vector<std::string> missing;
   for (const auto& mkey : target_order)
-    if (source_of.count(mkey) == 0) missing.push_back(mkey);
+    if (source_of.count(mkey) == 0) missing.push_back(file.describe(mkey));
 
   torch::NoGradGuard no_grad;
   std::vector<std::pair<at::Tensor, at::Tensor>> copies;
@@ -52,16 +57,16 @@ void load_state_dict_strict(torch::nn::Module& module, const SafeTensorsFile& fi
     if (it == source_of.end()) continue;
     const std::string& ckey = it->second;
     at::Tensor& dst = targets.at(mkey);
-    const auto& entry = file.entry(ckey);
-    if (dst.is_floating_point() != is_float_dtype(entry.dtype)) {
-      wrong_dtype.push_back(fmt::format("{} (dtype {}, module expects {})", ckey, entry.dtype,
+    const std::string dtype = file.dtype(ckey);
+    if (dst.is_floating_point() != is_float_dtype(dtype)) {
+      wrong_dtype.push_back(fmt::format("{} (dtype {}, module expects {})", file.describe(ckey), dtype,
                                         c10::toString(dst.scalar_type())));
       continue;
     }
     at::Tensor src = file.tensor(ckey);
     if (options.convert) src = options.convert(mkey, src);
     if (src.sizes() != dst.sizes()) {
-      mismatched.push_back(fmt::format("{} (checkpoint {}, module {})", ckey, shape_str(src.sizes()),
+      mismatched.push_back(fmt::format("{} (checkpoint {}, module {})", file.describe(ckey), shape_str(src.sizes()),
                                        shape_str(dst.sizes())));
       continue;
     }
@@ -80,7 +85,7 @@ void load_state_dict_strict(torch::nn::Module& module, const SafeTensorsFile& fi
     if (!duplicate.empty())
       parts.push_back(fmt::format("{} key(s) renamed onto the same module key: {}", duplicate.size(),
                                   fmt::join(duplicate, ", ")));
-    throw ModelLoadError(fmt::format("{}: state dict does not match the model: {}", file.path().string(),
+    throw ModelLoadError(fmt::format("{}: state dict does not match the model: {}", file.origin(),
                                      fmt::join(parts, "; ")));
   }
   for (auto& [dst, src] : copies) dst.copy_(src.to(dst.scalar_type()));

@@ -304,6 +304,15 @@ UNet2DConditionModel UNet2DConditionModel::from_pretrained(const fs::path& unet_
   return UNet2DConditionModel(impl);
 }
 
+UNet2DConditionModel UNet2DConditionModel::from_weights(const UNet2DConditionConfig& config,
+                                                       const TensorSource& weights) {
+  auto impl = std::make_shared<Impl>();
+  impl->module = std::make_shared<diffusers::UNet2DConditionModelImpl>(config);
+  load_state_dict_strict(*impl->module, weights);
+  impl->module->eval();
+  return UNet2DConditionModel(impl);
+}
+
 UNet2DConditionModel UNet2DConditionModel::from_config(const UNet2DConditionConfig& config, uint64_t seed) {
   auto impl = std::make_shared<Impl>();
   impl->module = std::make_shared<diffusers::UNet2DConditionModelImpl>(config);

@@ -25,6 +25,8 @@ class Module;
 
 namespace dragd3d {
 
+class TensorSource;
+
 /// Module outputs by their diffusers name ("conv_in", "down_blocks.0", ...).
 using TensorMap = std::map<std::string, at::Tensor>;
 
@@ -72,6 +74,9 @@ class UNet2DConditionModel {
   /// Loads `<unet_dir>/config.json` and `diffusion_pytorch_model.safetensors` strictly (float32, CPU).
   /// \throw ModelLoadError naming the file and field/key.
   static UNet2DConditionModel from_pretrained(const std::filesystem::path& unet_dir);
+  /// Builds the model from `config` and loads it strictly from `weights` (diffusers key names;
+  /// stored dtypes are converted to float32). \throw ModelLoadError listing every bad key.
+  static UNet2DConditionModel from_weights(const UNet2DConditionConfig& config, const TensorSource& weights);
   /// Random weights (modeling_utils' scheme: N(0, 1/fan_in) weights, O(1) activations), float32, CPU.
   static UNet2DConditionModel from_config(const UNet2DConditionConfig& config, uint64_t seed = 0);
 
