@@ -184,7 +184,7 @@ const Registrar registrar(10, [](CLI::App& parent) {
   args->o_negative = sub->add_option("--negative", args->negative, "Negative prompt (default: the spec's, else \"\")");
   args->o_views = sub->add_option("--views", args->views, "Random cameras per iteration (default: the spec's, else 4)");
   args->o_res = sub->add_option("--res", args->res,
-                                "Training render size, a multiple of 8 (default: the spec's, else 512)");
+                                "Training render size, a multiple of the model's VAE factor, 8 for SD (default: the spec's, else 512)");
   args->o_guidance_scale = sub->add_option("--guidance-scale", args->guidance_scale,
                                            "Classifier-free guidance scale (default: the spec's, else 100)");
   args->o_grad_scale = sub->add_option("--grad-scale", args->grad_scale,

@@ -31,6 +31,7 @@ struct RenderArgs {
   std::string mesh, spec, views = "front,side,back,top", out, background = "white";
   int turntable = 0, res = 512;
   double ambient = 0.15;
+  bool paper_distance = false;
 };
 
 struct Overlays {
@@ -79,6 +80,16 @@ int run_render(const RenderArgs& a) {
     }
   }
 
+  // Framed for people: the object fills each tile (the reference's distance 3 shows it small).
+  if (!a.paper_distance) {
+    std::vector<Eigen::MatrixXd> sets = {apply_normalisation(mesh.V, normalisation)};
+    if (!ov.targets.empty()) {
+      Eigen::MatrixXd T(static_cast<Eigen::Index>(ov.targets.size()), 3);
+      for (size_t i = 0; i < ov.targets.size(); ++i) T.row(static_cast<Eigen::Index>(i)) = ov.targets[i].transpose();
+      sets.push_back(T);
+    }
+    cams = frame_views(cams, sets);
+  }
   const RenderMesh rmesh = make_render_mesh(mesh, normalisation);
   RenderOptions opt = preview_options();
   opt.ambient = a.ambient;
@@ -140,6 +151,9 @@ Registrar reg(40, [](CLI::App& parent) {
   sub->add_option("--res", args->res, "Resolution of each view (pixels)")->capture_default_str();
   sub->add_option("--out", args->out, "Contact sheet path (default: <mesh stem>_views.png)");
   sub->add_option("--background", args->background, "white or black")->capture_default_str();
+  sub->add_flag("--paper-distance", args->paper_distance,
+                "Cameras at the reference's distance 3 (the training views) instead of framing the object so it "
+                "fills each tile");
   sub->add_option("--ambient", args->ambient, "Ambient light added to the point light at the camera")
       ->capture_default_str();
   return std::make_pair(sub, Action([args]() { return run_render(*args); }));

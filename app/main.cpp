@@ -14,6 +14,9 @@
 #include "dragd3d/core/threads.h"
 #include "dragd3d/geometry/parallel.h"
 
+// OpenMP threads wait passively (core/threads.h): a busy second core does not stall every step.
+DRAGD3D_OPENMP_PASSIVE_WAIT();
+
 int main(int argc, char** argv) {
   dragd3d::configure_allocator();
   CLI::App cli{"dragd3d " DRAGD3D_VERSION

@@ -453,6 +453,9 @@ bool take_flag(const char* arg, const char* name, std::string& value) {
 
 }  // namespace
 
+// OpenMP threads wait passively (core/threads.h): a busy second core does not stall every step.
+DRAGD3D_OPENMP_PASSIVE_WAIT();
+
 int main(int argc, char** argv) {
   dragd3d::configure_allocator();  // as the CLI (app/main.cpp): large blocks are reused, not re-faulted
   std::vector<char*> rest{argv[0]};

@@ -185,6 +185,9 @@ int run(const Flags& f) {
 
 }  // namespace
 
+// OpenMP threads wait passively (core/threads.h): a busy second core does not stall every step.
+DRAGD3D_OPENMP_PASSIVE_WAIT();
+
 int main(int argc, char** argv) {
   try {
     return run(parse(argc, argv));

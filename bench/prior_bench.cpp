@@ -118,6 +118,9 @@ BENCHMARK(BM_PriorIteration)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(3.0);
 
+// OpenMP threads wait passively (core/threads.h): a busy second core does not stall every step.
+DRAGD3D_OPENMP_PASSIVE_WAIT();
+
 int main(int argc, char** argv) {
   configure_allocator();  // as the CLI
   at::set_num_threads(thread_count());

@@ -15,6 +15,7 @@
 
 #include "deform_test_util.h"
 #include "dragd3d/deform/edit_spec.h"
+#include "dragd3d/deform/rotation6d.h"
 #include "dragd3d/mesh/mesh_io.h"
 #include "support/fixtures.h"
 #include "support/gradcheck.h"
@@ -100,6 +101,46 @@ TEST(EditChain, GradcheckWholeMeshWithTranslation) {
         Edit bad(V, F, hs);
       },
       InvalidInput);
+}
+
+// Optimiser::AdanProx logs the same objective as Adan (the step's terms at the same parameters)
+// and lands boundary faces exactly on the identity, where the kink of L_bd's ‖s_f − s_I‖ holds
+// them; Adan's gradient steps never land there (they jump across it).
+TEST(EditOptimiser, ProximalStepKeepsTheObjectiveAndLandsOnTheKink) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::grid_mesh(10, 10, V, F);
+  EditSettings s = test::grid_edit_settings(V, F, 0.35);
+  EXPECT_EQ(s.optimiser, Optimiser::AdanProx);  // the default
+  Edit prox(V, F, s);
+  s.optimiser = Optimiser::Adan;
+  Edit adan(V, F, s);
+  const LossTerms a0 = adan.step(), p0 = prox.step();
+  EXPECT_NEAR(p0.total, a0.total, 1e-13 * a0.total);
+  EXPECT_NEAR(p0.reg, a0.reg, 1e-13);
+  EXPECT_NEAR(p0.boundary, a0.boundary, 1e-13);
+  for (int i = 0; i < 300; ++i) prox.step(), adan.step();
+  auto at_identity = [](Edit& e) {
+    const at::Tensor S = e.parameters().stretch.detach();
+    int count = 0;
+    for (int f : e.roi().boundary_faces) {
+      bool same = true;
+      for (int k = 0; k < 6; ++k) same &= S[f][k].item<double>() == kIdentityStretch6d[k];
+      count += same;
+    }
+    return count;
+  };
+  const int p_id = at_identity(prox), a_id = at_identity(adan);
+  std::printf("boundary faces exactly at the identity stretch after 301 steps: adan_prox %d, adan %d of %zu\n", p_id,
+              a_id, prox.roi().boundary_faces.size());
+  EXPECT_GT(p_id, 0);
+  EXPECT_EQ(a_id, 0);
+  // The objective the step logs is the one losses() differentiates.
+  const LossTerms e = prox.evaluate();
+  EXPECT_NEAR(e.total, prox.losses(prox.parameters(), false).total.item<double>(), 1e-12 * e.total);
+  EXPECT_THROW(parse_optimiser("sgd"), InvalidInput);
+  EXPECT_EQ(parse_optimiser(to_string(Optimiser::Adan)), Optimiser::Adan);
+  EXPECT_EQ(parse_optimiser(to_string(Optimiser::AdanProx)), Optimiser::AdanProx);
 }
 
 TEST(Edit, IdentityStartReproducesInputAndRejectsBadHandles) {

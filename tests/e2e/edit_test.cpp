@@ -239,7 +239,7 @@ TEST_F(BadSpec, IterationsNotPositive) {
 }
 TEST_F(BadSpec, PriorFields) {
   expect_error(spec_with(kGoodHandle, R"(, "views": 0)"), "views = 0: expected an integer in [1, 64]");
-  expect_error(spec_with(kGoodHandle, R"(, "resolution": 36)"), "resolution = 36: expected a multiple of 8");
+  expect_error(spec_with(kGoodHandle, R"(, "resolution": 0)"), "resolution = 0: expected an integer in [1, 4096]");
   expect_error(spec_with(kGoodHandle, R"(, "t_range": [0.9, 0.1])"), "t_range = [0.9, 0.1]");
   expect_error(spec_with(kGoodHandle, R"(, "t_range": 0.5)"), "t_range must be [t_min, t_max]");
   expect_error(spec_with(kGoodHandle, R"(, "dtype": "float8")"), "dtype = \"float8\"");

@@ -55,7 +55,7 @@ TEST(RenderCli, ChairContactSheetWithOverlays) {
   const auto sheet = tmp / "sheet.png";
   const auto r = test::run_command(test::dragd3d_binary().string() + " render " + (dir / "mesh.obj").string() +
                                    " --spec " + (dir / "edit.json").string() +
-                                   " --views front,side,back,top --res 256 --out " + sheet.string());
+                                   " --views front,side,back,top --res 256 --paper-distance --out " + sheet.string());
   ASSERT_EQ(r.exit_code, 0) << r.out;
   const Png img = load_png(sheet);
   // 4 tiles of 256² in a row, 4-pixel gaps around and between them.

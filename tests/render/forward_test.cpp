@@ -158,13 +158,24 @@ TEST(RenderForward, MixedTexturedAndMaterialFacesAndVertexColours) {
   for (int c = 0; c < 3; ++c) EXPECT_NEAR(px(left, c), 0.25, 1e-12);
   EXPECT_NEAR(px(right, 0), 0.9, 1e-12);
   EXPECT_NEAR(px(right, 1), 0.5, 1e-12);
-  // Vertex colours (no texture): linear interpolation of the corners' colours.
-  mesh.texture = at::Tensor();
+  // Vertex colours multiply the albedo: the texture of textured faces, face_albedo of the others.
   mesh.vertex_colors = at::zeros({6, 3}, at::kDouble);
   mesh.vertex_colors.select(1, 2).fill_(0.6);
+  mesh.vertex_colors.select(1, 0).fill_(0.5);
+  r = render_full(mesh, {cam}, o);
+  EXPECT_NEAR(px(left, 2), 0.25 * 0.6, 1e-12);
+  EXPECT_NEAR(px(left, 1), 0.0, 1e-12);
+  EXPECT_NEAR(px(right, 0), 0.9 * 0.5, 1e-12);
+  EXPECT_NEAR(px(right, 2), 0.5 * 0.6, 1e-12);
+  // No texture: the same product (per-pixel albedo), and with face_albedo 1 the colours alone.
+  mesh.texture = at::Tensor();
+  r = render_full(mesh, {cam}, o);
+  EXPECT_NEAR(px(right, 0), 0.9 * 0.5, 1e-12);
+  EXPECT_NEAR(px(right, 2), 0.5 * 0.6, 1e-12);
+  mesh.face_albedo.fill_(1.0);
   r = render_full(mesh, {cam}, o);
   EXPECT_NEAR(px(right, 2), 0.6, 1e-12);
-  EXPECT_NEAR(px(right, 0), 0.0, 1e-12);
+  EXPECT_NEAR(px(right, 0), 0.5, 1e-12);
 }
 
 // Coverage of a white quad on black (linear output, unlit): the antialiased value of each pixel

@@ -1,7 +1,8 @@
 // Gradients of image losses against central finite differences (float64, tests/support/
 // gradcheck.h): perspective-correct barycentrics w.r.t. clip coordinates, vertex positions with
 // interior-only motion (barycentrics, UVs, texture slope, normals, lighting), vertex positions
-// with silhouette motion (the antialiasing path), and the texture.
+// with silhouette motion (the antialiasing path), the texture, and a texture array (several
+// materials' textures).
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
@@ -153,6 +154,63 @@ TEST(RenderGradient, Texture) {
   const auto r = test::gradcheck(f, tex0, o);
   EXPECT_LT(r.rel_error, 1e-5) << r.report;
   EXPECT_GT(r.max_abs_numeric, 1e-2);
+}
+
+// The multi-material path: a texture array of two layers of different sizes (faces 0–3 sample
+// layer 0, faces 4–5 layer 1, faces 6–7 none: their Kd), each textured face scaled by its
+// factor (glTF's baseColorFactor). Gradients w.r.t. every texel of the array, and w.r.t. a vertex
+// position (through the UVs: each layer's own texel slope).
+RenderMesh texture_array_grid(const torch::Tensor& texels, const torch::Tensor& layout) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  grid(V, F);
+  RenderMesh mesh = make_render_mesh(V, F, at::kDouble);
+  mesh.UV = mesh.V.slice(1, 0, 2).detach() / 1.2 + 0.5;
+  mesh.FUV = mesh.F.clone();
+  mesh.texture = texels;
+  mesh.texture_layout = layout;
+  mesh.face_textured = torch::tensor({0, 0, 0, 0, 1, 1, -1, -1}, torch::kLong);
+  mesh.texture_factor = torch::ones({8, 3}, torch::kFloat64);
+  mesh.texture_factor[4] = torch::tensor({0.9, 0.6, 0.8}, torch::kFloat64);
+  mesh.face_albedo[6] = torch::tensor({0.7, 0.3, 0.2}, torch::kFloat64);
+  return mesh;
+}
+
+TEST(RenderGradient, TextureArrayTexelsAndPositions) {
+  at::manual_seed(11);
+  const TextureArray a = pack_textures({torch::rand({4, 3, 3}, torch::kFloat64) * 0.5 + 0.2,
+                                        torch::rand({3, 5, 3}, torch::kFloat64) * 0.5 + 0.2});
+  ASSERT_EQ(a.texels.size(0), 4 * 3 + 3 * 5);
+  RenderOptions opt;
+  opt.ambient = 0.1;
+  opt.light_power = 2.0;
+  opt.background = {0.2, 0.2, 0.2};
+  const RenderMesh mesh = texture_array_grid(a.texels, a.layout);
+  auto f = [&](const torch::Tensor& texels) {
+    RenderMesh m = mesh;
+    m.texture = texels;
+    return weighted_sum(render(m, {oblique(20)}, opt), 17);
+  };
+  test::GradcheckOptions o;
+  o.eps = 1e-6;
+  const auto r = test::gradcheck(f, a.texels, o);
+  EXPECT_LT(r.rel_error, 1e-5) << r.report;
+  EXPECT_GT(r.max_abs_numeric, 1e-2);
+  // Both layers receive gradient (layer 1 starts at texel 12).
+  const torch::Tensor texels = a.texels.clone().requires_grad_(true);
+  const torch::Tensor g = torch::autograd::grad({f(texels)}, {texels})[0];
+  EXPECT_GT(g.slice(0, 0, 12).abs().max().item<double>(), 1e-3);
+  EXPECT_GT(g.slice(0, 12).abs().max().item<double>(), 1e-3);
+
+  const torch::Tensor base = mesh.V.detach().clone();
+  const torch::Tensor onehot = torch::zeros({9, 1}, torch::kFloat64).index_fill_(0, torch::tensor({4}), 1.0);
+  auto h = [&](const torch::Tensor& x) {
+    const torch::Tensor Vx = base + onehot * x.unsqueeze(0);
+    return weighted_sum(render(mesh.with_positions(Vx), {oblique(24)}, opt), 19);
+  };
+  const auto rp = test::gradcheck(h, torch::tensor({0.03, -0.02, 0.05}, torch::kFloat64), o);
+  EXPECT_LT(rp.rel_error, 1e-4) << rp.report;
+  EXPECT_GT(rp.max_abs_numeric, 1e-2);
 }
 
 // shade() on its own, for every attribute layout: gradients w.r.t. positions, vertex or face

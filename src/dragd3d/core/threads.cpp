@@ -1,8 +1,11 @@
 #include "dragd3d/core/threads.h"
 
+#include <alloca.h>
 #include <malloc.h>
+#include <unistd.h>
 
 #include <cstdlib>
+#include <cstring>
 #include <string>
 #include <thread>
 
@@ -28,5 +31,24 @@ void configure_allocator() {
   mallopt(M_MMAP_THRESHOLD, 1 << 30);
   mallopt(M_TRIM_THRESHOLD, 1 << 30);
 }
+
+namespace detail {
+
+void openmp_wait_policy_preinit(int /*argc*/, char** argv, char** envp) {
+  // No allocation here: libc is not initialised yet.
+  if (!argv || !envp) return;
+  size_t n = 0;
+  for (; envp[n]; ++n)
+    if (std::strncmp(envp[n], "OMP_WAIT_POLICY=", 16) == 0 || std::strncmp(envp[n], "GOMP_SPINCOUNT=", 15) == 0) return;
+  char** env = static_cast<char**>(alloca((n + 2) * sizeof(char*)));
+  for (size_t i = 0; i < n; ++i) env[i] = envp[i];
+  static char passive[] = "OMP_WAIT_POLICY=passive";
+  env[n] = passive;
+  env[n + 1] = nullptr;
+  execve("/proc/self/exe", argv, env);
+  // Only reached when the re-execution failed (no /proc): go on with libgomp's default policy.
+}
+
+}  // namespace detail
 
 }  // namespace dragd3d

@@ -7,6 +7,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "dragd3d/core/check.h"
+
 namespace dragd3d {
 
 Adan::Adan(std::vector<torch::Tensor> params, AdanOptions defaults)
@@ -25,6 +27,15 @@ void Adan::set_learning_rate(double lr) {
 
 double adan_learning_rate(double lr, int64_t iteration, double decay) {
   return lr * std::pow(10.0, -decay * static_cast<double>(iteration));
+}
+
+torch::Tensor Adan::denominator(const torch::Tensor& p) const {
+  const auto it = states_.find(p.unsafeGetTensorImpl());
+  DRAGD3D_CHECK(it != states_.end() && it->second.n.defined(), "Adan::denominator: the parameter has not been stepped");
+  const auto& o = static_cast<const AdanOptions&>(param_groups().front().options());
+  const double bc3 = 1 - std::pow(o.beta3(), static_cast<double>(step_));
+  torch::NoGradGuard no_grad;
+  return it->second.n.sqrt() / std::sqrt(bc3) + o.eps();
 }
 
 torch::Tensor Adan::step(LossClosure closure) {

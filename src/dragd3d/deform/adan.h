@@ -53,6 +53,12 @@ class Adan : public torch::optim::Optimizer {
   /// Steps taken so far.
   int64_t steps() const { return step_; }
 
+  /// The denominator √(n_k/(1−β3^k)) + ε of `p`'s last step (same shape as p): the step was
+  /// lr·(…)/denominator, i.e. Adan preconditions with the metric diag(denominator/lr). The
+  /// proximal steps of edit.h take their metric from it. \throw InvalidInput when p has not
+  /// been stepped.
+  torch::Tensor denominator(const torch::Tensor& p) const;
+
  private:
   struct State {
     torch::Tensor m, v, n, previous_grad;

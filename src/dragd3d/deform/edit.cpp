@@ -40,7 +40,52 @@ Eigen::MatrixXd to_matrix(const at::Tensor& t) {
 
 at::Tensor vec_tensor(const std::vector<double>& v) { return torch::tensor(v, kF64); }
 
+// The proximal operator of u·‖x − ref‖ (a row of k numbers) in the metric diag(a):
+// argmin_x ½ Σ_j a_j (x_j − y_j)² + u‖x − ref‖. With c = y − ref: x = ref when ‖a∘c‖ ≤ u (the
+// kink holds it); else x_j − ref_j = a_j c_j ρ/(a_j ρ + u), where ρ = ‖x − ref‖ is the root of
+// Σ_j (a_j c_j/(a_j ρ + u))² = 1 in (0, ‖c‖] (decreasing in ρ; > 1 at 0, < 1 at ‖c‖):
+// safeguarded Newton.
+void proximal_group(double* x, const double* ref, const double* a, double u, int k) {
+  double c[9], ac2 = 0, c2 = 0;
+  for (int j = 0; j < k; ++j) {
+    c[j] = x[j] - ref[j];
+    ac2 += a[j] * a[j] * c[j] * c[j];
+    c2 += c[j] * c[j];
+  }
+  if (ac2 <= u * u) {
+    for (int j = 0; j < k; ++j) x[j] = ref[j];
+    return;
+  }
+  double lo = 0, hi = std::sqrt(c2), rho = hi;
+  for (int it = 0; it < 100; ++it) {
+    double h = 0, dh = 0;
+    for (int j = 0; j < k; ++j) {
+      const double q = a[j] * rho + u, t = a[j] * c[j] / q;
+      h += t * t;
+      dh -= 2 * t * t * a[j] / q;
+    }
+    if (h > 1) lo = rho;
+    else hi = rho;
+    double next = rho - (h - 1) / dh;
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    if (std::abs(next - rho) <= 1e-15 * hi) {
+      rho = next;
+      break;
+    }
+    rho = next;
+  }
+  for (int j = 0; j < k; ++j) x[j] = ref[j] + a[j] * c[j] * rho / (a[j] * rho + u);
+}
+
 }  // namespace
+
+Optimiser parse_optimiser(const std::string& name, const std::string& field) {
+  if (name == "adan_prox") return Optimiser::AdanProx;
+  if (name == "adan") return Optimiser::Adan;
+  throw InvalidInput(fmt::format("{} = \"{}\": expected \"adan_prox\" or \"adan\"", field, name));
+}
+
+std::string to_string(Optimiser optimiser) { return optimiser == Optimiser::Adan ? "adan" : "adan_prox"; }
 
 Edit::~Edit() = default;
 
@@ -147,6 +192,22 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   for (int f : roi_.boundary_faces) bf[f] = 1.0 / static_cast<double>(roi_.boundary_faces.size());
   bd_face_w_ = vec_tensor(bf);
 
+  proximal_ = s.optimiser == Optimiser::AdanProx && s.reg_norm == RegNorm::L2;
+  if (proximal_) {
+    const bool bd = nb > 0;
+    auto identity_weights = [&](const std::vector<double>& reg_w) {
+      std::vector<double> u(m);
+      for (int64_t i = 0; i < m; ++i) u[i] = (any(reg_w) ? reg_w[i] : 0.0) + (bd ? s.lambda_boundary * bf[i] : 0.0);
+      return u;
+    };
+    if (free) {
+      prox_free_w_ = identity_weights(rf);
+    } else {
+      prox_rot_w_ = identity_weights(rf);
+      prox_str_w_ = identity_weights(sf);
+    }
+  }
+
   // L_user data.
   const int64_t h = static_cast<int64_t>(s.handles.size());
   handle_corners_ = torch::empty({h, 3}, kI64);
@@ -185,6 +246,10 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
 }  // namespace
 
 Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, StageTimes* times) {
+  return losses(p, with_prior, times, false);
+}
+
+Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, StageTimes* times, bool proximal) {
   const EditSettings& s = settings_;
   const auto t0 = std::chrono::steady_clock::now();
   LossTensors f;
@@ -198,23 +263,47 @@ Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, Stage
   static const at::Tensor kRotI = torch::tensor(std::vector<double>(kIdentityRotation6d, kIdentityRotation6d + 6), kF64);
   static const at::Tensor kStrI = torch::tensor(std::vector<double>(kIdentityStretch6d, kIdentityStretch6d + 6), kF64);
   static const at::Tensor kFreeI = torch::eye(3, kF64).reshape({9});
-  if (free) {
-    f.reg = difference_norm_loss(p.free, graph_, rot_pair_w_, kFreeI, rot_face_w_, s.reg_norm);
-  } else {
-    f.reg = difference_norm_loss(p.rotation, {rot_pair_w_, kRotI, rot_face_w_}, p.stretch,
-                                 {str_pair_w_, kStrI, str_face_w_}, graph_, s.reg_norm);
-  }
-  if (bd_vertices_.numel() > 0) {
-    f.boundary = (f.V.index_select(0, bd_vertices_) - bd_rest_).square().mean();
+  const bool has_boundary = bd_vertices_.numel() > 0;
+  if (!proximal) {  // the released code's loss, every term with its gradient
     if (free) {
-      f.boundary = f.boundary + difference_norm_loss(p.free, graph_, {}, kFreeI, bd_face_w_, s.reg_norm);
+      f.reg = difference_norm_loss(p.free, graph_, rot_pair_w_, kFreeI, rot_face_w_, s.reg_norm);
     } else {
-      f.boundary = f.boundary +
-                   difference_norm_loss(p.stretch, graph_, {}, kStrI, bd_face_w_, s.reg_norm) +
-                   difference_norm_loss(p.rotation, graph_, {}, kRotI, bd_face_w_, s.reg_norm);
+      f.reg = difference_norm_loss(p.rotation, {rot_pair_w_, kRotI, rot_face_w_}, p.stretch,
+                                   {str_pair_w_, kStrI, str_face_w_}, graph_, s.reg_norm);
     }
-  } else {
-    f.boundary = torch::zeros({}, kF64);
+    if (has_boundary) {
+      f.boundary = (f.V.index_select(0, bd_vertices_) - bd_rest_).square().mean();
+      if (free) {
+        f.boundary = f.boundary + difference_norm_loss(p.free, graph_, {}, kFreeI, bd_face_w_, s.reg_norm);
+      } else {
+        f.boundary = f.boundary +
+                     difference_norm_loss(p.stretch, graph_, {}, kStrI, bd_face_w_, s.reg_norm) +
+                     difference_norm_loss(p.rotation, graph_, {}, kRotI, bd_face_w_, s.reg_norm);
+      }
+    } else {
+      f.boundary = torch::zeros({}, kF64);
+    }
+  } else {  // the same values; the identity terms without a gradient (proximal_step() steps them)
+    if (free) {
+      f.reg = difference_norm_loss(p.free, graph_, rot_pair_w_, kFreeI, at::Tensor(), s.reg_norm);
+    } else {
+      f.reg = difference_norm_loss(p.rotation, {rot_pair_w_, kRotI, at::Tensor()}, p.stretch,
+                                   {str_pair_w_, kStrI, at::Tensor()}, graph_, s.reg_norm);
+    }
+    f.boundary = has_boundary ? (f.V.index_select(0, bd_vertices_) - bd_rest_).square().mean() : torch::zeros({}, kF64);
+    // Constants here (no graph); added with grad mode on so the neighbour terms keep theirs.
+    auto identity = [&](const at::Tensor& P, const at::Tensor& ref, const at::Tensor& w) {
+      torch::NoGradGuard no_grad;
+      return w.defined() ? difference_norm_loss(P.detach(), graph_, {}, ref, w, s.reg_norm) : torch::zeros({}, kF64);
+    };
+    if (free) {
+      f.reg = f.reg + identity(p.free, kFreeI, rot_face_w_);
+      if (has_boundary) f.boundary = f.boundary + identity(p.free, kFreeI, bd_face_w_);
+    } else {
+      f.reg = f.reg + (identity(p.rotation, kRotI, rot_face_w_) + identity(p.stretch, kStrI, str_face_w_));
+      if (has_boundary)
+        f.boundary = f.boundary + (identity(p.stretch, kStrI, bd_face_w_) + identity(p.rotation, kRotI, bd_face_w_));
+    }
   }
   f.total = s.lambda_user * f.user + f.reg + s.lambda_boundary * f.boundary;
   if (times) times->poisson = ms_since(t0);
@@ -281,18 +370,43 @@ LossTerms Edit::step() {
   optimizer_->set_learning_rate(adan_learning_rate(settings_.learning_rate, iteration_, settings_.lr_decay));
   optimizer_->zero_grad();
   StageTimes stages;
-  LossTensors f = losses(params_, true, &stages);
+  LossTensors f = losses(params_, true, &stages, proximal_);
   auto t1 = std::chrono::steady_clock::now();
   f.total.backward();
   stages.backward = ms_since(t1);
   LossTerms t = terms_of(f);
   t1 = std::chrono::steady_clock::now();
   optimizer_->step();
+  if (proximal_) proximal_step(t.learning_rate);
   stages.optimiser = ms_since(t1);
   ++iteration_;
   t.stages = stages;
   t.milliseconds = ms_since(t0);
   return t;
+}
+
+void Edit::proximal_step(double lr) {
+  torch::NoGradGuard no_grad;
+  auto block = [&](at::Tensor& P, const double* ref, const std::vector<double>& u) {
+    if (!P.grad().defined()) return;  // not stepped (no gradient reached it)
+    const at::Tensor D = optimizer_->denominator(P).contiguous();
+    const int k = static_cast<int>(P.size(1));
+    double* x = P.data_ptr<double>();
+    const double* d = D.data_ptr<double>();
+    double a[9];
+    for (int64_t i = 0; i < P.size(0); ++i) {
+      if (u[i] <= 0) continue;
+      for (int j = 0; j < k; ++j) a[j] = d[k * i + j] / lr;
+      proximal_group(x + k * i, ref, a, u[i], k);
+    }
+  };
+  static const double kFreeIdentity[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  if (params_.free.defined()) {
+    block(params_.free, kFreeIdentity, prox_free_w_);
+  } else {
+    block(params_.rotation, kIdentityRotation6d, prox_rot_w_);
+    block(params_.stretch, kIdentityStretch6d, prox_str_w_);
+  }
 }
 
 LossTerms Edit::evaluate() {

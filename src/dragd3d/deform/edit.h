@@ -64,6 +64,30 @@ struct PriorInput {
   StageTimes* times = nullptr;
 };
 
+/// How an iteration steps the parameters. Under reg_norm l2 the identity terms — L_bd's
+/// boundary-face terms mean‖s_f − s_I‖ + ‖r_f − r_I‖ and the mode's / mask's c, d terms — are
+/// non-squared norms whose minimum is a kink at the identity; λ_bd = 100 makes the boundary faces'
+/// kink the stiffest part of L_total. A gradient step cannot settle on a kink: with the released
+/// code's Adan the boundary faces jump across it every iteration, L_bd alternates between two
+/// values (a period-2 limit cycle, e.g. 7e-5 ↔ 3.4e-4 on the elephant example) and the result
+/// depends on the parity of the iteration count.
+enum class Optimiser {
+  /// Proximal Adan (default): Adan on the differentiable rest of L_total, then the exact
+  /// proximal step of the identity terms in Adan's own metric diag(denominator/lr) (a per-face
+  /// group soft-threshold). Same objective, same minimisers (the fixed points are those of
+  /// 0 ∈ ∇smooth + ∂identity, with Adan's m̂ for ∇smooth), but the faces whose optimum is the
+  /// identity land on it exactly and stay, so the loss converges. Under reg_norm squared
+  /// (smooth terms) it is the same as Adan.
+  AdanProx,
+  /// The released code: Adan on the whole L_total, the identity terms through their
+  /// subgradient (the paper's reproduction; ends in the limit cycle above).
+  Adan,
+};
+
+/// "adan_prox" / "adan". \throw InvalidInput naming `field` on another name.
+Optimiser parse_optimiser(const std::string& name, const std::string& field = "optimiser");
+std::string to_string(Optimiser optimiser);
+
 /// A differentiable extra loss (e.g. the diffusion prior of DESIGN §1.4) added to L_total as is.
 /// Return an undefined tensor to add nothing this iteration.
 using PriorTerm = std::function<at::Tensor(const PriorInput&)>;
@@ -80,6 +104,7 @@ struct EditSettings {
   Parameterisation parameterisation = Parameterisation::RotationStretch;
   BoundaryMode boundary = BoundaryMode::Soft;
   double learning_rate = 0.005, lr_decay = 0.0002;  ///< lr·10^(−lr_decay·iteration)
+  Optimiser optimiser = Optimiser::AdanProx;
   std::string device = "cpu";              ///< where the prior's tensors live; geometry stays on the CPU
   PriorTerm prior;                         ///< optional extra loss (none: geometry-only)
 };
@@ -158,6 +183,11 @@ class Edit {
 
  private:
   LossTerms terms_of(const LossTensors& f) const;
+  // losses(); `proximal`: the identity terms enter value only (no gradient), as step() needs them
+  // under Optimiser::AdanProx.
+  LossTensors losses(const DeformParameters& p, bool with_prior, StageTimes* times, bool proximal);
+  // The identity terms' proximal step after an Adan step at learning rate `lr`.
+  void proximal_step(double lr);
 
   EditSettings settings_;
   Eigen::MatrixXd V_input_;
@@ -170,6 +200,10 @@ class Edit {
   FaceWeights weights_;
   at::Tensor rot_pair_w_, rot_face_w_, str_pair_w_, str_face_w_;  // regulariser coefficients
   at::Tensor bd_vertices_, bd_rest_, bd_face_w_;                   // L_bd data
+  bool proximal_ = false;  // Optimiser::AdanProx with reg_norm l2: the identity terms take proximal steps
+  // Per parameter block (rotation, stretch; or free): the identity terms' total weight per face
+  // (λ_bd·L_bd's boundary-face weight + L_reg's identity weight), the proximal step's data.
+  std::vector<double> prox_rot_w_, prox_str_w_, prox_free_w_;
   at::Tensor handle_corners_, handle_bary_, handle_targets_;       // L_user data (normalised)
   at::Tensor full_rest_n_;                                         // [n, 3] normalised full mesh
   at::Tensor vertex_to_full_;

@@ -268,7 +268,8 @@ const std::map<std::string, std::vector<std::string>>& edit_spec_key_sets() {
        {"$schema", "description", "mesh", "prompt", "negative_prompt", "handles", "reference_view", "normalisation",
         "region", "rigid", "mode", "front_azimuth_deg", "weights", "reg_norm", "parameterisation", "boundary",
         "prior", "model", "views", "resolution", "guidance_scale", "grad_scale", "t_range", "dtype",
-        "vae_checkpointing", "iterations", "target_schedule", "seed", "device", "learning_rate", "lr_decay", "preview_every",
+        "vae_checkpointing", "iterations", "target_schedule", "seed", "device", "learning_rate", "lr_decay", "optimiser",
+        "preview_every",
         "frame_every", "output"}},
       {"target_schedule[]", {"iteration", "targets"}},
       {"handles[]",
@@ -295,8 +296,9 @@ void validate_edit_spec(const EditSpec& s) {
     r.fail("device", fmt::format(" = \"{}\": expected \"cpu\", \"cuda\" or \"cuda:N\"", s.device));
   if (s.handles.empty()) r.fail("handles", " must list at least one handle");
   if (s.views < 1 || s.views > 64) r.fail("views", fmt::format(" = {}: expected 1 to 64 cameras", s.views));
-  if (s.resolution < 8 || s.resolution % 8 != 0 || s.resolution > 4096)
-    r.fail("resolution", fmt::format(" = {}: expected a multiple of 8 (the VAE's factor) up to 4096", s.resolution));
+  // The multiple the model's VAE needs (8 for SD) is checked against the model (DiffusionPrior).
+  if (s.resolution < 1 || s.resolution > 4096)
+    r.fail("resolution", fmt::format(" = {}: expected 1 to 4096 pixels", s.resolution));
   if (!(s.t_min >= 0 && s.t_min <= s.t_max && s.t_max <= 1))
     r.fail("t_range", fmt::format(" = [{}, {}]: expected 0 <= t_min <= t_max <= 1", s.t_min, s.t_max));
   if (!(s.guidance_scale >= 0)) r.fail("guidance_scale", fmt::format(" = {} must be >= 0", s.guidance_scale));
@@ -418,7 +420,7 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
     return static_cast<int>(k);
   };
   if (j.contains("views")) s.views = count("views", 1, 64);
-  if (j.contains("resolution")) s.resolution = count("resolution", 8, 4096);
+  if (j.contains("resolution")) s.resolution = count("resolution", 1, 4096);
   if (j.contains("guidance_scale")) s.guidance_scale = r.non_negative(j["guidance_scale"], "guidance_scale");
   if (j.contains("grad_scale")) s.grad_scale = r.non_negative(j["grad_scale"], "grad_scale");
   if (j.contains("t_range")) {
@@ -467,6 +469,8 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
   if (j.contains("device")) s.device = r.string(j["device"], "device");
   if (j.contains("learning_rate")) s.learning_rate = r.positive(j["learning_rate"], "learning_rate");
   if (j.contains("lr_decay")) s.lr_decay = r.non_negative(j["lr_decay"], "lr_decay");
+  if (j.contains("optimiser"))
+    s.optimiser = rethrow_as_field(r, [&] { return parse_optimiser(r.string(j["optimiser"], "optimiser")); });
   if (j.contains("output")) {
     const std::string o = r.string(j["output"], "output");
     if (o.empty()) r.fail("output", " must not be empty");
@@ -659,6 +663,7 @@ ResolvedEdit resolve_edit_spec(const EditSpec& spec, const Mesh& mesh) {
   s.boundary = spec.boundary;
   s.learning_rate = spec.learning_rate;
   s.lr_decay = spec.lr_decay;
+  s.optimiser = spec.optimiser;
   s.device = spec.device;
   return out;
 }
@@ -729,6 +734,7 @@ json resolved_spec_json(const EditSpec& spec, const ResolvedEdit& res) {
   j["device"] = spec.device;
   j["learning_rate"] = spec.learning_rate;
   j["lr_decay"] = spec.lr_decay;
+  j["optimiser"] = to_string(spec.optimiser);
   j["preview_every"] = spec.preview_every;
   j["frame_every"] = spec.frame_every;
   j["output"] = fs::absolute(spec.output).lexically_normal().string();

@@ -95,7 +95,7 @@ struct EditSpec {
   std::string model = "stabilityai/stable-diffusion-2-1-base";
   // The diffusion prior (DESIGN §1.4–1.6).
   int views = 4;                   ///< random cameras per iteration
-  int resolution = 512;            ///< training render size (a multiple of 8)
+  int resolution = 512;            ///< training render size (a multiple of the model's VAE factor, 8 for SD)
   double guidance_scale = 100;     ///< classifier-free guidance
   double grad_scale = 2e-5;        ///< DDS/SDS gradient scale
   double t_min = 0.02, t_max = 0.98;  ///< t_range, fractions of the training timesteps
@@ -109,6 +109,7 @@ struct EditSpec {
   std::uint64_t seed = 0;
   std::string device = "cpu";
   double learning_rate = 0.005, lr_decay = 0.0002;
+  Optimiser optimiser = Optimiser::AdanProx;  ///< "adan_prox" (converges) or "adan" (the released code's dynamics)
   std::filesystem::path output;  ///< default: out/<spec file stem> beside the spec
 };
 

@@ -33,6 +33,7 @@ namespace {
 
 constexpr const char* kViews = "front,side,back,top";
 constexpr const char* kFramePattern = "frame_%06d.png";
+constexpr double kPreviewFill = 0.85;  // previews are framed by the input, with room for the motion
 
 at::Tensor positions_tensor(const Eigen::MatrixXd& V, const Normalisation& n) {
   const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> Vn = apply_normalisation(V, n);
@@ -110,6 +111,7 @@ struct EditOutputs::Impl {
   std::vector<Camera> cameras;     // preview / frame views
   std::vector<int> roi_faces, rigid_faces;
   std::vector<Eigen::Vector3d> targets, rest_handles;  // normalised frame
+  Eigen::MatrixXd input_n;          // the input's vertices, normalised frame
   bool ok = true;                  // false after a failure: no more previews and frames
 
   std::vector<Eigen::Vector3d> normalised(const Eigen::MatrixXd& P) const {
@@ -149,7 +151,10 @@ EditOutputs::EditOutputs(const fs::path& out_dir, const Mesh& input, const EditS
   try {
     m.normalisation = resolved.settings.normalisation;
     m.mesh = make_render_mesh(input, m.normalisation);
-    m.cameras = canonical_views(kViews, options_.preview_resolution);
+    // Framed for people by the input (the training cameras keep the paper's distance); a margin
+    // for the edit's motion.
+    m.input_n = apply_normalisation(input.V, m.normalisation);
+    m.cameras = frame_views(canonical_views(kViews, options_.preview_resolution), {m.input_n}, kPreviewFill);
     const Eigen::VectorXi& roi = edit.roi().face_to_full;
     if (roi.size() < input.num_faces()) m.roi_faces.assign(roi.data(), roi.data() + roi.size());
     std::sort(m.roi_faces.begin(), m.roi_faces.end());
@@ -296,7 +301,9 @@ void EditOutputs::finish(Edit& edit, const Mesh& result, const json& summary, co
     snapshot(edit, options_.preview_every > 0 && last_preview_ != it, options_.frame_every > 0 && last_frame_ != it);
     try {
       c10::AutoGradMode no_grad(false);
-      const std::vector<Camera> cams = canonical_views(kViews, options_.final_resolution);
+      // One framing for before and after: both fit.
+      const std::vector<Camera> cams = frame_views(canonical_views(kViews, options_.final_resolution),
+                                                   {m.input_n, apply_normalisation(result.V, m.normalisation)});
       std::vector<Image> before = render_images(m.mesh, cams, preview_options());
       std::vector<Image> after =
           render_images(m.mesh.with_positions(positions_tensor(result.V, m.normalisation)), cams, preview_options());

@@ -49,13 +49,62 @@ double nice_step(double raw) {
 
 std::string tick_label(double v) { return fmt::format("{:.3g}", v); }
 
-// One small line chart: x = iteration, y = the series' values (log scale when all are positive
-// and they span at least two decades).
+// "0–12, 40, 100–1500": the x values of the runs of consecutive points where `flag` holds (the
+// first `max_runs` runs, then how many more).
+std::string runs_of(const std::vector<double>& x, const std::vector<bool>& flag, size_t max_runs = 4) {
+  std::vector<std::string> runs;
+  size_t total = 0;
+  for (size_t i = 0; i < flag.size();) {
+    if (!flag[i]) {
+      ++i;
+      continue;
+    }
+    size_t j = i;
+    while (j + 1 < flag.size() && flag[j + 1]) ++j;
+    if (++total <= max_runs)
+      runs.push_back(i == j ? tick_label(x[i]) : fmt::format("{}–{}", tick_label(x[i]), tick_label(x[j])));
+    i = j + 1;
+  }
+  std::string s;
+  for (size_t k = 0; k < runs.size(); ++k) s += (k ? ", " : "") + runs[k];
+  if (total > runs.size()) s += fmt::format(" and {} more", total - runs.size());
+  return s;
+}
+
+}  // namespace
+
+double log_axis_zero_level(const std::vector<double>& y) {
+  double ymin = std::numeric_limits<double>::infinity(), ymax = -ymin;
+  for (double v : y)
+    if (std::isfinite(v)) ymin = std::min(ymin, v), ymax = std::max(ymax, v);
+  if (!(ymin >= 0) || !(ymax > 0)) return -1;  // negatives (or nothing positive): a linear axis
+  const double zero = ymax * kReportZeroRelative;
+  double pmin = std::numeric_limits<double>::infinity();
+  for (double v : y)
+    if (std::isfinite(v) && v > zero) pmin = std::min(pmin, v);
+  return ymax / pmin >= 100 ? zero : -1;
+}
+
+namespace {
+
+// One small line chart: x = iteration, y = the series' values (log scale when they are
+// non-negative and their positive values span at least two decades). On a log axis, the values
+// that are 0 (or rounding residues, see log_axis_zero_level) sit on the axis' lower edge and a
+// note below the chart says at which iterations; the axis spans the positive values only.
 std::string svg_chart(const std::string& title, const std::vector<double>& x, const std::vector<double>& y) {
-  constexpr double W = 340, H = 210, L = 62, R = 14, T = 26, B = 36;
-  const double pw = W - L - R, ph = H - T - B;
+  constexpr double W = 340, L = 62, R = 14, T = 26, B = 36;
+  constexpr double ph = 210 - T - B;
+  const double pw = W - L - R;
   std::vector<size_t> keep = decimate_series(y);
   keep.erase(std::remove_if(keep.begin(), keep.end(), [&](size_t i) { return !std::isfinite(y[i]); }), keep.end());
+
+  const double zero_level = keep.empty() ? -1 : log_axis_zero_level(y);
+  const bool log_scale = zero_level >= 0;
+  std::vector<bool> is_zero(y.size(), false);
+  bool any_zero = false;
+  if (log_scale)
+    for (size_t i = 0; i < y.size(); ++i) any_zero |= is_zero[i] = std::isfinite(y[i]) && y[i] <= zero_level;
+  const double H = any_zero ? 210 + 14 : 210;
 
   std::string s = fmt::format(
       "<svg class=\"chart\" width=\"{0}\" height=\"{1}\" viewBox=\"0 0 {0} {1}\" "
@@ -64,10 +113,10 @@ std::string svg_chart(const std::string& title, const std::vector<double>& x, co
   if (keep.empty()) return s + fmt::format("<text x=\"{}\" y=\"{}\" class=\"note\">no finite values</text>\n</svg>\n", L, T + ph / 2);
 
   double ymin = std::numeric_limits<double>::infinity(), ymax = -ymin;
-  for (size_t i : keep) ymin = std::min(ymin, y[i]), ymax = std::max(ymax, y[i]);
+  for (size_t i : keep)
+    if (!is_zero[i]) ymin = std::min(ymin, y[i]), ymax = std::max(ymax, y[i]);
   double x0 = x[keep.front()], x1 = x[keep.back()];
   if (x1 <= x0) x1 = x0 + 1;
-  const bool log_scale = ymin > 0 && ymax / ymin >= 100;
 
   double lo, hi;  // axis range, in log10 units for a log scale
   std::vector<double> ticks;
@@ -93,7 +142,7 @@ std::string svg_chart(const std::string& title, const std::vector<double>& x, co
   }
   auto px = [&](double v) { return L + (v - x0) / (x1 - x0) * pw; };
   auto py = [&](double v) {
-    const double u = log_scale ? std::log10(v) : v;
+    const double u = log_scale ? (v <= zero_level ? lo : std::log10(v)) : v;
     return T + ph - (u - lo) / (hi - lo) * ph;
   };
 
@@ -113,8 +162,11 @@ std::string svg_chart(const std::string& title, const std::vector<double>& x, co
         "<text x=\"{0:.1f}\" y=\"{3}\" class=\"xtick\">{4}</text>\n",
         xx, T + ph, T + ph + 4, T + ph + 16, tick_label(t));
   }
-  s += fmt::format("<text x=\"{}\" y=\"{}\" class=\"xlabel\">iteration{}</text>\n", L + pw / 2, H - 4,
+  s += fmt::format("<text x=\"{}\" y=\"{}\" class=\"xlabel\">iteration{}</text>\n", L + pw / 2, T + ph + B - 4,
                    log_scale ? " (log y)" : "");
+  if (any_zero)
+    s += fmt::format("<text x=\"{}\" y=\"{}\" class=\"note zeros\">0 at iterations {} (on the lower edge)</text>\n", L,
+                     H - 4, runs_of(x, is_zero));
   s += "<polyline class=\"series\" points=\"";
   for (size_t k = 0; k < keep.size(); ++k)
     s += fmt::format("{}{:.1f},{:.1f}", k ? " " : "", px(x[keep[k]]), py(y[keep[k]]));

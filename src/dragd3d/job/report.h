@@ -39,6 +39,15 @@ struct ReportData {
 /// each of kReportMaxPoints / 2 consecutive buckets, so spikes stay visible.
 inline constexpr int kReportMaxPoints = 500;
 
+/// On a log axis, values at or below this fraction of a series' maximum count as 0 (rounding
+/// residues such as 1e-31 of an L_bd that is 0 in exact arithmetic).
+inline constexpr double kReportZeroRelative = 1e-12;
+
+/// The level at or below which a series' values are drawn as 0 on a log axis (its maximum ×
+/// kReportZeroRelative), or −1 when the series gets a linear axis: a negative value, nothing
+/// positive, or positive values (those above the level) spanning less than two decades.
+double log_axis_zero_level(const std::vector<double>& y);
+
 /// The page as a string. Every text from the data (name, prompt, spec) is HTML-escaped.
 std::string report_html(const ReportData& data);
 

@@ -118,6 +118,7 @@ Mesh read_gltf(const fs::path& path) {
     const auto& f = m.pbrMetallicRoughness.baseColorFactor;
     if (f.size() >= 3) mat.Kd = Eigen::Vector3d(f[0], f[1], f[2]);
     if (f.size() >= 4) mat.d = f[3];
+    mat.kd_scales_map = true;  // base colour = baseColorFactor · baseColorTexture
     const int tex = m.pbrMetallicRoughness.baseColorTexture.index;
     if (tex >= 0 && tex < static_cast<int>(model.textures.size())) {
       const int src = model.textures[static_cast<size_t>(tex)].source;

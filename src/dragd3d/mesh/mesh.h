@@ -25,6 +25,9 @@ struct Material {
   int illum = -1;  ///< -1: not given
   std::string map_Kd;                   ///< diffuse texture as written in the file (relative)
   std::filesystem::path map_Kd_path;    ///< the same, resolved against the material file's folder
+  /// Whether Kd multiplies map_Kd when rendering: glTF's baseColorFactor × baseColorTexture
+  /// (true); an OBJ's map_Kd replaces Kd, as the released code's loader does (false).
+  bool kd_scales_map = false;
   std::vector<std::string> extra_lines; ///< other MTL statements, written back as they were
 };
 

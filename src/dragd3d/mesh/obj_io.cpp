@@ -3,6 +3,7 @@
 #include <tiny_obj_loader.h>
 
 #include <algorithm>
+#include <cctype>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -32,7 +33,23 @@ std::string trim(std::string_view s) {
 fs::path resolve_relative(const fs::path& folder, std::string name) {
   std::replace(name.begin(), name.end(), '\\', '/');
   fs::path p(name);
-  return (p.is_absolute() ? p : folder / p).lexically_normal();
+  fs::path out = (p.is_absolute() ? p : folder / p).lexically_normal();
+  // Files made on Windows often name their textures in another case than the disk has them
+  // ("SpiderTex.jpg" for spidertex.jpg): take the one entry of the folder that matches ignoring case.
+  std::error_code ec;
+  if (!fs::exists(out, ec) && fs::is_directory(out.parent_path(), ec)) {
+    const auto lower = [](std::string t) {
+      std::transform(t.begin(), t.end(), t.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+      return t;
+    };
+    const std::string want = lower(out.filename().string());
+    fs::path match;
+    int matches = 0;
+    for (const auto& e : fs::directory_iterator(out.parent_path(), ec))
+      if (lower(e.path().filename().string()) == want) match = e.path(), ++matches;
+    if (matches == 1) out = match;
+  }
+  return out;
 }
 
 bool parse_vec3(const std::vector<std::string_view>& tok, Eigen::Vector3d& out) {

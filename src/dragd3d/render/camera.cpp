@@ -1,5 +1,7 @@
 #include "dragd3d/render/camera.h"
 
+#include <algorithm>
+
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 #include <cmath>
@@ -50,6 +52,8 @@ Eigen::Matrix4d Camera::projection() const {
   P(2, 2) = (far + near) / (near - far);
   P(2, 3) = 2.0 * far * near / (near - far);
   P(3, 2) = -1.0;
+  P(0, 2) = -shift_x;  // NDC x += shift_x (x_clip / w_clip with w_clip = −z)
+  P(1, 2) = -shift_y;
   return P;
 }
 
@@ -156,6 +160,62 @@ Camera canonical_view(const std::string& name, int resolution) {
     throw InvalidInput(fmt::format("view '{}' is not one of front, side, back, top", name));
   }
   return c;
+}
+
+std::vector<Camera> frame_views(std::vector<Camera> cameras, const std::vector<Eigen::MatrixXd>& point_sets,
+                                double fill) {
+  DRAGD3D_CHECK(fill > 0 && fill <= 1, "frame_views: fill = {} must be in (0, 1]", fill);
+  // At most ~20k points (every k-th of each set): the extent, not the detail, matters.
+  size_t total = 0;
+  for (const Eigen::MatrixXd& P : point_sets) total += static_cast<size_t>(P.rows());
+  DRAGD3D_CHECK(total > 0, "frame_views: no points to frame");
+  const Eigen::Index stride = static_cast<Eigen::Index>(std::max<size_t>(1, total / 20000));
+  std::vector<Eigen::Vector3d> pts;
+  for (const Eigen::MatrixXd& P : point_sets)
+    for (Eigen::Index i = 0; i < P.rows(); i += stride) pts.push_back(P.row(i).transpose());
+  for (Camera& c : cameras) {
+    // The eye's direction is fixed; the distance d is found by bisection on the extent, which
+    // falls as d grows once every point is in front of the near plane.
+    c.distance = 1;
+    const Eigen::Vector3d dir = c.eye();
+    double reach = -1e300, back = -1e300;  // how far the points come towards the eye, and away
+    for (const Eigen::Vector3d& p : pts) reach = std::max(reach, p.dot(dir)), back = std::max(back, -p.dot(dir));
+    // The near plane moves in with the camera (never past half the gap to the nearest point), so
+    // an elongated object seen end-on can still fill the tile; the principal point is shifted so
+    // the picture is centred (perspective makes it lopsided otherwise).
+    const double near0 = c.near;
+    c.shift_x = c.shift_y = 0;
+    Eigen::Vector2d centre(0, 0);
+    auto place = [&](double d) {
+      c.distance = d;
+      c.near = std::min(near0, std::max(0.5 * (d - reach), 1e-4));
+    };
+    // Half the longer side of the points' NDC bounding box at distance d; its centre in `centre`.
+    auto extent = [&](double d) {
+      place(d);
+      const Eigen::Matrix4d vp = c.view_projection();
+      Eigen::Vector2d bmin(1e300, 1e300), bmax(-1e300, -1e300);
+      for (const Eigen::Vector3d& p : pts) {
+        const Eigen::Vector4d q = vp * Eigen::Vector4d(p[0], p[1], p[2], 1.0);
+        const Eigen::Vector2d n(q[0] / q[3], q[1] / q[3]);
+        bmin = bmin.cwiseMin(n), bmax = bmax.cwiseMax(n);
+      }
+      centre = 0.5 * (bmin + bmax);
+      return 0.5 * (bmax - bmin).maxCoeff();
+    };
+    double lo = std::max(reach + 1e-3, 1e-3), hi = std::max(lo * 2, 4.0);
+    while (extent(hi) > fill && hi < 1e6) hi *= 2;
+    for (int k = 0; k < 48; ++k) {
+      const double mid = 0.5 * (lo + hi);
+      (extent(mid) > fill ? lo : hi) = mid;
+    }
+    extent(hi);
+    c.shift_x = -centre.x();
+    c.shift_y = -centre.y();
+    place(hi);
+    c.far = std::max(c.far, hi + back + 1);
+  }
+  return cameras;
 }
 
 std::vector<Camera> canonical_views(const std::string& names, int resolution) {

@@ -21,6 +21,7 @@ struct Camera {               // DESIGN §1.6 reference convention
   int width = 512, height = 512;
   Eigen::Vector3d up{0, -1, 0};
   double near = 1, far = 50;
+  double shift_x = 0, shift_y = 0;  // principal point offset in NDC (0: the image centre; frame_views sets it)
   Eigen::Vector3d eye() const;              // d·(cos e·sin a, sin e, cos e·cos a), looking at origin
   Eigen::Matrix4d view() const;             // world → camera, OpenGL look-at
   Eigen::Matrix4d projection() const;       // OpenGL perspective; image row 0 at NDC y = −1
@@ -94,6 +95,15 @@ std::vector<Camera> canonical_views(const std::string& names, int resolution = 5
 
 /// `count` cameras evenly spaced in azimuth starting at 0 (elevation 15°, distance 3).
 std::vector<Camera> turntable_views(int count, int resolution = 512, double elevation_deg = 15, double distance = 3);
+
+/// Pictures for people (previews, before/after, `dragd3d render`), not the training cameras: each
+/// camera's distance set so that the points of every set in `point_sets` (normalised frame, #P×3)
+/// span `fill` of the image along the longer side of their picture, centred by the principal
+/// point's shift (shift_x, shift_y). Sharing `point_sets` (e.g. the input and the result) gives one framing.
+/// Direction, fov and resolution are kept; the near plane comes in with the camera.
+/// \throw InvalidInput when no set holds a point or fill is not in (0, 1].
+std::vector<Camera> frame_views(std::vector<Camera> cameras, const std::vector<Eigen::MatrixXd>& point_sets,
+                                double fill = 0.92);
 
 /// The normalisation of DESIGN §1.6: vertices map to (v − center)·scale.
 struct Normalisation {

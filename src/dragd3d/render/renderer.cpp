@@ -2,6 +2,7 @@
 
 #include <ATen/ATen.h>
 
+#include <algorithm>
 #include <filesystem>
 
 #include "dragd3d/core/check.h"
@@ -46,6 +47,7 @@ RenderMesh RenderMesh::with_positions(const at::Tensor& positions) const {
   };
   cast(m.UV);
   cast(m.texture);
+  cast(m.texture_factor);
   cast(m.face_albedo);
   cast(m.vertex_colors);
   return m;
@@ -64,44 +66,104 @@ RenderMesh make_render_mesh(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, 
   return m;
 }
 
+namespace {
+
+// A texture file as linear RGB [Ht, Wt, 3] of `dtype` (grey repeated, alpha dropped; decoded in
+// float32 as image_to_tensor gives it).
+at::Tensor read_texture(const std::filesystem::path& path, at::ScalarType dtype) {
+  const at::Tensor t = image_to_tensor(read_png(path));
+  const at::Tensor rgb = t.size(2) >= 3 ? t.slice(2, 0, 3) : t.slice(2, 0, 1).expand({-1, -1, 3});
+  return srgb_to_linear(rgb).to(dtype).contiguous();
+}
+
+}  // namespace
+
 RenderMesh make_render_mesh(const Mesh& mesh, const Normalisation& normalisation, at::ScalarType dtype) {
   RenderMesh m = make_render_mesh(apply_normalisation(mesh.V, normalisation), mesh.F, dtype);
   const int nf = mesh.num_faces();
+  const bool gltf = mesh.source_format == MeshFormat::Gltf || mesh.source_format == MeshFormat::Glb;
+  const bool has_colors = mesh.C.rows() == mesh.num_vertices() && mesh.C.cols() == 3 && mesh.C.rows() > 0;
   const bool has_materials = mesh.face_material.size() == nf && !mesh.materials.empty();
+  const auto material_of = [&](int f) {
+    const int mi = has_materials ? mesh.face_material(f) : -1;
+    return mi >= 0 && mi < static_cast<int>(mesh.materials.size()) ? mi : -1;
+  };
+
+  // Each used material's texture layer (−1: none), each file read once.
+  std::vector<int> layer_of(mesh.materials.size(), -1);
+  std::vector<at::Tensor> textures;
   if (has_materials) {
-    at::Tensor fa = m.face_albedo.to(at::kDouble).clone();
-    double* p = fa.data_ptr<double>();
-    for (int f = 0; f < nf; ++f) {
-      const int mi = mesh.face_material(f);
-      if (mi < 0 || mi >= static_cast<int>(mesh.materials.size())) continue;
-      for (int c = 0; c < 3; ++c) p[3 * f + c] = mesh.materials[static_cast<size_t>(mi)].Kd(c);
-    }
-    m.face_albedo = fa.to(dtype);
-  } else if (mesh.C.rows() == mesh.num_vertices() && mesh.C.cols() == 3) {
-    m.vertex_colors = srgb_to_linear(to_tensor(mesh.C, at::kDouble)).to(dtype);
-  }
-  if (has_materials && mesh.has_uvs()) {
-    int textured = -1;
+    std::vector<bool> used(mesh.materials.size(), false);
+    for (int f = 0; f < nf; ++f)
+      if (material_of(f) >= 0) used[static_cast<size_t>(material_of(f))] = true;
+    std::vector<std::filesystem::path> loaded;
     for (size_t i = 0; i < mesh.materials.size(); ++i) {
-      const auto& path = mesh.materials[i].map_Kd_path;
-      if (path.empty() || !std::filesystem::exists(path)) continue;
-      if (textured < 0) {
-        textured = static_cast<int>(i);
+      const Material& mat = mesh.materials[i];
+      if (!used[i] || mat.map_Kd.empty()) continue;
+      if (!mesh.has_uvs()) {
+        log::warn("render: material '{}' has the texture {} but the mesh has no texture coordinates; its faces use Kd",
+                  mat.name, mat.map_Kd_path.string());
+        continue;
+      }
+      std::error_code ec;
+      if (!std::filesystem::is_regular_file(mat.map_Kd_path, ec)) {
+        log::warn("render: texture {} of material '{}' not found; its faces use Kd", mat.map_Kd_path.string(), mat.name);
+        continue;
+      }
+      const auto it = std::find(loaded.begin(), loaded.end(), mat.map_Kd_path);
+      if (it != loaded.end()) {
+        layer_of[i] = static_cast<int>(it - loaded.begin());
       } else {
-        log::warn("render: material '{}' has a texture too; only '{}' is sampled, '{}' uses its Kd",
-                  mesh.materials[i].name, mesh.materials[static_cast<size_t>(textured)].name, mesh.materials[i].name);
+        textures.push_back(read_texture(mat.map_Kd_path, dtype));
+        loaded.push_back(mat.map_Kd_path);
+        layer_of[i] = static_cast<int>(textures.size()) - 1;
       }
     }
-    if (textured >= 0) {
-      const Image img = read_png(mesh.materials[static_cast<size_t>(textured)].map_Kd_path);
-      m.texture = srgb_to_linear(image_to_tensor(img).slice(2, 0, 3)).to(dtype).contiguous();
-      m.UV = to_tensor(mesh.UV, dtype);
-      m.FUV = to_tensor(mesh.FUV);
-      at::Tensor ft = at::zeros({nf}, at::kBool);
-      bool* p = ft.data_ptr<bool>();
-      for (int f = 0; f < nf; ++f) p[f] = mesh.face_material(f) == textured;
-      m.face_textured = ft;
+  }
+
+  // Per face: untextured albedo, texture layer, texture factor.
+  at::Tensor albedo = at::full({nf, 3}, has_colors ? 1.0 : 0.5, at::kDouble);
+  at::Tensor factor = at::ones({nf, 3}, at::kDouble);
+  at::Tensor layer = at::full({nf}, -1, at::kLong);
+  double *pa = albedo.data_ptr<double>(), *pf = factor.data_ptr<double>();
+  int64_t* pl = layer.data_ptr<int64_t>();
+  bool any_factor = false;
+  for (int f = 0; f < nf; ++f) {
+    const int mi = material_of(f);
+    if (mi < 0) continue;
+    const Material& mat = mesh.materials[static_cast<size_t>(mi)];
+    pl[f] = layer_of[static_cast<size_t>(mi)];
+    for (int c = 0; c < 3; ++c) pa[3 * f + c] = mat.Kd(c);
+    if (pl[f] >= 0 && mat.kd_scales_map) {
+      for (int c = 0; c < 3; ++c) pf[3 * f + c] = mat.Kd(c);
+      any_factor = any_factor || !mat.Kd.isOnes();
     }
+  }
+  m.face_albedo = albedo.to(dtype);
+  if (has_colors) {
+    const at::Tensor c = to_tensor(mesh.C, at::kDouble);
+    m.vertex_colors = (gltf ? c.clamp(0, 1) : srgb_to_linear(c)).to(dtype);
+  }
+  if (!textures.empty()) {
+    // Faces without texture coordinates (an OBJ may give vt on some faces only) use Kd.
+    Eigen::MatrixXi FUV = mesh.FUV;
+    for (int f = 0; f < nf; ++f)
+      if (FUV.row(f).minCoeff() < 0 || FUV.row(f).maxCoeff() >= mesh.UV.rows()) {
+        FUV.row(f).setZero();
+        pl[f] = -1;
+      }
+    if (textures.size() == 1) {
+      m.texture = textures[0];
+    } else {
+      TextureArray a = pack_textures(textures);
+      textures.clear();
+      m.texture = a.texels;
+      m.texture_layout = a.layout;
+    }
+    m.UV = to_tensor(mesh.UV, dtype);
+    m.FUV = to_tensor(FUV);
+    m.face_textured = layer;
+    if (any_factor) m.texture_factor = factor.to(dtype);
   }
   return m;
 }
@@ -147,27 +209,60 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
     surface.normals_per_face = true;
   }
 
-  // The albedo: per face (material Kd or grey) or per vertex (colours) as they are; a texture,
-  // or a mix of textured and untextured faces, as an image.
+  // The albedo: per face (material Kd or grey) or per vertex (colours) as they are; textures,
+  // a mix of textured and untextured faces, or face albedo times vertex colours as an image.
   const bool use_vertex_colors = mesh.vertex_colors.defined();
-  const bool all_textured =
-      mesh.texture.defined() && (!mesh.face_textured.defined() || mesh.face_textured.to(at::kBool).all().item<bool>());
   if (!mesh.texture.defined()) {
-    surface.albedo = use_vertex_colors ? mesh.vertex_colors.to(dtype) : mesh.face_albedo.to(dtype);
-    surface.albedo_source = use_vertex_colors ? AlbedoSource::Vertex : AlbedoSource::Face;
+    const at::Tensor fa = mesh.face_albedo.to(dtype);
+    if (!use_vertex_colors) {
+      surface.albedo = fa;
+      surface.albedo_source = AlbedoSource::Face;
+    } else if (fa.eq(1).all().item<bool>()) {
+      surface.albedo = mesh.vertex_colors.to(dtype);
+      surface.albedo_source = AlbedoSource::Vertex;
+    } else {
+      const at::Tensor face_id = (r.rast.select(3, 3).detach().to(at::kLong) - 1).clamp_min(0).reshape({-1});
+      surface.albedo = fa.index_select(0, face_id).reshape({B, H, W, 3}) *
+                       interpolate(mesh.vertex_colors.to(dtype), r.rast, F);
+      surface.albedo_source = AlbedoSource::Pixel;
+    }
   } else {
     DRAGD3D_CHECK(mesh.UV.defined() && mesh.FUV.defined(), "render: mesh has a texture but no UV/FUV");
-    const at::Tensor uv = interpolate(mesh.UV.to(dtype), r.rast, mesh.FUV.to(at::kLong));
-    at::Tensor albedo = texture_sample(mesh.texture.to(dtype), uv, r.rast, options.wrap);
-    if (!all_textured) {
-      const at::Tensor face_id = (r.rast.select(3, 3).detach().to(at::kLong) - 1).clamp_min(0).reshape({-1});
-      const at::Tensor other =
-          use_vertex_colors
-              ? interpolate(mesh.vertex_colors.to(dtype), r.rast, F)
-              : mesh.face_albedo.to(dtype).index_select(0, face_id).reshape({B, H, W, 3});
-      const at::Tensor mask = mesh.face_textured.to(at::kBool).index_select(0, face_id).reshape({B, H, W, 1});
-      albedo = at::where(mask, albedo, other);
+    const int64_t m = F.size(0);
+    TextureArray textures;
+    if (mesh.texture_layout.defined()) {
+      textures.texels = mesh.texture.to(dtype);
+      textures.layout = mesh.texture_layout.to(at::kCPU).to(at::kLong);
+    } else {
+      detail::check_shape("render", "mesh.texture", mesh.texture, {-1, -1, 3}, "[Ht, Wt, 3] (or [T, 3] with texture_layout)");
+      textures = pack_textures({mesh.texture.to(dtype)});
     }
+    // The texture layer of each face: −1 untextured.
+    at::Tensor face_layer;
+    if (!mesh.face_textured.defined()) {
+      face_layer = at::zeros({m}, at::kLong);
+    } else {
+      detail::check_shape("render", "mesh.face_textured", mesh.face_textured, {m}, "[m]");
+      face_layer = mesh.face_textured.scalar_type() == at::kBool ? mesh.face_textured.to(at::kLong) - 1  // true: 0
+                                                                  : mesh.face_textured.to(at::kLong);
+    }
+    face_layer = face_layer.to(at::kCPU);
+    const at::Tensor covered = r.rast.select(3, 3).detach() != 0;
+    const at::Tensor face_id = (r.rast.select(3, 3).detach().to(at::kLong) - 1).clamp_min(0);
+    const at::Tensor pixel_layer = at::where(covered, face_layer.index_select(0, face_id.reshape({-1})).reshape(face_id.sizes()),
+                                             at::full({}, -1, at::kLong));
+    const at::Tensor uv = interpolate(mesh.UV.to(dtype), r.rast, mesh.FUV.to(at::kLong));
+    at::Tensor albedo = texture_sample(textures, pixel_layer, uv, options.wrap);
+    const at::Tensor flat_id = face_id.reshape({-1});
+    if (mesh.texture_factor.defined()) {
+      detail::check_shape("render", "mesh.texture_factor", mesh.texture_factor, {m, 3}, "[m, 3]");
+      albedo = albedo * mesh.texture_factor.to(dtype).index_select(0, flat_id).reshape({B, H, W, 3});
+    }
+    if (face_layer.lt(0).any().item<bool>()) {
+      const at::Tensor other = mesh.face_albedo.to(dtype).index_select(0, flat_id).reshape({B, H, W, 3});
+      albedo = at::where((pixel_layer >= 0).unsqueeze(3), albedo, other);
+    }
+    if (use_vertex_colors) albedo = albedo * interpolate(mesh.vertex_colors.to(dtype), r.rast, F);
     surface.albedo = albedo;
     surface.albedo_source = AlbedoSource::Pixel;
   }

@@ -19,15 +19,28 @@ namespace dragd3d {
 struct Mesh;
 
 /// What the renderer needs of a mesh, as tensors (CPU; float32 or float64 = V's dtype).
+///
+/// The albedo of a face (linear RGB) is
+///   textured face:   texture_k(uv) · texture_factor[f]    (k = the face's layer)
+///   untextured face: face_albedo[f]
+/// times the interpolated vertex colour where vertex_colors is defined (glTF's base colour =
+/// baseColorFactor · baseColorTexture · COLOR_0; an OBJ's map_Kd replaces its Kd, as the released
+/// code's loader does).
 struct RenderMesh {
   at::Tensor V;              ///< [n, 3] positions in the camera's (normalised) frame; may require grad
   at::Tensor F;              ///< [m, 3] int64 vertex indices
   at::Tensor UV;             ///< [t, 2] texture coordinates (v up), or undefined
   at::Tensor FUV;            ///< [m, 3] int64 indices into UV, or undefined
-  at::Tensor texture;        ///< [Ht, Wt, 3] linear RGB albedo texture, or undefined
-  at::Tensor face_textured;  ///< [m] bool: the face samples `texture` (undefined: all faces do when textured)
+  /// Linear RGB albedo textures: [Ht, Wt, 3] one texture, or, with texture_layout, [T, 3] the
+  /// texels of a texture array (see TextureArray, pack_textures()); or undefined.
+  at::Tensor texture;
+  at::Tensor texture_layout; ///< [K, 3] int64 layout of a texture array, or undefined (one texture)
+  /// [m] int64: the texture layer face f samples, −1 = untextured (bool: true = layer 0);
+  /// undefined: every face samples layer 0 when there is a texture.
+  at::Tensor face_textured;
+  at::Tensor texture_factor; ///< [m, 3] factor of the texture on textured faces, or undefined (1)
   at::Tensor face_albedo;    ///< [m, 3] linear albedo of untextured faces (material Kd, else 0.5 grey)
-  at::Tensor vertex_colors;  ///< [n, 3] linear vertex colours, used for untextured faces when defined
+  at::Tensor vertex_colors;  ///< [n, 3] linear vertex colours multiplying the albedo, or undefined
   at::Tensor neighbors;      ///< [m, 3] from edge_neighbors(F), for antialiasing
   at::Tensor edges;          ///< [e, 4] from edge_records(F, neighbors), for antialiasing
 
@@ -35,11 +48,14 @@ struct RenderMesh {
   RenderMesh with_positions(const at::Tensor& positions) const;
 };
 
-/// Builds a RenderMesh from a Mesh: positions normalised by `normalisation`, the first material
-/// with a readable diffuse texture (map_Kd, sRGB PNG/JPEG decoded to linear) textures the faces
-/// that use it; other faces use their material's Kd (linear), vertex colours when the mesh has
-/// them and no material, else 0.5 grey. Textures of further materials are not sampled (their Kd
-/// is used; a warning is logged). \throw IoError when a texture file exists but cannot be read.
+/// Builds a RenderMesh from a Mesh: positions normalised by `normalisation`; every material's
+/// diffuse texture (map_Kd / baseColorTexture, sRGB PNG/JPEG decoded to linear, each file read
+/// once) in one texture array, sampled by the faces of that material (× Kd where the material says
+/// Kd scales its map: glTF's baseColorFactor); faces of materials without a texture use their Kd,
+/// faces without a material 0.5 grey, or 1 where the mesh has vertex colours; vertex colours
+/// (sRGB in OBJ/PLY/OFF, linear in glTF) multiply the albedo. A texture that is missing, or a mesh
+/// without UVs, leaves the material on its Kd with a warning naming the file.
+/// \throw IoError when a texture file exists but cannot be read.
 RenderMesh make_render_mesh(const Mesh& mesh, const Normalisation& normalisation, at::ScalarType dtype = at::kFloat);
 
 /// An untextured grey mesh from V (already in the camera frame) and F.
@@ -65,7 +81,7 @@ struct RenderResult {
 
 /// Renders `mesh` from every camera (all cameras must share width and height).
 /// Differentiable w.r.t. mesh.V (through barycentrics, normals, lighting and silhouettes) and
-/// mesh.texture. \throw InvalidInput on an empty camera list, differing image sizes or bad mesh
+/// mesh.texture (every layer of a texture array). \throw InvalidInput on an empty camera list, differing image sizes or bad mesh
 /// tensors.
 RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& cameras, const RenderOptions& options = {});
 

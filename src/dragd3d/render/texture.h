@@ -7,6 +7,8 @@
 
 #include <ATen/core/Tensor.h>
 
+#include <vector>
+
 namespace dragd3d {
 
 /// What happens outside [0, 1]²: Repeat (OpenGL GL_REPEAT, the OBJ/MTL default) or Clamp
@@ -20,6 +22,27 @@ enum class TextureWrap { Repeat, Clamp };
 /// zero across a clamped border).
 /// \throw InvalidInput on wrong shapes, dtypes or devices.
 at::Tensor texture_sample(const at::Tensor& texture, const at::Tensor& uv, const at::Tensor& rast,
+                          TextureWrap wrap = TextureWrap::Repeat);
+
+/// A texture array: K textures of their own sizes, their texels packed one after another (each
+/// row-major, top row first), so one tensor holds them all and a multi-material mesh samples
+/// every material's texture in one pass. No atlas: each layer wraps (Repeat) and filters within
+/// itself, so UVs outside [0, 1]² and texels at a texture's border behave as with one texture.
+struct TextureArray {
+  at::Tensor texels;  ///< [T, C] floating, T = Σ_k Ht_k·Wt_k
+  at::Tensor layout;  ///< [K, 3] int64 (CPU): (Ht_k, Wt_k, index of layer k's first texel)
+};
+
+/// Packs `textures` (each [Ht_k, Wt_k, C], same C, dtype and device) into a TextureArray; the
+/// packing is differentiable (the gradient of texels flows back to each texture).
+/// \throw InvalidInput on an empty list or mismatched channels/dtypes.
+TextureArray pack_textures(const std::vector<at::Tensor>& textures);
+
+/// Samples layer `layer[b, y, x]` of `textures` at `uv` [B, H, W, 2] bilinearly, as
+/// texture_sample() does one texture; pixels whose layer is −1 get 0. `layer` [B, H, W] int64.
+/// Returns [B, H, W, C]. Differentiable w.r.t. textures.texels and uv.
+/// \throw InvalidInput on wrong shapes, dtypes or devices, or a layer index outside −1..K−1.
+at::Tensor texture_sample(const TextureArray& textures, const at::Tensor& layer, const at::Tensor& uv,
                           TextureWrap wrap = TextureWrap::Repeat);
 
 }  // namespace dragd3d
