@@ -6,7 +6,7 @@
 #   PREFIX/lib/libdragd3d_<module>.a                 one static library per module
 #   PREFIX/lib/cmake/dragd3d/                        find_package(dragd3d CONFIG): dragd3d::core,
 #                                                    ::mesh, ::geometry, ::render, ::diffusion,
-#                                                    ::deform, ::baseline
+#                                                    ::deform, ::baseline, ::metrics
 # The .deb packages are `dragd3d` (runtime: Depends computed by dpkg-shlibdeps from what the
 # binary links) and `dragd3d-dev` (headers, libraries, the CMake package; Depends: the -dev
 # packages whose CMake modules dragd3dConfig.cmake finds, which no tool can read off a header).

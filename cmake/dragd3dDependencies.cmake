@@ -48,5 +48,5 @@ if(NOT TARGET tinyobjloader::tinyobjloader)
     INTERFACE_INCLUDE_DIRECTORIES "${TINYOBJLOADER_INCLUDE_DIR}")
 endif()
 
-# CGAL for the ARAP baseline (header-only on Debian 12, with GMP/MPFR).
+# CGAL for the ARAP baseline and the self-intersection metric (header-only on Debian 12, with GMP/MPFR).
 find_package(CGAL REQUIRED)
