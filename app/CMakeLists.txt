@@ -6,7 +6,7 @@ add_library(dragd3d_app_report STATIC report.cpp)
 target_include_directories(dragd3d_app_report PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dragd3d_app_report PUBLIC dragd3d_core nlohmann_json::nlohmann_json)
 dragd3d_warnings(dragd3d_app_report)
-add_executable(dragd3d main.cpp command.cpp edit_outputs.cpp version.cpp ${_cmds})
+add_executable(dragd3d main.cpp command.cpp edit_outputs.cpp spec_metrics.cpp version.cpp ${_cmds})
 target_include_directories(dragd3d PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dragd3d PRIVATE dragd3d_app_report dragd3d_deform dragd3d_render dragd3d_diffusion dragd3d_geometry
   dragd3d_mesh dragd3d_core dragd3d_baseline dragd3d_metrics CLI11::CLI11 nlohmann_json::nlohmann_json dragd3d_httplib)

@@ -18,6 +18,7 @@
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh_io.h"
 #include "dragd3d/metrics/edit_metrics.h"
+#include "spec_metrics.h"
 
 namespace dragd3d::app {
 namespace {
@@ -92,20 +93,8 @@ int run_metrics(const MetricsArgs& a) {
                 result.num_faces(), a.input, input.num_faces());
 
   MetricsOptions opt;
+  if (!a.spec.empty()) opt = metrics_options(resolve_edit_spec(parse_edit_spec(a.spec), input));
   opt.self_intersections = !a.no_self_intersections;
-  if (!a.spec.empty()) {
-    const EditSpec spec = parse_edit_spec(a.spec);
-    const ResolvedEdit resolved = resolve_edit_spec(spec, input);
-    opt.region_faces = resolved.settings.region_faces;
-    opt.rigid_faces = resolved.settings.rigid_faces;
-    for (const SurfaceHandle& h : resolved.settings.handles) {
-      MetricsHandle mh;
-      mh.face = h.face;
-      mh.barycentric = h.barycentric;
-      mh.target = h.target;
-      opt.handles.push_back(mh);
-    }
-  }
   const EditMetrics m = compute_edit_metrics(input.V, input.F, result.V, result.F, opt);
   if (a.json) {
     nlohmann::json j = m.to_json();
