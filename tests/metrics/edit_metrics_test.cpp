@@ -9,7 +9,6 @@
 #include <cmath>
 
 #include "dragd3d/core/error.h"
-#include "dragd3d/metrics/self_intersections.h"
 #include "support/mesh_gen.h"
 
 namespace dragd3d {
@@ -217,11 +216,18 @@ TEST(EditMetrics, TwoTrianglesMovedToCrossCreateOneIntersection) {
   EXPECT_EQ(*back.self_intersections_created, 0);
 }
 
-TEST(EditMetrics, AdjacentFacesDoNotCountAsIntersecting) {
-  const TriMesh m = sphere();
-  int degenerate = -1;
-  EXPECT_TRUE(self_intersecting_face_pairs(m.V, m.F, &degenerate).empty());
-  EXPECT_EQ(degenerate, 0);
+TEST(EditMetrics, NonManifoldMeshSkipsSelfIntersectionsOnly) {
+  TriMesh m;
+  m.V.resize(5, 3);
+  m.V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, -1, 0, 0, 0, 1;
+  m.F.resize(3, 3);
+  m.F << 0, 1, 2, 1, 0, 3, 0, 1, 4;  // three faces on edge (0, 1)
+  const EditMetrics r = compute_edit_metrics(m.V, m.F, m.V * 3.0, m.F);
+  EXPECT_FALSE(r.self_intersections_after);
+  EXPECT_NE(r.self_intersections_skipped.find("face 2"), std::string::npos) << r.self_intersections_skipped;
+  EXPECT_TRUE(r.to_json()["self_intersections"]["created"].is_null());
+  EXPECT_FALSE(r.closed);
+  EXPECT_NEAR(r.area_distortion.mean, 8, kTol);
 }
 
 TEST(EditMetrics, ClosedMeshesScaledChangeVolumeByCubeOfScale) {
