@@ -44,6 +44,7 @@ endif()
 dragd3d_module(diffusion DEPS dragd3d_core dragd3d_torch PRIVATE_DEPS nlohmann_json::nlohmann_json)
 dragd3d_module(deform DEPS dragd3d_geometry dragd3d_render dragd3d_diffusion nlohmann_json::nlohmann_json)
 add_subdirectory(baseline)
+add_subdirectory(metrics)
 # One edit as a job (spec + overrides, the loop and its hooks, the outputs and report.html), for
 # `dragd3d edit`, `arap`, `serve` and `batch`.
 dragd3d_module(job DEPS dragd3d_deform dragd3d_render dragd3d_mesh dragd3d_core dragd3d_baseline nlohmann_json::nlohmann_json)
