@@ -14,8 +14,8 @@
 #include "dragd3d/core/threads.h"
 #include "dragd3d/geometry/parallel.h"
 
-// OpenMP threads wait passively (core/threads.h): a busy second core does not stall every step.
-DRAGD3D_OPENMP_PASSIVE_WAIT();
+// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {
   dragd3d::configure_allocator();

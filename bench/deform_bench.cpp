@@ -128,8 +128,8 @@ void BM_EditStep_RefinedElephant(benchmark::State& state) {
 BENCHMARK(BM_EditStep_Chair)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_EditStep_ChineseDragon10kv)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_EditStep_RefinedElephant)->Unit(benchmark::kMillisecond)->MinTime(2.0);
-// OpenMP threads wait passively (core/threads.h): a busy second core does not stall every step.
-DRAGD3D_OPENMP_PASSIVE_WAIT();
+// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {
   configure_allocator();                 // as the CLI (app/main.cpp): no mmap/page-fault churn per step

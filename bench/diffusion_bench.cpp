@@ -453,8 +453,8 @@ bool take_flag(const char* arg, const char* name, std::string& value) {
 
 }  // namespace
 
-// OpenMP threads wait passively (core/threads.h): a busy second core does not stall every step.
-DRAGD3D_OPENMP_PASSIVE_WAIT();
+// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {
   dragd3d::configure_allocator();  // as the CLI (app/main.cpp): large blocks are reused, not re-faulted

@@ -185,8 +185,8 @@ int run(const Flags& f) {
 
 }  // namespace
 
-// OpenMP threads wait passively (core/threads.h): a busy second core does not stall every step.
-DRAGD3D_OPENMP_PASSIVE_WAIT();
+// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {
   try {

@@ -106,8 +106,8 @@ void BM_PoissonIteration(benchmark::State& state) {
 
 BENCHMARK(BM_PoissonFactor)->Arg(3)->Arg(10)->Arg(100)->Arg(500)->Unit(benchmark::kMillisecond)->MinTime(0.5);
 BENCHMARK(BM_PoissonIteration)->Arg(3)->Arg(10)->Arg(100)->Arg(500)->Unit(benchmark::kMillisecond)->UseManualTime()->MinTime(0.5);
-// OpenMP threads wait passively (core/threads.h): a busy second core does not stall every step.
-DRAGD3D_OPENMP_PASSIVE_WAIT();
+// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {
   at::set_num_threads(dragd3d::thread_count());  // as the CLI: DRAGD3D_THREADS or the hardware's count

@@ -118,8 +118,8 @@ BENCHMARK(BM_PriorIteration)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(3.0);
 
-// OpenMP threads wait passively (core/threads.h): a busy second core does not stall every step.
-DRAGD3D_OPENMP_PASSIVE_WAIT();
+// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {
   configure_allocator();  // as the CLI

@@ -185,8 +185,8 @@ BENCHMARK_CAPTURE(forward_backward, armadillo_52k, kArmadillo)->Unit(benchmark::
 
 }  // namespace
 
-// OpenMP threads wait passively (core/threads.h): a busy second core does not stall every step.
-DRAGD3D_OPENMP_PASSIVE_WAIT();
+// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {
   dragd3d::configure_allocator();  // as the CLI: large tensors stay mapped between calls

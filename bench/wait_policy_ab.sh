@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# The OpenMP wait policy, A/B in one run: deform_bench, prior_bench and diffusion_bench with
+# The OpenMP wait policy, A/B/C in one run: deform_bench, prior_bench and diffusion_bench with
 # libgomp's default spinning (GOMP_SPINCOUNT=300000, what an unset environment gave before
-# DRAGD3D_OPENMP_PASSIVE_WAIT) and with the programs' own default (passive), interleaved
-# (spin, passive, spin, passive, ...) so that both see the same machine load; then the same with
-# a competing process busy on one core (`yes > /dev/null`). Prints one line per run and, last,
-# the median per benchmark, policy and load as a markdown table (BENCHMARKS.md, "OpenMP wait
-# policy").
+# DRAGD3D_OPENMP_BOUNDED_SPIN), with the programs' own default (GOMP_SPINCOUNT=1000,
+# core/threads.h) and with passive waiting (OMP_WAIT_POLICY=passive), interleaved (spin, default,
+# passive, spin, ...) so that all see the same machine load; then the same with a competing
+# process busy on one core (`yes > /dev/null`). Prints one line per run and, last, the median per
+# benchmark, policy and load as a markdown table (BENCHMARKS.md, "OpenMP wait policy").
 #   bench/wait_policy_ab.sh [BUILD_DIR] [REPETITIONS]     # defaults: build 3
 set -euo pipefail
 build=${1:-build}
@@ -23,7 +23,7 @@ cases=(
 
 run_one() {  # load policy rep
   local load=$1 policy=$2 rep=$3 env
-  if [[ $policy == spin ]]; then env="GOMP_SPINCOUNT=300000"; else env="DRAGD3D_WAIT_AB=passive"; fi
+  if [[ $policy == spin ]]; then env="GOMP_SPINCOUNT=300000"; elif [[ $policy == passive ]]; then env="OMP_WAIT_POLICY=passive"; else env="DRAGD3D_WAIT_AB=default"; fi
   for c in "${cases[@]}"; do
     IFS='|' read -r name bin args <<<"$c"
     local f="$out/$load.$policy.$name.$rep.json"
@@ -32,7 +32,8 @@ run_one() {  # load policy rep
     python3 - "$f" "$load" "$policy" "$name" "$rep" <<'EOF'
 import json, sys
 f, load, policy, name, rep = sys.argv[1:]
-for b in json.load(open(f))["benchmarks"]:
+text = open(f).read()  # a program may print lines of its own after the JSON
+for b in json.JSONDecoder().raw_decode(text[text.index("{"):])[0]["benchmarks"]:
     print(f"{load} {policy} rep{rep} {b['name']} {b['real_time']:.2f} {b['time_unit']}", flush=True)
 EOF
   done
@@ -45,6 +46,7 @@ for load in quiet busy; do
   fi
   for rep in $(seq "$reps"); do
     run_one "$load" spin "$rep"
+    run_one "$load" default "$rep"
     run_one "$load" passive "$rep"
   done
   if [[ $load == busy ]]; then kill "$busy"; busy=; fi
@@ -57,13 +59,13 @@ for line in open(sys.argv[1]):
     load, policy, rep, name, value, unit = line.split()
     t[(name, unit, load, policy)].append(float(value))
 names = sorted({(k[0], k[1]) for k in t})
-print("\n| benchmark | quiet, spin | quiet, passive | passive/spin | busy core, spin | busy core, passive | passive/spin |")
-print("|---|---:|---:|---:|---:|---:|---:|")
+print("\n| benchmark | load | spin 300000 | default (1000) | default/spin | passive | passive/spin |")
+print("|---|---|---:|---:|---:|---:|---:|")
 for name, unit in names:
-    m = {(l, p): statistics.median(t[(name, unit, l, p)]) for l in ("quiet", "busy") for p in ("spin", "passive") if t[(name, unit, l, p)]}
-    cells = []
     for l in ("quiet", "busy"):
-        s, p = m.get((l, "spin")), m.get((l, "passive"))
-        cells += [f"{s:.1f} {unit}" if s else "-", f"{p:.1f} {unit}" if p else "-", f"{p / s:.2f}" if s and p else "-"]
-    print(f"| {name} | " + " | ".join(cells) + " |")
+        m = {p: statistics.median(t[(name, unit, l, p)]) for p in ("spin", "default", "passive") if t[(name, unit, l, p)]}
+        s, d, p = m.get("spin"), m.get("default"), m.get("passive")
+        f = lambda x: f"{x:.2f} {unit}" if x else "-"
+        r = lambda x: f"{x / s:.2f}" if x and s else "-"
+        print(f"| {name} | {'quiet' if l == 'quiet' else 'one core busy'} | {f(s)} | {f(d)} | {r(d)} | {f(p)} | {r(p)} |")
 EOF

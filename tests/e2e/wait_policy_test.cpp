@@ -1,6 +1,6 @@
 // The dragd3d executable sets its own OpenMP wait policy (core/threads.h,
-// DRAGD3D_OPENMP_PASSIVE_WAIT): libgomp, as it reports itself with OMP_DISPLAY_ENV=verbose, waits
-// passively (spin count 0) when the user set nothing, and keeps a user's OMP_WAIT_POLICY or
+// DRAGD3D_OPENMP_BOUNDED_SPIN): libgomp, as it reports itself with OMP_DISPLAY_ENV=verbose, spins
+// 1000 iterations (kOpenmpSpinCount) before it blocks when the user set nothing, and keeps a user's OMP_WAIT_POLICY or
 // GOMP_SPINCOUNT; the arguments reach the program unchanged through the re-execution.
 #include <gtest/gtest.h>
 
@@ -18,9 +18,9 @@ std::string run(const std::string& env, const std::string& args) {
   return r.out;
 }
 
-TEST(WaitPolicy, PassiveUnlessTheUserChose) {
+TEST(WaitPolicy, BoundedSpinUnlessTheUserChose) {
   std::string out = run("", "--version");
-  EXPECT_NE(out.find("GOMP_SPINCOUNT = '0'"), std::string::npos) << out;
+  EXPECT_NE(out.find("GOMP_SPINCOUNT = '1000'"), std::string::npos) << out;
   EXPECT_NE(out.find("dragd3d "), std::string::npos) << out;  // --version reached main
   // The policy is reported once: one process image initialised libgomp with it.
   EXPECT_EQ(out.find("GOMP_SPINCOUNT", out.find("GOMP_SPINCOUNT") + 1), std::string::npos) << out;
@@ -29,7 +29,7 @@ TEST(WaitPolicy, PassiveUnlessTheUserChose) {
   EXPECT_NE(out.find("GOMP_SPINCOUNT = '12345'"), std::string::npos) << out;
   out = run("OMP_WAIT_POLICY=active", "--version");
   EXPECT_NE(out.find("OMP_WAIT_POLICY = 'ACTIVE'"), std::string::npos) << out;
-  EXPECT_EQ(out.find("GOMP_SPINCOUNT = '0'"), std::string::npos) << out;
+  EXPECT_EQ(out.find("GOMP_SPINCOUNT = '1000'"), std::string::npos) << out;
 }
 
 TEST(WaitPolicy, ArgumentsSurviveTheReexecution) {

@@ -42,8 +42,9 @@ void openmp_wait_policy_preinit(int /*argc*/, char** argv, char** envp) {
     if (std::strncmp(envp[n], "OMP_WAIT_POLICY=", 16) == 0 || std::strncmp(envp[n], "GOMP_SPINCOUNT=", 15) == 0) return;
   char** env = static_cast<char**>(alloca((n + 2) * sizeof(char*)));
   for (size_t i = 0; i < n; ++i) env[i] = envp[i];
-  static char passive[] = "OMP_WAIT_POLICY=passive";
-  env[n] = passive;
+  static char spin[32] = "GOMP_SPINCOUNT=";
+  std::strncat(spin, detail::kOpenmpSpinCount, sizeof spin - std::strlen(spin) - 1);
+  env[n] = spin;
   env[n + 1] = nullptr;
   execve("/proc/self/exe", argv, env);
   // Only reached when the re-execution failed (no /proc): go on with libgomp's default policy.
