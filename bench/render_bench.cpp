@@ -49,10 +49,8 @@ bool load(const std::filesystem::path& path, RenderMesh& out, benchmark::State& 
 
 std::vector<Camera> views() { return RandomViewSampler(0).sample(4); }
 
-void forward(benchmark::State& state, const std::filesystem::path& path) {
-  set_threads();
-  RenderMesh mesh;
-  if (!load(path, mesh, state)) return;
+// The timed loops, shared by the file meshes and the generated material spheres.
+void time_forward(benchmark::State& state, const RenderMesh& mesh) {
   const auto cams = views();
   torch::NoGradGuard no_grad;
   for (auto _ : state) {
@@ -61,10 +59,7 @@ void forward(benchmark::State& state, const std::filesystem::path& path) {
   }
 }
 
-void forward_backward(benchmark::State& state, const std::filesystem::path& path) {
-  set_threads();
-  RenderMesh mesh;
-  if (!load(path, mesh, state)) return;
+void time_forward_backward(benchmark::State& state, const RenderMesh& mesh) {
   const auto cams = views();
   const torch::Tensor V0 = mesh.V.detach().clone();
   for (auto _ : state) {
@@ -73,6 +68,18 @@ void forward_backward(benchmark::State& state, const std::filesystem::path& path
     img.mean().backward();
     benchmark::DoNotOptimize(V.grad().data_ptr());
   }
+}
+
+void forward(benchmark::State& state, const std::filesystem::path& path) {
+  set_threads();
+  RenderMesh mesh;
+  if (load(path, mesh, state)) time_forward(state, mesh);
+}
+
+void forward_backward(benchmark::State& state, const std::filesystem::path& path) {
+  set_threads();
+  RenderMesh mesh;
+  if (load(path, mesh, state)) time_forward_backward(state, mesh);
 }
 
 // Forward stages one by one (armadillo, 4 × 512²), to see where the time goes.
@@ -154,26 +161,14 @@ void materials_forward(benchmark::State& state) {
   set_threads();
   const RenderMesh mesh = textured_sphere(static_cast<int>(state.range(0)));
   state.counters["faces"] = static_cast<double>(mesh.F.size(0));
-  const auto cams = views();
-  torch::NoGradGuard no_grad;
-  for (auto _ : state) {
-    at::Tensor img = render(mesh, cams);
-    benchmark::DoNotOptimize(img.data_ptr());
-  }
+  time_forward(state, mesh);
 }
 
 void materials_forward_backward(benchmark::State& state) {
   set_threads();
   const RenderMesh mesh = textured_sphere(static_cast<int>(state.range(0)));
   state.counters["faces"] = static_cast<double>(mesh.F.size(0));
-  const auto cams = views();
-  const torch::Tensor V0 = mesh.V.detach().clone();
-  for (auto _ : state) {
-    const torch::Tensor V = V0.clone().requires_grad_(true);
-    const torch::Tensor img = render(mesh.with_positions(V), cams);
-    img.mean().backward();
-    benchmark::DoNotOptimize(V.grad().data_ptr());
-  }
+  time_forward_backward(state, mesh);
 }
 BENCHMARK(materials_forward)->Arg(1)->Arg(8)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(materials_forward_backward)->Arg(1)->Arg(8)->Unit(benchmark::kMillisecond)->UseRealTime();
