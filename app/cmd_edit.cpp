@@ -36,12 +36,12 @@ extern "C" void on_sigint(int) { g_interrupted.store(true); }
 
 struct EditArgs {
   std::string spec;
-  std::string prior, out, boundary, mode, device, reg_norm;
+  std::string prior, out, boundary, mode, device, reg_norm, parameterisation, view_sampling;
   std::string model, negative, dtype;
   int iterations = 0, preview_every = 0, frame_every = 0, views = 0, res = 0;
   double guidance_scale = 0, grad_scale = 0, prior_weight = 0;
   std::vector<double> t_range;
-  bool vae_checkpointing = false;
+  bool vae_checkpointing = false, no_texture = false, no_regulariser = false;
   long long seed = 0;
   bool quiet = false;
   bool renders = true, report = true;
@@ -51,6 +51,8 @@ struct EditArgs {
   CLI::Option *o_model = nullptr, *o_negative = nullptr, *o_dtype = nullptr, *o_views = nullptr, *o_res = nullptr,
               *o_guidance_scale = nullptr, *o_grad_scale = nullptr, *o_prior_weight = nullptr, *o_t_range = nullptr,
               *o_vae_checkpointing = nullptr;
+  CLI::Option *o_parameterisation = nullptr, *o_view_sampling = nullptr, *o_no_texture = nullptr,
+              *o_no_regulariser = nullptr;
 };
 
 // The flags given, as the specification's own keys (one JSON object merged into the spec).
@@ -88,6 +90,17 @@ json flag_overrides(const EditArgs& a) {
   if (a.o_prior_weight->count()) o["weights"]["prior"] = a.prior_weight;
   if (a.o_t_range->count()) o["t_range"] = a.t_range;
   if (a.o_vae_checkpointing->count()) o["vae_checkpointing"] = a.vae_checkpointing;
+  if (a.o_parameterisation->count()) {
+    parse_parameterisation(a.parameterisation);
+    o["parameterisation"] = a.parameterisation;
+  }
+  if (a.o_view_sampling->count()) {
+    DRAGD3D_CHECK(a.view_sampling == "random" || a.view_sampling == "fixed",
+                  "--view-sampling = \"{}\": expected random or fixed", a.view_sampling);
+    o["view_sampling"] = a.view_sampling;
+  }
+  if (a.o_no_texture->count()) o["texture"] = false;
+  if (a.o_no_regulariser->count()) o["regulariser"] = false;
   return o;
 }
 
@@ -220,6 +233,21 @@ const Registrar registrar(10, [](CLI::App& parent) {
   args->o_reg_norm = sub->add_option("--reg-norm", args->reg_norm,
                                      "l2 | squared: the regulariser's norm (default: the spec's, else l2, the "
                                      "released code's)");
+  // The paper's ablations (§4 "Ablation Studies"); `--prior sds` and `--prior none` are the others.
+  args->o_parameterisation = sub->add_option(
+      "--parameterisation", args->parameterisation,
+      "rotation_stretch | free | vertex: per-face rotation and stretch of the Jacobians (the paper's), a general "
+      "matrix per face, or vertex displacements directly (the paper's \"w/o Jacobian\" ablation) (default: the "
+      "spec's, else rotation_stretch)");
+  args->o_view_sampling = sub->add_option("--view-sampling", args->view_sampling,
+                                          "random | fixed: random cameras each iteration, or the same views evenly "
+                                          "spaced from the front at elevation 0 (the paper's four-view ablation) "
+                                          "(default: the spec's, else random)");
+  args->o_no_texture = sub->add_flag("--no-texture", args->no_texture,
+                                     "The prior's renders show base colours only (the paper's \"without texture\" "
+                                     "ablation)");
+  args->o_no_regulariser = sub->add_flag("--no-regulariser", args->no_regulariser,
+                                         "No L_reg (the paper's regulariser ablation)");
   sub->add_flag("-q,--quiet", args->quiet, "No progress output (errors only)");
   args->o_preview_every = sub->add_option("--preview-every", args->preview_every,
                                           "Write previews/iter_N.png and preview.png every N iterations, 0: none "

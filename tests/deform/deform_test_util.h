@@ -47,13 +47,14 @@ inline DeformParameters perturbed(const DeformParameters& p, double scale, uint6
   q.stretch = jitter(p.stretch);
   q.free = jitter(p.free);
   q.translation = jitter(p.translation);
+  q.displacement = jitter(p.displacement);
   return q;
 }
 
 /// Flattens the defined parameter tensors of `p` into one vector.
 inline at::Tensor flatten(const DeformParameters& p) {
   std::vector<at::Tensor> parts;
-  for (const auto& t : {p.rotation, p.stretch, p.free, p.translation})
+  for (const auto& t : {p.rotation, p.stretch, p.free, p.translation, p.displacement})
     if (t.defined()) parts.push_back(t.detach().reshape({-1}));
   return torch::cat(parts);
 }
@@ -73,6 +74,7 @@ inline DeformParameters unflatten(const at::Tensor& x, const DeformParameters& l
   q.stretch = take(like.stretch);
   q.free = take(like.free);
   q.translation = take(like.translation);
+  q.displacement = take(like.displacement);
   return q;
 }
 

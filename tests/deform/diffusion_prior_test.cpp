@@ -20,6 +20,7 @@
 #include "dragd3d/diffusion/pipeline.h"
 #include "dragd3d/mesh/mesh.h"
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/render/image_io.h"
 #include "support/fixtures.h"
 #include "support/mesh_gen.h"
 #include "support/three_level_vae_model.h"
@@ -324,6 +325,66 @@ TEST(DiffusionPrior, ThreeLevelVaeGivesQuarterSizeLatentsAndRuns) {
     EXPECT_GT(t.stages.unet, 0);
   }
   EXPECT_GT(prior.last().grad_norm, 0);
+}
+
+// The paper's ablations in the prior (§4): fixed views are the same evenly spaced cameras at
+// elevation 0 every iteration, measured from the front; without texture the renders show the
+// material's base colour instead of its texture.
+TEST(DiffusionPrior, FixedViewsAndNoTextureAblations) {
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  Mesh mesh = sphere(2);
+  // A red texture on a grey material (Kd 0.5): red where sampled, grey where not.
+  const std::filesystem::path red = testing::TempDir() + "prior_ablation_red.png";
+  Image img;
+  img.width = img.height = 4;
+  img.channels = 3;
+  img.pixels.assign(4 * 4 * 3, 0);
+  for (size_t i = 0; i < img.pixels.size(); i += 3) img.pixels[i] = 255;
+  write_png(red, img);
+  Material mat;
+  mat.name = "red";
+  mat.Kd = Eigen::Vector3d(0.5, 0.5, 0.5);
+  mat.map_Kd = red.filename().string();
+  mat.map_Kd_path = red;
+  mesh.materials = {mat};
+  mesh.face_material = Eigen::VectorXi::Zero(mesh.F.rows());
+  mesh.UV = Eigen::MatrixXd::Constant(1, 2, 0.5);
+  mesh.FUV = Eigen::MatrixXi::Zero(mesh.F.rows(), 3);
+  EditSettings es = cap_edit(mesh);
+
+  DiffusionPriorSettings ps = tiny_prior(32, 4);
+  ps.fixed_views = true;
+  ps.front_azimuth_deg = 30;
+  DiffusionPrior fixed(mesh, es.normalisation, ps);
+  ps.fixed_views = false;
+  ps.texture = false;
+  DiffusionPrior plain(mesh, es.normalisation, ps);
+  es.prior = [&](const PriorInput& in) { return fixed(in) + plain(in); };
+  Edit edit(mesh.V, mesh.F, es);
+  std::vector<std::vector<Camera>> seen;
+  for (int i = 0; i < 2; ++i) {
+    ASSERT_TRUE(std::isfinite(edit.step().total));
+    seen.push_back(fixed.last().cameras);
+  }
+  const double azimuths[] = {30, 120, -150, -60};
+  for (const auto& cams : seen) {
+    ASSERT_EQ(cams.size(), 4u);
+    for (int k = 0; k < 4; ++k) {
+      EXPECT_NEAR(cams[k].azimuth_deg, azimuths[k], 1e-12);
+      EXPECT_EQ(cams[k].elevation_deg, 0.0);
+      EXPECT_EQ(cams[k].distance, 4.0);  // the middle of DESIGN §1.6's U[3, 5]
+    }
+  }
+  // Mean colour of the mesh's pixels (background black): red with the texture, grey without.
+  auto mean_rgb = [](const at::Tensor& renders) {
+    const at::Tensor px = renders.reshape({-1, 3});
+    const at::Tensor on = px.sum(1) > 0.05;
+    return px.index({on}).mean(0);
+  };
+  const at::Tensor with = mean_rgb(fixed.last().renders), without = mean_rgb(plain.last().renders);
+  EXPECT_GT(with[0].item<double>(), 4 * with[1].item<double>() + 0.05);
+  EXPECT_NEAR(without[0].item<double>(), without[1].item<double>(), 1e-3);
+  EXPECT_NEAR(without[1].item<double>(), without[2].item<double>(), 1e-3);
 }
 
 }  // namespace

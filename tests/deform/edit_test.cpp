@@ -187,6 +187,79 @@ TEST(Edit, WholeMeshTranslationMovesFreely) {
   EXPECT_NEAR(edit.parameters().translation[0].item<double>() / s.normalisation.scale, 0.3, 0.01);
 }
 
+// ---- the paper's ablations (§4): vertex displacements, no regulariser -------------------------
+
+TEST(EditAblation, VertexDisplacementGradientsAndBoundary) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::grid_mesh(8, 8, V, F);
+  for (BoundaryMode mode : {BoundaryMode::Soft, BoundaryMode::Hard}) {
+    EditSettings s = test::grid_edit_settings(V, F);
+    s.parameterisation = Parameterisation::Vertex;
+    s.boundary = mode;
+    Edit edit(V, F, s);
+    const int64_t n = edit.roi().V.rows();
+    ASSERT_EQ(edit.parameters().displacement.sizes(), (at::IntArrayRef{n, 3}));
+    EXPECT_FALSE(edit.has_translation());
+    EXPECT_THROW(edit.face_rotations(), InvalidInput);
+    // V = V_rest + D: L_user's and L_bd's gradients against finite differences.
+    const DeformParameters p0 = perturbed(edit.parameters(), 0.05, 3);
+    test::GradcheckOptions o;
+    o.max_entries = 150;
+    o.rtol = 1e-5;
+    const auto user = test::gradcheck([&](const torch::Tensor& x) { return edit.losses(unflatten(x, p0)).user; },
+                                      flatten(p0), o);
+    EXPECT_LT(user.rel_error, 1e-5) << user.report;
+    EXPECT_GT(user.max_abs_numeric, 0);
+    const Edit::LossTensors l = edit.losses(p0);
+    EXPECT_EQ(l.reg.item<double>(), 0.0);  // eq. (geo_reg) has no R, S here
+    if (mode == BoundaryMode::Soft) {
+      const auto bd = test::gradcheck([&](const torch::Tensor& x) { return edit.losses(unflatten(x, p0)).boundary; },
+                                      flatten(p0), o);
+      EXPECT_LT(bd.rel_error, 1e-5) << bd.report;
+      EXPECT_GT(l.boundary.item<double>(), 0);
+    } else {
+      EXPECT_EQ(l.boundary.item<double>(), 0.0);  // held boundary vertices: exactly at rest
+    }
+    for (int i = 0; i < 400; ++i) edit.step();
+    const Eigen::MatrixXd R = edit.vertices();
+    EXPECT_LT(edit.evaluate().max_handle_error_pct, 1.0);
+    std::vector<char> in_roi(V.rows(), 0);
+    for (int v : edit.roi().vertex_to_full) in_roi[v] = 1;
+    for (Eigen::Index v = 0; v < V.rows(); ++v) {
+      if (!in_roi[v]) {
+        EXPECT_EQ(R.row(v), V.row(v)) << "vertex " << v << " outside the region moved";
+      }
+    }
+    if (mode == BoundaryMode::Hard)
+      for (int b : edit.roi().boundary_vertices) {
+        const int v = edit.roi().vertex_to_full[b];
+        EXPECT_EQ(R.row(v), V.row(v)) << "held boundary vertex " << v << " moved";
+      }
+  }
+  EXPECT_EQ(parse_parameterisation("vertex"), Parameterisation::Vertex);
+  EXPECT_EQ(to_string(Parameterisation::Vertex), "vertex");
+}
+
+TEST(EditAblation, RegulariserOffRemovesLReg) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::grid_mesh(8, 8, V, F);
+  EditSettings s = test::grid_edit_settings(V, F);
+  Edit with(V, F, s);
+  s.regulariser = false;
+  Edit without(V, F, s);
+  const DeformParameters p = perturbed(with.parameters(), 0.05, 11);
+  const Edit::LossTensors a = with.losses(p), b = without.losses(p);
+  EXPECT_GT(a.reg.item<double>(), 0);
+  EXPECT_EQ(b.reg.item<double>(), 0.0);
+  EXPECT_EQ(b.user.item<double>(), a.user.item<double>());
+  EXPECT_EQ(b.boundary.item<double>(), a.boundary.item<double>());
+  EXPECT_NEAR(b.total.item<double>(), a.total.item<double>() - a.reg.item<double>(), 1e-12);
+  for (int i = 0; i < 50; ++i) without.step();
+  EXPECT_EQ(without.evaluate().reg, 0.0);
+}
+
 // ---- the chair case (../shared/cases/chair), geometry-only, 2000 iterations -------------------
 
 struct ChairRun {

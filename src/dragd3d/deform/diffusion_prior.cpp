@@ -37,6 +37,17 @@ RenderMesh to_device(RenderMesh m, const torch::Device& device) {
   return m;
 }
 
+// DiffusionPriorSettings::fixed_views: `views` cameras evenly spaced in azimuth from the front.
+std::vector<Camera> fixed_views(const DiffusionPriorSettings& s) {
+  const RandomViewOptions& o = s.cameras;
+  std::vector<Camera> cams = turntable_views(s.views, s.resolution, 0.0, 0.5 * (o.distance_min + o.distance_max));
+  for (Camera& c : cams) {
+    c.azimuth_deg += s.front_azimuth_deg;
+    c.fov_deg = o.fov_deg;
+  }
+  return cams;
+}
+
 // The encoder's latents z = scaling·(mean + std·eps) of images [B, 3, H, W] in [−1, 1].
 using EncodeFn = std::function<at::Tensor(const at::Tensor& x, const at::Tensor& eps)>;
 
@@ -199,7 +210,12 @@ void DiffusionPrior::init(const Mesh& mesh, const Normalisation& normalisation, 
   for (at::Tensor* t : {&e.uncond, &e.prompt, &e.front, &e.side, &e.back}) *t = t->to(device, dtype);
   m.embeddings = std::move(e);
   m.render_dtype = dtype == torch::kFloat64 ? torch::kFloat64 : torch::kFloat32;
-  m.reference = to_device(make_render_mesh(mesh, normalisation, m.render_dtype), m.render_device);
+  RenderMesh reference = make_render_mesh(mesh, normalisation, m.render_dtype);
+  if (!s.texture) {  // every face on its untextured albedo
+    reference.texture = reference.texture_layout = reference.face_textured = reference.texture_factor = at::Tensor();
+    reference.UV = reference.FUV = at::Tensor();
+  }
+  m.reference = to_device(std::move(reference), m.render_device);
   const double scaling = m.vae.scaling_factor();
   AutoencoderKL vae = m.vae;
   m.encode = [vae, scaling](const at::Tensor& x, const at::Tensor& eps) {
@@ -244,7 +260,7 @@ at::Tensor DiffusionPrior::operator()(const PriorInput& in) {
 
   // 1. the same random cameras and one seeded posterior sample for the deformed (with autograd)
   //    and the undeformed mesh (without), DESIGN §1.4 and §1.6
-  const std::vector<Camera> cameras = m.sampler.sample(s.views);
+  const std::vector<Camera> cameras = s.fixed_views ? fixed_views(s) : m.sampler.sample(s.views);
   const at::Tensor eps = torch::randn(latent_shape(B), m.generator, torch::TensorOptions().dtype(torch::kFloat32));
   const at::Tensor z = latents(in.full_vertices(in.roi_vertices), cameras, eps, in.times);
   at::Tensor z_ref;

@@ -41,6 +41,14 @@ struct DiffusionPriorSettings {
   bool vae_checkpointing = false;  ///< recompute the encoder in backward, one view at a time
   std::uint64_t seed = 0;          ///< cameras, timesteps, noise and posterior samples
   RandomViewOptions cameras;       ///< DESIGN §1.6 (resolution is overridden by `resolution`)
+  /// The paper's ablation (§4, "the camera was fixed on four canonical views, front, back, and
+  /// sides, and without any change in the elevation angle"): every iteration the same `views`
+  /// cameras, evenly spaced in azimuth from the front, elevation 0, the middle of the distance
+  /// range. false: random cameras (DESIGN §1.6).
+  bool fixed_views = false;
+  /// false: renders show each face's base colour (material Kd, vertex colours) and no texture, the
+  /// paper's "without texture" ablation.
+  bool texture = true;
   RenderOptions render;            ///< training renders: black background, antialiased
 };
 

@@ -154,6 +154,8 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   const double mean_area = total_area / static_cast<double>(m);
   const int num_rigid = weights_.num_rigid();
   const bool free = s.parameterisation == Parameterisation::Free;
+  const bool vertex = s.parameterisation == Parameterisation::Vertex;
+  regulariser_ = s.regulariser && !vertex;
   const int64_t E = graph_.num_pairs();
   std::vector<double> rp(E), sp(E), rf(m), sf(m);
   const int64_t* pp = graph_.pairs.data_ptr<int64_t>();
@@ -172,6 +174,12 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
     for (int64_t e = 0; e < E; ++e) rp[e] += sp[e];
     for (int64_t i = 0; i < m; ++i) rf[i] += sf[i];
   }
+  if (!regulariser_) {  // the paper's Fig. ablation_reg (or no R, S to regularise)
+    std::fill(rp.begin(), rp.end(), 0.0);
+    std::fill(sp.begin(), sp.end(), 0.0);
+    std::fill(rf.begin(), rf.end(), 0.0);
+    std::fill(sf.begin(), sf.end(), 0.0);
+  }
   // All-zero identity weights (the default mode's c = d = 0) skip their pass entirely.
   auto any = [](const std::vector<double>& v) { return std::any_of(v.begin(), v.end(), [](double x) { return x != 0; }); };
   rot_pair_w_ = vec_tensor(rp);
@@ -189,10 +197,19 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
     for (int k = 0; k < 3; ++k) bd_rest_.data_ptr<double>()[3 * i + k] = roi_.V(v, k);
   }
   std::vector<double> bf(m, 0.0);
-  for (int f : roi_.boundary_faces) bf[f] = 1.0 / static_cast<double>(roi_.boundary_faces.size());
+  if (!vertex)  // the vertex parameterisation has no boundary-face parameters
+    for (int f : roi_.boundary_faces) bf[f] = 1.0 / static_cast<double>(roi_.boundary_faces.size());
   bd_face_w_ = vec_tensor(bf);
+  if (vertex) {
+    rest_roi_ = to_tensor(roi_.V);
+    if (s.boundary == BoundaryMode::Hard) {  // the boundary vertices are held: their displacement is masked out
+      movable_ = torch::ones({n, 1}, kF64);
+      for (int v : roi_.boundary_vertices) movable_[v][0] = 0.0;
+    }
+  }
 
-  proximal_ = s.optimiser == Optimiser::AdanProx && s.reg_norm == RegNorm::L2;
+  // No identity terms to step without R, S or T.
+  proximal_ = s.optimiser == Optimiser::AdanProx && s.reg_norm == RegNorm::L2 && !vertex;
   if (proximal_) {
     const bool bd = nb > 0;
     auto identity_weights = [&](const std::vector<double>& reg_w) {
@@ -227,9 +244,11 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   }
 
   rest_normals_ = face_normals(roi_.V, roi_.F);
-  params_ = identity_parameters(m, s.parameterisation, whole);
+  params_ = identity_parameters(vertex ? n : m, s.parameterisation, whole);
   std::vector<torch::Tensor> list;
-  if (free) {
+  if (vertex) {
+    list.push_back(params_.displacement);
+  } else if (free) {
     list.push_back(params_.free);
   } else {
     list.push_back(params_.rotation);
@@ -253,9 +272,7 @@ Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, Stage
   const EditSettings& s = settings_;
   const auto t0 = std::chrono::steady_clock::now();
   LossTensors f;
-  const at::Tensor M = deformed_jacobians(p, J_);
-  f.V = poisson_solve(solver_, M);
-  if (p.translation.defined()) f.V = f.V + p.translation;
+  f.V = vertices_of(p);
   f.points = handle_points(f.V, handle_corners_, handle_bary_);
   f.user = user_loss(f.points, handle_targets_);
 
@@ -264,8 +281,13 @@ Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, Stage
   static const at::Tensor kStrI = torch::tensor(std::vector<double>(kIdentityStretch6d, kIdentityStretch6d + 6), kF64);
   static const at::Tensor kFreeI = torch::eye(3, kF64).reshape({9});
   const bool has_boundary = bd_vertices_.numel() > 0;
-  if (!proximal) {  // the released code's loss, every term with its gradient
-    if (free) {
+  if (p.kind == Parameterisation::Vertex) {  // no R, S: L_reg is 0, L_bd its vertex term
+    f.reg = torch::zeros({}, kF64);
+    f.boundary = has_boundary ? (f.V.index_select(0, bd_vertices_) - bd_rest_).square().mean() : torch::zeros({}, kF64);
+  } else if (!proximal) {  // the released code's loss, every term with its gradient
+    if (!regulariser_) {
+      f.reg = torch::zeros({}, kF64);
+    } else if (free) {
       f.reg = difference_norm_loss(p.free, graph_, rot_pair_w_, kFreeI, rot_face_w_, s.reg_norm);
     } else {
       f.reg = difference_norm_loss(p.rotation, {rot_pair_w_, kRotI, rot_face_w_}, p.stretch,
@@ -284,7 +306,9 @@ Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, Stage
       f.boundary = torch::zeros({}, kF64);
     }
   } else {  // the same values; the identity terms without a gradient (proximal_step() steps them)
-    if (free) {
+    if (!regulariser_) {
+      f.reg = torch::zeros({}, kF64);
+    } else if (free) {
       f.reg = difference_norm_loss(p.free, graph_, rot_pair_w_, kFreeI, at::Tensor(), s.reg_norm);
     } else {
       f.reg = difference_norm_loss(p.rotation, {rot_pair_w_, kRotI, at::Tensor()}, p.stretch,
@@ -362,6 +386,7 @@ void Edit::restore_parameters(const DeformParameters& from) {
   copy(params_.rotation, from.rotation, "rotation");
   copy(params_.stretch, from.stretch, "stretch");
   copy(params_.free, from.free, "free");
+  copy(params_.displacement, from.displacement, "displacement");
   copy(params_.translation, from.translation, "translation");
 }
 
@@ -415,11 +440,17 @@ LossTerms Edit::evaluate() {
   return terms_of(f);
 }
 
+at::Tensor Edit::vertices_of(const DeformParameters& p) {
+  if (p.kind == Parameterisation::Vertex)
+    return movable_.defined() ? rest_roi_ + p.displacement * movable_ : rest_roi_ + p.displacement;
+  at::Tensor V = poisson_solve(solver_, deformed_jacobians(p, J_));
+  if (p.translation.defined()) V = V + p.translation;
+  return V;
+}
+
 at::Tensor Edit::roi_vertices_normalised() {
   torch::NoGradGuard no_grad;
-  at::Tensor V = poisson_solve(solver_, deformed_jacobians(params_, J_));
-  if (params_.translation.defined()) V = V + params_.translation;
-  return V;
+  return vertices_of(params_);
 }
 
 Eigen::MatrixXd Edit::vertices() {
@@ -450,12 +481,14 @@ int Edit::flipped_faces() {
 }
 
 at::Tensor Edit::face_rotations() const {
-  DRAGD3D_CHECK(params_.rotation.defined(), "face_rotations: the free parameterisation has no rotations");
+  DRAGD3D_CHECK(params_.rotation.defined(), "face_rotations: the {} parameterisation has no rotations",
+                to_string(params_.kind));
   return rotation_matrices(params_.rotation);
 }
 
 at::Tensor Edit::face_stretches() const {
-  DRAGD3D_CHECK(params_.stretch.defined(), "face_stretches: the free parameterisation has no stretches");
+  DRAGD3D_CHECK(params_.stretch.defined(), "face_stretches: the {} parameterisation has no stretches",
+                to_string(params_.kind));
   return stretch_matrices(params_.stretch);
 }
 

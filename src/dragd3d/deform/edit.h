@@ -102,6 +102,8 @@ struct EditSettings {
   double lambda_user = 50, lambda_boundary = 100;  ///< DESIGN §1.3
   RegNorm reg_norm = RegNorm::L2;
   Parameterisation parameterisation = Parameterisation::RotationStretch;
+  /// false: L_reg is off (the paper's Fig. ablation_reg, "without the geometric regularizer").
+  bool regulariser = true;
   BoundaryMode boundary = BoundaryMode::Soft;
   double learning_rate = 0.005, lr_decay = 0.0002;  ///< lr·10^(−lr_decay·iteration)
   Optimiser optimiser = Optimiser::AdanProx;
@@ -186,6 +188,9 @@ class Edit {
   // losses(); `proximal`: the identity terms enter value only (no gradient), as step() needs them
   // under Optimiser::AdanProx.
   LossTensors losses(const DeformParameters& p, bool with_prior, StageTimes* times, bool proximal);
+  // ROI vertices (normalised frame) of parameters `p`: the Poisson solve of their Jacobians, or
+  // the rest positions plus the displacements (Parameterisation::Vertex).
+  at::Tensor vertices_of(const DeformParameters& p);
   // The identity terms' proximal step after an Adan step at learning rate `lr`.
   void proximal_step(double lr);
 
@@ -200,6 +205,8 @@ class Edit {
   FaceWeights weights_;
   at::Tensor rot_pair_w_, rot_face_w_, str_pair_w_, str_face_w_;  // regulariser coefficients
   at::Tensor bd_vertices_, bd_rest_, bd_face_w_;                   // L_bd data
+  bool regulariser_ = true;  // L_reg is evaluated (EditSettings::regulariser, a parameterisation with R, S or T)
+  at::Tensor rest_roi_, movable_;  // Parameterisation::Vertex: rest ROI vertices; hard boundary's [n, 1] mask
   bool proximal_ = false;  // Optimiser::AdanProx with reg_norm l2: the identity terms take proximal steps
   // Per parameter block (rotation, stretch; or free): the identity terms' total weight per face
   // (λ_bd·L_bd's boundary-face weight + L_reg's identity weight), the proximal step's data.

@@ -266,8 +266,8 @@ const std::map<std::string, std::vector<std::string>>& edit_spec_key_sets() {
   static const std::map<std::string, std::vector<std::string>> sets = {
       {"",
        {"$schema", "description", "mesh", "prompt", "negative_prompt", "handles", "reference_view", "normalisation",
-        "region", "rigid", "mode", "front_azimuth_deg", "weights", "reg_norm", "parameterisation", "boundary",
-        "prior", "model", "views", "resolution", "guidance_scale", "grad_scale", "t_range", "dtype",
+        "region", "rigid", "mode", "front_azimuth_deg", "weights", "reg_norm", "parameterisation", "regulariser",
+        "boundary", "prior", "view_sampling", "texture", "model", "views", "resolution", "guidance_scale", "grad_scale", "t_range", "dtype",
         "vae_checkpointing", "iterations", "target_schedule", "seed", "device", "learning_rate", "lr_decay", "optimiser",
         "preview_every",
         "frame_every", "output"}},
@@ -411,7 +411,18 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
   if (j.contains("parameterisation"))
     s.parameterisation =
         rethrow_as_field(r, [&] { return parse_parameterisation(r.string(j["parameterisation"], "parameterisation")); });
+  auto boolean = [&](const char* key) {
+    if (!j[key].is_boolean()) r.fail(key, " must be true or false");
+    return j[key].get<bool>();
+  };
+  if (j.contains("regulariser")) s.regulariser = boolean("regulariser");
   if (j.contains("boundary")) s.boundary = parse_boundary(r, r.string(j["boundary"], "boundary"));
+  if (j.contains("view_sampling")) {
+    const std::string v = r.string(j["view_sampling"], "view_sampling");
+    if (v != "random" && v != "fixed") r.fail("view_sampling", fmt::format(" = \"{}\": expected \"random\" or \"fixed\"", v));
+    s.fixed_views = v == "fixed";
+  }
+  if (j.contains("texture")) s.texture = boolean("texture");
   if (j.contains("prior")) s.prior = r.string(j["prior"], "prior");
   if (j.contains("model")) s.model = r.string(j["model"], "model");
   auto count = [&](const char* key, int64_t lo, int64_t hi) {
@@ -430,10 +441,7 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
     s.t_max = r.number(t[1], "t_range[1]");
   }
   if (j.contains("dtype")) s.dtype = r.string(j["dtype"], "dtype");
-  if (j.contains("vae_checkpointing")) {
-    if (!j["vae_checkpointing"].is_boolean()) r.fail("vae_checkpointing", " must be true or false");
-    s.vae_checkpointing = j["vae_checkpointing"].get<bool>();
-  }
+  if (j.contains("vae_checkpointing")) s.vae_checkpointing = boolean("vae_checkpointing");
   if (j.contains("preview_every")) s.preview_every = count("preview_every", 0, 100000000);
   if (j.contains("frame_every")) s.frame_every = count("frame_every", 0, 100000000);
   if (j.contains("iterations")) {
@@ -660,6 +668,7 @@ ResolvedEdit resolve_edit_spec(const EditSpec& spec, const Mesh& mesh) {
   s.lambda_boundary = spec.weight_boundary;
   s.reg_norm = spec.reg_norm;
   s.parameterisation = spec.parameterisation;
+  s.regulariser = spec.regulariser;
   s.boundary = spec.boundary;
   s.learning_rate = spec.learning_rate;
   s.lr_decay = spec.lr_decay;
@@ -710,8 +719,11 @@ json resolved_spec_json(const EditSpec& spec, const ResolvedEdit& res) {
                   {"overrides", overrides}};
   j["reg_norm"] = to_string(spec.reg_norm);
   j["parameterisation"] = to_string(spec.parameterisation);
+  j["regulariser"] = spec.regulariser;
   j["boundary"] = spec.boundary == BoundaryMode::Hard ? "hard" : "soft";
   j["prior"] = spec.prior;
+  j["view_sampling"] = spec.fixed_views ? "fixed" : "random";
+  j["texture"] = spec.texture;
   j["model"] = spec.model;
   j["views"] = spec.views;
   j["resolution"] = spec.resolution;

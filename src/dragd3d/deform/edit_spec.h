@@ -88,13 +88,16 @@ struct EditSpec {
   WeightSettings weights;
   double weight_user = 50, weight_boundary = 100;
   RegNorm reg_norm = RegNorm::L2;
-  Parameterisation parameterisation = Parameterisation::RotationStretch;
+  Parameterisation parameterisation = Parameterisation::RotationStretch;  ///< "vertex": the paper's "w/o Jacobian"
+  bool regulariser = true;  ///< false: L_reg off, the paper's Fig. ablation_reg
   BoundaryMode boundary = BoundaryMode::Soft;
   double weight_prior = 1;    ///< weights.prior: scales the prior's gradient (0: geometry-only result)
   std::string prior = "dds";  ///< "dds", "sds" or "none"
   std::string model = "stabilityai/stable-diffusion-2-1-base";
   // The diffusion prior (DESIGN §1.4–1.6).
   int views = 4;                   ///< random cameras per iteration
+  bool fixed_views = false;        ///< view_sampling "fixed": the paper's four canonical views, elevation 0
+  bool texture = true;             ///< false: the prior's renders show base colours only (the paper's "without texture")
   int resolution = 512;            ///< training render size (a multiple of the model's VAE factor, 8 for SD)
   double guidance_scale = 100;     ///< classifier-free guidance
   double grad_scale = 2e-5;        ///< DDS/SDS gradient scale

@@ -18,11 +18,18 @@ using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 Parameterisation parse_parameterisation(const std::string& name) {
   if (name == "rotation_stretch") return Parameterisation::RotationStretch;
   if (name == "free") return Parameterisation::Free;
-  throw InvalidInput(fmt::format("parameterisation = \"{}\": expected \"rotation_stretch\" or \"free\"", name));
+  if (name == "vertex") return Parameterisation::Vertex;
+  throw InvalidInput(
+      fmt::format("parameterisation = \"{}\": expected \"rotation_stretch\", \"free\" or \"vertex\"", name));
 }
 
 std::string to_string(Parameterisation p) {
-  return p == Parameterisation::Free ? "free" : "rotation_stretch";
+  switch (p) {
+    case Parameterisation::Free: return "free";
+    case Parameterisation::Vertex: return "vertex";
+    case Parameterisation::RotationStretch: break;
+  }
+  return "rotation_stretch";
 }
 
 DeformParameters identity_parameters(int64_t m, Parameterisation kind, bool with_translation) {
@@ -38,8 +45,11 @@ DeformParameters identity_parameters(int64_t m, Parameterisation kind, bool with
                     .repeat({m, 1})
                     .contiguous()
                     .set_requires_grad(true);
-  } else {
+  } else if (kind == Parameterisation::Free) {
     p.free = torch::eye(3, opts).reshape({1, 9}).repeat({m, 1}).contiguous().set_requires_grad(true);
+  } else {
+    p.displacement = torch::zeros({m, 3}, opts).set_requires_grad(true);
+    return p;  // a displacement per vertex holds any translation
   }
   if (with_translation) p.translation = torch::zeros({3}, opts).set_requires_grad(true);
   return p;
@@ -183,6 +193,7 @@ at::Tensor deformed_jacobians_free(const at::Tensor& T, const at::Tensor& J) {
 }
 
 at::Tensor deformed_jacobians(const DeformParameters& p, const at::Tensor& J) {
+  DRAGD3D_CHECK(p.kind != Parameterisation::Vertex, "deformed_jacobians: the vertex parameterisation has no Jacobians");
   return p.kind == Parameterisation::Free ? deformed_jacobians_free(p.free, J)
                                           : deformed_jacobians(p.rotation, p.stretch, J);
 }

@@ -16,22 +16,28 @@ enum class Parameterisation {
   RotationStretch,
   /// A general 3×3 matrix T per face (initialised to I): the reference's ablation.
   Free,
+  /// A displacement per ROI vertex, no Jacobians and no Poisson solve: the paper's "w/o Jacobian"
+  /// ablation (§4: "if we optimize for vertex displacement directly, the mesh structure cannot be
+  /// kept"). Eq. (geo_reg) has no R, S to act on, so L_reg is 0 and L_bd is its vertex term.
+  Vertex,
 };
 
-/// "rotation_stretch" / "free". \throw InvalidInput on another name.
+/// "rotation_stretch" / "free" / "vertex". \throw InvalidInput on another name.
 Parameterisation parse_parameterisation(const std::string& name);
 std::string to_string(Parameterisation p);
 
 /// The optimised tensors of one edit (float64 leaves with requires_grad).
 /// RotationStretch: `rotation` [m, 6] (a, b of the 6-D representation), `stretch` [m, 6]
 /// (s00 s01 s02 s11 s12 s22). Free: `free` [m, 9] (row-major T). `translation` [3] only for a
-/// region without a boundary (DESIGN §1.1: whole-mesh edits), undefined otherwise.
+/// region without a boundary (DESIGN §1.1: whole-mesh edits), undefined otherwise. Vertex:
+/// `displacement` [n, 3] per ROI vertex (normalised frame), no translation.
 struct DeformParameters {
   Parameterisation kind = Parameterisation::RotationStretch;
-  at::Tensor rotation, stretch, free, translation;
+  at::Tensor rotation, stretch, free, translation, displacement;
 };
 
 /// Identity parameters for `m` faces (DESIGN §1.2 initialisation); translation zero if requested.
+/// Vertex: `m` is the number of ROI vertices and the displacements are zero.
 DeformParameters identity_parameters(int64_t m, Parameterisation kind, bool with_translation);
 
 /// M_i = R(r6_i) · S(s6_i) · J_i. `rotation` [m, 6], `stretch` [m, 6] float64, `J` [m, 3, 3]

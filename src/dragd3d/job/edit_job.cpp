@@ -97,6 +97,8 @@ std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mes
   ps.guidance.t_max = spec.t_max;
   ps.weight = spec.weight_prior;
   ps.views = spec.views;
+  ps.fixed_views = spec.fixed_views;
+  ps.texture = spec.texture;
   ps.resolution = spec.resolution;
   ps.front_azimuth_deg = spec.front_azimuth_deg;
   ps.device = spec.device;
