@@ -53,14 +53,7 @@ int run_arap(const ArapArgs& a) {
   const ArapJobResult r = run_arap_job(mesh, resolved, spec.name, opt);
   const json& line = r.summary;
 
-  std::error_code ec;
-  fs::create_directories(spec.output, ec);
-  DRAGD3D_CHECK_AS(IoError, !ec, "output = {}: cannot create the folder ({})", spec.output.string(), ec.message());
-  Mesh out_mesh = mesh;
-  out_mesh.V = r.vertices;
-  write_mesh(out_mesh, spec.output / mesh.source_path.filename());
-  write_text_atomic(spec.output / "spec.resolved.json", resolved_spec_json(spec, resolved).dump(1) + "\n");
-  write_text_atomic(spec.output / "log.jsonl", line.dump() + "\n");
+  write_arap_outputs(spec.output, mesh, spec, resolved, r);
   if (!a.quiet)
     std::printf("dragd3d arap (%s): %zu region faces, %zu control vertices, %.1f ms; max handle error %.4g "
                 "(%.3g%% of the bounding-box diagonal)\nwrote %s\n",

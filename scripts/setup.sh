@@ -31,6 +31,7 @@ packages=(
   clang libclang-rt-14-dev                    # libFuzzer targets
   ccache dpkg-dev                             # compiler cache; dpkg-shlibdeps for the .deb
   chromium                                    # the editor's browser test (Playwright drives it)
+  slurm-wlm munge                             # dragd3d batch --slurm: the single-node cluster test
 )
 # The editor's npm packages need Node.js and npm: Debian's, unless the machine already has both
 # (a NodeSource nodejs bundles npm and conflicts with Debian's npm package).

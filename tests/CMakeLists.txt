@@ -59,3 +59,18 @@ if(DRAGD3D_NODE)
     --binary $<TARGET_FILE:dragd3d> --root ${DRAGD3D_DATA_DIR}/cgal/meshes --out ${CMAKE_CURRENT_BINARY_DIR}/web_editor)
   set_tests_properties(web.editor PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL TRUE)
 endif()
+
+# `dragd3d batch`: the ablation grid's summary.html in chromium (web/test/batch_summary_test.mjs; the
+# chair case when ../shared exists, else the elephant example), and a real single-node Slurm
+# (tests/batch/: slurmctld, slurmd and munged started and stopped by the test). Skipped (77) without
+# chromium / playwright-core, or without slurm-wlm and munge.
+if(DRAGD3D_NODE)
+  add_test(NAME web.batch_summary COMMAND ${DRAGD3D_NODE} ${PROJECT_SOURCE_DIR}/web/test/batch_summary_test.mjs
+    --binary $<TARGET_FILE:dragd3d> --spec ${PROJECT_SOURCE_DIR}/examples/elephant_trunk.json
+    --out ${CMAKE_CURRENT_BINARY_DIR}/batch_summary)
+  set_tests_properties(web.batch_summary PROPERTIES LABELS "web;batch" SKIP_RETURN_CODE 77 TIMEOUT 600)
+endif()
+add_test(NAME batch.slurm_harness COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slurm_harness_test.sh)
+add_test(NAME batch.slurm COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slurm_batch_test.sh $<TARGET_FILE:dragd3d> ${DRAGD3D_DATA_DIR})
+set_tests_properties(batch.slurm_harness batch.slurm PROPERTIES LABELS "batch;slurm" SKIP_RETURN_CODE 77 TIMEOUT 600)
+

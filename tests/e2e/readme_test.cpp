@@ -201,9 +201,11 @@ class Readme : public ::testing::Test {
     for (auto it = std::sregex_iterator(cm.begin(), cm.end(), re); it != std::sregex_iterator(); ++it)
       if (fs::is_directory(src_ / "tests" / (*it)[1].str())) known.insert((*it)[1].str());
     // ... and the labels tests/CMakeLists.txt gives single tests (e.g. web: the browser test).
-    const std::regex single("LABELS ([a-z0-9_]+)");
-    for (auto it = std::sregex_iterator(cm.begin(), cm.end(), single); it != std::sregex_iterator(); ++it)
-      known.insert((*it)[1].str());
+    const std::regex single("LABELS \"?([a-z0-9_;]+)");  // one label, or a "a;b" list
+    for (auto it = std::sregex_iterator(cm.begin(), cm.end(), single); it != std::sregex_iterator(); ++it) {
+      std::stringstream list((*it)[1].str());
+      for (std::string l; std::getline(list, l, ';');) known.insert(l);
+    }
     EXPECT_GE(known.size(), 5u);
     for (const std::string& l : labels) EXPECT_TRUE(known.count(l)) << where << ": no test module (label) '" << l << "'";
   }

@@ -4,6 +4,7 @@ import { spawn } from 'node:child_process';
 import fs from 'node:fs';
 import net from 'node:net';
 import path from 'node:path';
+import zlib from 'node:zlib';
 
 export const CHROMIUM = '/usr/bin/chromium';
 export const CHROMIUM_ARGS = ['--headless', '--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
@@ -136,4 +137,52 @@ export async function api(url, init) {
     fail(`${init && init.method || 'GET'} ${new URL(url).pathname}: ${msg}`);
   }
   return res;
+}
+
+// PNG (Playwright's screenshots: 8-bit RGB or RGBA, not interlaced)
+
+export function decodePng(buf) {
+  check(buf.readUInt32BE(0) === 0x89504e47, 'screenshot is not a PNG');
+  let o = 8, w = 0, h = 0, ct = 0, depth = 0, interlace = 0;
+  const idat = [];
+  while (o < buf.length) {
+    const len = buf.readUInt32BE(o), type = buf.toString('ascii', o + 4, o + 8);
+    const data = buf.subarray(o + 8, o + 8 + len);
+    if (type === 'IHDR') { w = data.readUInt32BE(0); h = data.readUInt32BE(4); depth = data[8]; ct = data[9]; interlace = data[12]; }
+    else if (type === 'IDAT') idat.push(data);
+    else if (type === 'IEND') break;
+    o += 12 + len;
+  }
+  check(depth === 8 && (ct === 2 || ct === 6) && !interlace, `unsupported PNG (depth ${depth}, colour type ${ct})`);
+  const bpp = ct === 6 ? 4 : 3, stride = w * bpp;
+  const raw = zlib.inflateSync(Buffer.concat(idat));
+  const px = new Uint8Array(w * h * bpp);
+  for (let y = 0; y < h; y++) {
+    const f = raw[y * (stride + 1)];
+    const line = raw.subarray(y * (stride + 1) + 1, (y + 1) * (stride + 1));
+    const cur = px.subarray(y * stride, (y + 1) * stride);
+    const prev = y ? px.subarray((y - 1) * stride, y * stride) : null;
+    for (let x = 0; x < stride; x++) {
+      const a = x >= bpp ? cur[x - bpp] : 0, b = prev ? prev[x] : 0, c = prev && x >= bpp ? prev[x - bpp] : 0;
+      let v = line[x];
+      if (f === 1) v += a;
+      else if (f === 2) v += b;
+      else if (f === 3) v += (a + b) >> 1;
+      else if (f === 4) {
+        const p = a + b - c, pa = Math.abs(p - a), pb = Math.abs(p - b), pc = Math.abs(p - c);
+        v += pa <= pb && pa <= pc ? a : pb <= pc ? b : c;
+      }
+      cur[x] = v & 255;
+    }
+  }
+  return { w, h, bpp, px };
+}
+
+export function countNonBackground(img, bg, tol = 12) {
+  let n = 0;
+  for (let i = 0; i < img.w * img.h; i++) {
+    const o = i * img.bpp;
+    if (Math.abs(img.px[o] - bg[0]) > tol || Math.abs(img.px[o + 1] - bg[1]) > tol || Math.abs(img.px[o + 2] - bg[2]) > tol) n++;
+  }
+  return n;
 }

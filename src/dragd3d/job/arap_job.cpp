@@ -4,7 +4,9 @@
 #include <chrono>
 #include <cmath>
 
+#include "dragd3d/core/atomic_file.h"
 #include "dragd3d/core/check.h"
+#include "dragd3d/mesh/mesh_io.h"
 #include "dragd3d/mesh/topology.h"
 
 namespace dragd3d {
@@ -98,6 +100,20 @@ ArapJobResult run_arap_job(const Mesh& mesh, const ResolvedEdit& resolved, const
   result.roi_faces = std::move(roi);
   result.control_vertices = std::move(controls);
   return result;
+}
+
+std::filesystem::path write_arap_outputs(const std::filesystem::path& out_dir, const Mesh& mesh, const EditSpec& spec,
+                                         const ResolvedEdit& resolved, const ArapJobResult& result) {
+  std::error_code ec;
+  std::filesystem::create_directories(out_dir, ec);
+  DRAGD3D_CHECK_AS(IoError, !ec, "output = {}: cannot create the folder ({})", out_dir.string(), ec.message());
+  Mesh out_mesh = mesh;
+  out_mesh.V = result.vertices;
+  const std::filesystem::path path = out_dir / mesh.source_path.filename();
+  write_mesh(out_mesh, path);
+  write_text_atomic(out_dir / "spec.resolved.json", resolved_spec_json(spec, resolved).dump(1) + "\n");
+  write_text_atomic(out_dir / "log.jsonl", result.summary.dump() + "\n");
+  return path;
 }
 
 }  // namespace dragd3d

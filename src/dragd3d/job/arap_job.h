@@ -6,6 +6,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
@@ -33,5 +34,11 @@ struct ArapJobResult {
 /// on one control vertex), and what arap_deform throws.
 ArapJobResult run_arap_job(const Mesh& mesh, const ResolvedEdit& resolved, const std::string& spec_name,
                            const ArapJobOptions& options = {});
+
+/// Writes what `dragd3d arap` writes into `out_dir` (created if missing): the deformed mesh in the
+/// input's format, name and vertex order, spec.resolved.json and log.jsonl (one line), each
+/// atomically. Returns the mesh's path. \throw IoError when the folder cannot be written.
+std::filesystem::path write_arap_outputs(const std::filesystem::path& out_dir, const Mesh& mesh, const EditSpec& spec,
+                                         const ResolvedEdit& resolved, const ArapJobResult& result);
 
 }  // namespace dragd3d
