@@ -36,7 +36,7 @@ extern "C" void on_sigint(int) { g_interrupted.store(true); }
 
 struct EditArgs {
   std::string spec;
-  std::string prior, out, boundary, mode, device, reg_norm, parameterisation, view_sampling;
+  std::string prior, out, boundary, mode, device, reg_norm, parameterisation, view_sampling, optimiser;
   std::string model, negative, dtype;
   int iterations = 0, preview_every = 0, frame_every = 0, views = 0, res = 0;
   double guidance_scale = 0, grad_scale = 0, prior_weight = 0;
@@ -51,6 +51,7 @@ struct EditArgs {
   CLI::Option *o_model = nullptr, *o_negative = nullptr, *o_dtype = nullptr, *o_views = nullptr, *o_res = nullptr,
               *o_guidance_scale = nullptr, *o_grad_scale = nullptr, *o_prior_weight = nullptr, *o_t_range = nullptr,
               *o_vae_checkpointing = nullptr;
+  CLI::Option* o_optimiser = nullptr;
   CLI::Option *o_parameterisation = nullptr, *o_view_sampling = nullptr, *o_no_texture = nullptr,
               *o_no_regulariser = nullptr;
 };
@@ -98,6 +99,10 @@ json flag_overrides(const EditArgs& a) {
     DRAGD3D_CHECK(a.view_sampling == "random" || a.view_sampling == "fixed",
                   "--view-sampling = \"{}\": expected random or fixed", a.view_sampling);
     o["view_sampling"] = a.view_sampling;
+  }
+  if (a.o_optimiser->count()) {
+    parse_optimiser(a.optimiser, "--optimiser");
+    o["optimiser"] = a.optimiser;
   }
   if (a.o_no_texture->count()) o["texture"] = false;
   if (a.o_no_regulariser->count()) o["regulariser"] = false;
@@ -233,6 +238,10 @@ const Registrar registrar(10, [](CLI::App& parent) {
   args->o_reg_norm = sub->add_option("--reg-norm", args->reg_norm,
                                      "l2 | squared: the regulariser's norm (default: the spec's, else l2, the "
                                      "released code's)");
+  args->o_optimiser = sub->add_option("--optimiser", args->optimiser,
+                                      "adan_prox | adan: Adan with the exact proximal step of the non-smooth identity "
+                                      "terms (converges), or the released code's Adan dynamics (the paper's "
+                                      "reproduction; L_bd ends in a period-2 cycle) (default: the spec's, else adan_prox)");
   // The paper's ablations (§4 "Ablation Studies"); `--prior sds` and `--prior none` are the others.
   args->o_parameterisation = sub->add_option(
       "--parameterisation", args->parameterisation,

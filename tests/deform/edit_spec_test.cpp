@@ -213,11 +213,14 @@ TEST(EditSpec, ExamplesAndChairSpecsUseOnlySchemaKeys) {
   DRAGD3D_REQUIRE_DATA(test::cgal_mesh_dir(), "the CGAL demo meshes the examples read");
   const fs::path ex = test::source_dir() / "examples";
   int count = 0;
-  for (const auto& e : fs::directory_iterator(ex))
-    if (e.path().extension() == ".json") {
-      EXPECT_NO_THROW(parse_edit_spec(e.path())) << e.path();
-      ++count;
-    }
+  for (const auto& e : fs::directory_iterator(ex)) {
+    if (e.path().extension() != ".json") continue;
+    std::ifstream in(e.path());
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (text.find("batch_manifest.schema.json") != std::string::npos) continue;  // a batch manifest (e2e batch_test)
+    EXPECT_NO_THROW(parse_edit_spec(e.path())) << e.path();
+    ++count;
+  }
   EXPECT_GE(count, 3);
 }
 

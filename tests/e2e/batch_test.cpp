@@ -235,6 +235,17 @@ TEST_F(Batch, SlurmScriptsListOnlyTheRunsThatNeedWork) {
   EXPECT_FALSE(fs::exists(out / "summary.json"));  // the summary is the collect step's
 }
 
+TEST_F(Batch, ExampleManifestReads) {
+  // --collect reads the manifest and the runs' markers only: here every run is pending.
+  const fs::path d = fresh_dir("example_manifest");
+  const auto r = batch(quote(test::source_dir() / "examples" / "batch.json") + " --out " + quote(d) + " --collect");
+  EXPECT_EQ(r.exit_code, 1) << r.out;
+  const json s = json::parse(read_text(d / "summary.json"));
+  EXPECT_EQ(s["cases"], (json{"elephant_trunk", "armadillo_arm", "femur_stretch"}));
+  EXPECT_EQ(s["methods"], (json{"dragd3d", "arap"}));
+  EXPECT_EQ(s["counts"]["pending"], 6);
+}
+
 TEST_F(Batch, AblationGridManifest) {
   const fs::path d = fresh_dir("ablations");
   write_json(d / "specs" / "trunk.json", spec_on("elephant.off", 691, {0.184, 0.5, 0.089}, 0.35, {0, -0.12, 0.12}, 10));

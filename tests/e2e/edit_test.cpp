@@ -146,8 +146,8 @@ TEST(EditCli, ExamplesRun) {
   }
 }
 
-// The paper's ablation switches (§4) as flags: recorded in spec.resolved.json, and the vertex
-// parameterisation and the regulariser switch change the result.
+// The paper's ablation switches (§4) and --optimiser as flags: recorded in spec.resolved.json,
+// and the vertex parameterisation and the regulariser switch change the result.
 TEST(EditCli, AblationFlagsReachTheEdit) {
   DRAGD3D_REQUIRE_DATA(test::cgal_mesh_dir(), "CGAL meshes");
   const fs::path dir = test::temp_dir("edit-ablations");
@@ -155,18 +155,20 @@ TEST(EditCli, AblationFlagsReachTheEdit) {
   const auto base = edit(quote(spec) + " --iterations 50 --quiet --no-renders --out " + quote(dir / "base"));
   ASSERT_EQ(base.exit_code, 0) << base.out;
   const auto r = edit(quote(spec) + " --iterations 50 --quiet --no-renders --parameterisation vertex --view-sampling fixed " +
-                      "--no-texture --no-regulariser --out " + quote(dir / "ablated"));
+                      "--no-texture --no-regulariser --optimiser adan --out " + quote(dir / "ablated"));
   ASSERT_EQ(r.exit_code, 0) << r.out;
   const nlohmann::json j = nlohmann::json::parse(read_text(dir / "ablated" / "spec.resolved.json"));
   EXPECT_EQ(j["parameterisation"], "vertex");
   EXPECT_EQ(j["view_sampling"], "fixed");
   EXPECT_EQ(j["texture"], false);
   EXPECT_EQ(j["regulariser"], false);
+  EXPECT_EQ(j["optimiser"], "adan");
   const nlohmann::json d = nlohmann::json::parse(read_text(dir / "base" / "spec.resolved.json"));
   EXPECT_EQ(d["parameterisation"], "rotation_stretch");
   EXPECT_EQ(d["view_sampling"], "random");
   EXPECT_EQ(d["texture"], true);
   EXPECT_EQ(d["regulariser"], true);
+  EXPECT_EQ(d["optimiser"], "adan_prox");
   EXPECT_NE(read_text(dir / "ablated" / "elephant.off"), read_text(dir / "base" / "elephant.off"));
   const std::vector<nlohmann::json> log = read_log(dir / "ablated" / "log.jsonl");
   EXPECT_EQ(log.front()["reg"], 0.0);

@@ -10,9 +10,9 @@ import { spawnSync } from 'node:child_process';
 import fs from 'node:fs';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
-import { CHROMIUM, CHROMIUM_ARGS, Failure, check, decodePng, countNonBackground } from './support.mjs';
-
-const SKIP = 77;
+import {
+  CHROMIUM, CHROMIUM_ARGS, SKIP, check, decodePng, countNonBackground, loadChromium, testExitCode,
+} from './support.mjs';
 
 function parseArgs(argv) {
   const a = { binary: null, spec: null, out: null, iterations: 300 };
@@ -29,17 +29,8 @@ function parseArgs(argv) {
 
 async function main() {
   const a = parseArgs(process.argv.slice(2));
-  if (!fs.existsSync(CHROMIUM)) {
-    console.log(`batch_summary_test: skipped: ${CHROMIUM} is missing (apt-get install chromium)`);
-    return SKIP;
-  }
-  let chromium;
-  try {
-    ({ chromium } = await import('playwright-core'));
-  } catch {
-    console.log('batch_summary_test: skipped: playwright-core is missing (npm ci in web/)');
-    return SKIP;
-  }
+  const chromium = await loadChromium('batch_summary_test');
+  if (!chromium) return SKIP;
   fs.rmSync(a.out, { recursive: true, force: true });
   const t0 = Date.now();
   const run = spawnSync(a.binary, ['batch', '--ablations', a.spec, '--out', a.out, '--prior', 'none',
@@ -82,12 +73,4 @@ async function main() {
   return 0;
 }
 
-let code;
-try {
-  code = await main();
-} catch (e) {
-  const msg = e instanceof Failure ? e.message : `${e && e.stack ? e.stack.split('\n').slice(0, 2).join(' ') : e}`;
-  console.log(`batch_summary_test: FAIL: ${msg.split('\n')[0]}`);
-  code = 1;
-}
-process.exit(code);
+process.exit(await testExitCode('batch_summary_test', main));

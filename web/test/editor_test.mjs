@@ -24,11 +24,10 @@ import fs from 'node:fs';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import {
-  CHROMIUM, CHROMIUM_ARGS, Failure, fail, check, stageMesh, vertexLines, restPositions, startServer, api,
-  decodePng, countNonBackground,
+  CHROMIUM, CHROMIUM_ARGS, fail, check, stageMesh, vertexLines, restPositions, startServer, api,
+  decodePng, countNonBackground, SKIP, loadChromium, testExitCode,
 } from './support.mjs';
 
-const SKIP = 77;
 const ITERATIONS = 500000; // ends by the Stop button, not by itself
 
 // ---------------------------------------------------------------------------------------------
@@ -298,17 +297,8 @@ async function editOne(args, browser, meshName, index) {
 
 async function main() {
   const args = parseArgs(process.argv.slice(2));
-  if (!fs.existsSync(CHROMIUM)) {
-    console.log(`editor_test: skipped: ${CHROMIUM} is missing (apt-get install chromium)`);
-    return SKIP;
-  }
-  let chromium;
-  try {
-    ({ chromium } = await import('playwright-core'));
-  } catch {
-    console.log('editor_test: skipped: playwright-core is missing (npm ci in web/)');
-    return SKIP;
-  }
+  const chromium = await loadChromium('editor_test');
+  if (!chromium) return SKIP;
   check(fs.existsSync(args.binary), `no binary ${args.binary}`);
   fs.mkdirSync(args.out, { recursive: true });
   const timer = setTimeout(() => {
@@ -323,13 +313,6 @@ async function main() {
   return 0;
 }
 
-let code;
-try {
-  code = await main();
-} catch (e) {
-  const msg = e instanceof Failure ? e.message : `${e && e.stack ? e.stack.split('\n').slice(0, 2).join(' ') : e}`;
-  console.log(`editor_test: FAIL: ${msg.split('\n')[0]}`);
-  code = 1;
-}
+const code = await testExitCode('editor_test', main);
 for (const f of cleanups) await f().catch(() => {});
 process.exit(code);

@@ -21,6 +21,34 @@ export function check(cond, msg) {
   if (!cond) fail(msg);
 }
 
+export const SKIP = 77;
+
+/** playwright-core's chromium launcher, or null after printing why test `name` is skipped
+ *  (Debian's chromium or web/node_modules/playwright-core missing). */
+export async function loadChromium(name) {
+  if (!fs.existsSync(CHROMIUM)) {
+    console.log(`${name}: skipped: ${CHROMIUM} is missing (apt-get install chromium)`);
+    return null;
+  }
+  try {
+    return (await import('playwright-core')).chromium;
+  } catch {
+    console.log(`${name}: skipped: playwright-core is missing (npm ci in web/)`);
+    return null;
+  }
+}
+
+/** The exit code of main(): its own (0 pass, SKIP), or 1 with one FAIL line when it throws. */
+export async function testExitCode(name, main) {
+  try {
+    return await main();
+  } catch (e) {
+    const msg = e instanceof Failure ? e.message : `${e && e.stack ? e.stack.split('\n').slice(0, 2).join(' ') : e}`;
+    console.log(`${name}: FAIL: ${msg.split('\n')[0]}`);
+    return 1;
+  }
+}
+
 /** Copies the mesh (and an OBJ's .mtl files and their maps) into dir; returns its name there. */
 export function stageMesh(srcRoot, name, dir) {
   const src = path.resolve(srcRoot, name);
