@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <thread>
 
 #include "edit_cli_util.h"
@@ -233,6 +234,39 @@ TEST_F(Batch, SlurmScriptsListOnlyTheRunsThatNeedWork) {
   s = read_text(out / "batch.sbatch");
   EXPECT_NE(s.find("#SBATCH --array=0,3\n"), std::string::npos) << s;
   EXPECT_FALSE(fs::exists(out / "summary.json"));  // the summary is the collect step's
+}
+
+TEST_F(Batch, DevicesGiveEachPriorRunOneGpu) {
+  // Two runs with a prior and --devices 0,1: each runs on its own device (`device: cuda:K`).
+  // Without a GPU the runs fail, and their one-line errors name the device each was given.
+  const fs::path model = test::shared_dir().empty() ? fs::path() : test::shared_dir() / "golden/sd/models/tiny-sd2";
+  DRAGD3D_REQUIRE_DATA(model, "golden tiny-sd2 model");
+  const fs::path d = fresh_dir("devices");
+  json spec = spec_on("elephant.off", 691, {0.184, 0.5, 0.089}, 0.35, {0, -0.12, 0.12}, 2);
+  spec["prior"] = "dds";
+  spec["model"] = model.string();
+  spec["resolution"] = 32;
+  write_json(d / "a.json", spec);
+  write_json(d / "b.json", spec);
+  write_json(d / "m.json", json{{"cases", json::array({json{{"spec", "a.json"}}, json{{"spec", "b.json"}}})},
+                                {"methods", json::array({"dragd3d"})}});
+  const auto r = batch(quote(d / "m.json") + " --out " + quote(d / "out") + " --devices 0,1");
+  EXPECT_NE(r.out.find("2 to run (2 with a prior)"), std::string::npos) << r.out;
+  const json s = json::parse(read_text(d / "out" / "summary.json"));
+  std::set<std::string> devices;
+  for (const json& run : s["runs"]) {
+    if (run["status"] == "done") {  // a CUDA build on a machine with two GPUs
+      devices.insert(json::parse(read_text(d / "out" / run["case"].get<std::string>() / "dragd3d" /
+                                           "spec.resolved.json"))["device"]);
+    } else {
+      const std::string e = run["error"];
+      devices.insert(e.find("cuda:0") != std::string::npos ? "cuda:0" : e.find("cuda:1") != std::string::npos ? "cuda:1" : e);
+    }
+  }
+  EXPECT_EQ(devices, (std::set<std::string>{"cuda:0", "cuda:1"})) << s.dump(1);
+  const auto bad = batch(quote(d / "m.json") + " --out " + quote(d / "out2") + " --devices 0,x");
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.out.find("--devices = \"0,x\""), std::string::npos) << bad.out;
 }
 
 TEST_F(Batch, ExampleManifestReads) {
