@@ -145,6 +145,7 @@ class Progress {
 };
 
 int run_edit(const EditArgs& a) {
+  if (a.quiet) log::set_verbosity(0);  // the library's info lines too (adaptive threads, ...)
   const bool quiet = a.quiet || spdlog::get_level() > spdlog::level::info;
   const EditSpec spec = load_edit_spec(a.spec, flag_overrides(a));
   EditJobOptions options;

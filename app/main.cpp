@@ -14,7 +14,7 @@
 #include "dragd3d/core/threads.h"
 #include "dragd3d/geometry/parallel.h"
 
-// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+// The OpenMP wait policy of the CLI (core/threads.h): a bounded spin at a fixed thread count.
 DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {
@@ -41,8 +41,9 @@ int main(int argc, char** argv) {
   }
   dragd3d::log::set_verbosity(quiet ? 0 : 1 + verbose);
   try {
-    // LibTorch defaults to one thread here; use the machine (or DRAGD3D_THREADS).
-    at::set_num_threads(dragd3d::thread_count());
+    // LibTorch defaults to one thread here; use the machine (or DRAGD3D_THREADS), fewer while
+    // other processes keep cores busy.
+    dragd3d::configure_threads();
     if (const int ran = dragd3d::parallel_for_threads(); ran < at::get_num_threads())
       dragd3d::log::warn("parallel loops run on {} of {} threads: this build lacks OpenMP (rebuild with "
                          "scripts/setup.sh)", ran, at::get_num_threads());

@@ -6,6 +6,8 @@
 //
 //   ./build/bench/deform_bench --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
+#include <spdlog/spdlog.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <torch/torch.h>
 
 #include <chrono>
@@ -13,6 +15,7 @@
 #include <memory>
 
 #include "dragd3d/core/threads.h"
+#include "dragd3d/geometry/parallel.h"
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh_io.h"
@@ -128,12 +131,13 @@ void BM_EditStep_RefinedElephant(benchmark::State& state) {
 BENCHMARK(BM_EditStep_Chair)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_EditStep_ChineseDragon10kv)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_EditStep_RefinedElephant)->Unit(benchmark::kMillisecond)->MinTime(2.0);
-// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+// The OpenMP wait policy of the CLI (core/threads.h): a bounded spin at a fixed thread count.
 DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {
   configure_allocator();                 // as the CLI (app/main.cpp): no mmap/page-fault churn per step
-  at::set_num_threads(thread_count());  // as the CLI: DRAGD3D_THREADS or the hardware's count
+  spdlog::set_default_logger(spdlog::stderr_color_mt("dragd3d"));  // stdout holds the results
+  configure_threads();  // as the CLI: DRAGD3D_THREADS or the hardware's count, adaptive
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   return 0;

@@ -28,6 +28,8 @@
 #endif
 #if DRAGD3D_HAVE_GBENCH
 #include <benchmark/benchmark.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
+#include <spdlog/spdlog.h>
 #endif
 #include <torch/torch.h>
 #include <ATen/record_function.h>
@@ -245,6 +247,7 @@ Result measure(const std::string& name, const std::function<void()>& fn) {
   double total = 0;
   // An uncounted, untimed first call: one-time work (oneDNN primitives, first-touch pages of the
   // heap) would otherwise be timed.
+  dragd3d::adapt_threads();  // as the edit and txt2img loops, once per call (untimed)
   fn();
   sync();
   const auto t0 = std::chrono::steady_clock::now();
@@ -260,6 +263,7 @@ Result measure(const std::string& name, const std::function<void()>& fn) {
     op_handle = at::addGlobalCallback(at::RecordFunctionCallback(op_enter, op_exit).scopes({at::RecordScope::FUNCTION}));
   }
   for (int i = 0; i < g.iters; ++i) {
+    dragd3d::adapt_threads();
     const auto t0 = std::chrono::steady_clock::now();
     fn();
     sync();
@@ -453,7 +457,7 @@ bool take_flag(const char* arg, const char* name, std::string& value) {
 
 }  // namespace
 
-// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+// The OpenMP wait policy of the CLI (core/threads.h): a bounded spin at a fixed thread count.
 DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {
@@ -502,6 +506,9 @@ int main(int argc, char** argv) {
     return 2;
   }
   torch::set_num_threads(g.threads);
+  // Adaptive threads up to --threads, as the CLI (DRAGD3D_ADAPTIVE_THREADS=0 keeps the count).
+  spdlog::set_default_logger(spdlog::stderr_color_mt("dragd3d"));  // stdout holds the results
+  dragd3d::enable_adaptive_threads([] { return torch::get_num_threads(); }, [](int n) { torch::set_num_threads(n); });
   if (g.device.is_cuda()) {
     // TF32 off: the GEMM ceiling and the models then use the same arithmetic.
     at::globalContext().setAllowTF32CuBLAS(false);

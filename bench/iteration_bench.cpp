@@ -185,7 +185,7 @@ int run(const Flags& f) {
 
 }  // namespace
 
-// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+// The OpenMP wait policy of the CLI (core/threads.h): a bounded spin at a fixed thread count.
 DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {

@@ -106,7 +106,7 @@ void BM_PoissonIteration(benchmark::State& state) {
 
 BENCHMARK(BM_PoissonFactor)->Arg(3)->Arg(10)->Arg(100)->Arg(500)->Unit(benchmark::kMillisecond)->MinTime(0.5);
 BENCHMARK(BM_PoissonIteration)->Arg(3)->Arg(10)->Arg(100)->Arg(500)->Unit(benchmark::kMillisecond)->UseManualTime()->MinTime(0.5);
-// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+// The OpenMP wait policy of the CLI (core/threads.h): a bounded spin at a fixed thread count.
 DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {

@@ -8,6 +8,8 @@
 //
 //   ./build/bench/prior_bench --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
+#include <spdlog/spdlog.h>
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <torch/torch.h>
 
 #include <chrono>
@@ -15,6 +17,7 @@
 #include <memory>
 
 #include "dragd3d/core/threads.h"
+#include "dragd3d/geometry/parallel.h"
 #include "dragd3d/deform/diffusion_prior.h"
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
@@ -118,12 +121,13 @@ BENCHMARK(BM_PriorIteration)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(3.0);
 
-// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+// The OpenMP wait policy of the CLI (core/threads.h): a bounded spin at a fixed thread count.
 DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {
   configure_allocator();  // as the CLI
-  at::set_num_threads(thread_count());
+  spdlog::set_default_logger(spdlog::stderr_color_mt("dragd3d"));  // stdout holds the results
+  configure_threads();  // as the CLI: DRAGD3D_THREADS or the hardware's count, adaptive
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   return 0;

@@ -180,7 +180,7 @@ BENCHMARK_CAPTURE(forward_backward, armadillo_52k, kArmadillo)->Unit(benchmark::
 
 }  // namespace
 
-// OpenMP threads spin a bounded while (core/threads.h): a busy second core does not stall every step.
+// The OpenMP wait policy of the CLI (core/threads.h): a bounded spin at a fixed thread count.
 DRAGD3D_OPENMP_BOUNDED_SPIN();
 
 int main(int argc, char** argv) {

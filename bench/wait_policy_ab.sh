@@ -1,15 +1,19 @@
 #!/usr/bin/env bash
-# The OpenMP wait policy, A/B/C in one run: deform_bench, prior_bench and diffusion_bench with
-# libgomp's default spinning (GOMP_SPINCOUNT=300000, what an unset environment gave before
-# DRAGD3D_OPENMP_BOUNDED_SPIN), with the programs' own default (GOMP_SPINCOUNT=1000,
-# core/threads.h) and with passive waiting (OMP_WAIT_POLICY=passive), interleaved (spin, default,
-# passive, spin, ...) so that all see the same machine load; then the same with a competing
-# process busy on one core (`yes > /dev/null`). Prints one line per run and, last, the median per
-# benchmark, policy and load as a markdown table (BENCHMARKS.md, "OpenMP wait policy").
-#   bench/wait_policy_ab.sh [BUILD_DIR] [REPETITIONS]     # defaults: build 3
+# The OpenMP wait policy and adaptive threads, A/B/C/D in one run: deform_bench, prior_bench and
+# diffusion_bench at a fixed thread count with libgomp's default spinning (GOMP_SPINCOUNT=300000,
+# what the programs ran with before issue 19.5), at a fixed count with the bounded spin
+# (DRAGD3D_ADAPTIVE_THREADS=0: GOMP_SPINCOUNT=1000, core/threads.h), with the programs' default
+# now (adaptive threads and libgomp's spinning) and with passive waiting (OMP_WAIT_POLICY=passive,
+# fixed count), interleaved (spin, bounded, default, passive, spin, ...) so that all see the same
+# machine load; then the same with a competing process busy on one core (`yes > /dev/null`).
+# Prints one line per run and, last, the median per benchmark, policy and load as a markdown
+# table (BENCHMARKS.md, "OpenMP wait policy").
+#   [POLICIES="spin bounded default passive"] bench/wait_policy_ab.sh [BUILD_DIR] [REPETITIONS]   # defaults: build 3
 set -euo pipefail
 build=${1:-build}
 reps=${2:-3}
+policies=${POLICIES:-spin bounded default passive}  # POLICIES="spin bounded default" to skip one
+# ONLY=deform_chair|prior_64|diffusion runs one case
 out=$(mktemp -d)
 trap 'rm -rf "$out"; [[ -n ${busy:-} ]] && kill "$busy" 2>/dev/null || true' EXIT
 
@@ -23,12 +27,18 @@ cases=(
 
 run_one() {  # load policy rep
   local load=$1 policy=$2 rep=$3 env
-  if [[ $policy == spin ]]; then env="GOMP_SPINCOUNT=300000"; elif [[ $policy == passive ]]; then env="OMP_WAIT_POLICY=passive"; else env="DRAGD3D_WAIT_AB=default"; fi
+  case $policy in
+    spin) env="GOMP_SPINCOUNT=300000 DRAGD3D_ADAPTIVE_THREADS=0" ;;
+    bounded) env="DRAGD3D_ADAPTIVE_THREADS=0" ;;
+    passive) env="OMP_WAIT_POLICY=passive DRAGD3D_ADAPTIVE_THREADS=0" ;;
+    *) env="DRAGD3D_WAIT_AB=default" ;;
+  esac
   for c in "${cases[@]}"; do
     IFS='|' read -r name bin args <<<"$c"
+    [[ -n ${ONLY:-} && $name != "$ONLY" ]] && continue
     local f="$out/$load.$policy.$name.$rep.json"
     # shellcheck disable=SC2086
-    env -u OMP_WAIT_POLICY -u GOMP_SPINCOUNT $env "$bin" $args >"$f" 2>/dev/null
+    env -u OMP_WAIT_POLICY -u GOMP_SPINCOUNT -u DRAGD3D_THREADS -u DRAGD3D_ADAPTIVE_THREADS $env "$bin" $args >"$f" 2>/dev/null
     python3 - "$f" "$load" "$policy" "$name" "$rep" <<'EOF'
 import json, sys
 f, load, policy, name, rep = sys.argv[1:]
@@ -45,9 +55,7 @@ for load in quiet busy; do
     busy=$!
   fi
   for rep in $(seq "$reps"); do
-    run_one "$load" spin "$rep"
-    run_one "$load" default "$rep"
-    run_one "$load" passive "$rep"
+    for policy in $policies; do run_one "$load" "$policy" "$rep"; done
   done
   if [[ $load == busy ]]; then kill "$busy"; busy=; fi
 done | tee "$out/lines.txt"
@@ -59,13 +67,19 @@ for line in open(sys.argv[1]):
     load, policy, rep, name, value, unit = line.split()
     t[(name, unit, load, policy)].append(float(value))
 names = sorted({(k[0], k[1]) for k in t})
-print("\n| benchmark | load | spin 300000 | default (1000) | default/spin | passive | passive/spin |")
-print("|---|---|---:|---:|---:|---:|---:|")
+cols = [p for p in ("spin", "bounded", "default", "passive") if any(k[3] == p for k in t)]
+head = {"spin": "fixed, spin 300000", "bounded": "fixed, spin 1000", "default": "adaptive (default)", "passive": "fixed, passive"}
+print("\n| benchmark | load | " + " | ".join(head[p] + (" | /spin" if p != "spin" else "") for p in cols) + " |")
+print("|---|---|" + "---:|" * (2 * len(cols) - 1))
 for name, unit in names:
     for l in ("quiet", "busy"):
-        m = {p: statistics.median(t[(name, unit, l, p)]) for p in ("spin", "default", "passive") if t[(name, unit, l, p)]}
-        s, d, p = m.get("spin"), m.get("default"), m.get("passive")
-        f = lambda x: f"{x:.2f} {unit}" if x else "-"
-        r = lambda x: f"{x / s:.2f}" if x and s else "-"
-        print(f"| {name} | {'quiet' if l == 'quiet' else 'one core busy'} | {f(s)} | {f(d)} | {r(d)} | {f(p)} | {r(p)} |")
+        m = {p: statistics.median(t[(name, unit, l, p)]) for p in cols if t[(name, unit, l, p)]}
+        s = m.get("spin")
+        cells = []
+        for p in cols:
+            x = m.get(p)
+            cells.append(f"{x:.2f} {unit}" if x else "-")
+            if p != "spin":
+                cells.append(f"{x / s:.2f}" if x and s else "-")
+        print(f"| {name} | {'quiet' if l == 'quiet' else 'one core busy'} | " + " | ".join(cells) + " |")
 EOF

@@ -14,16 +14,23 @@ set_source_files_properties(support/fixtures.cpp PROPERTIES COMPILE_DEFINITIONS
 dragd3d_warnings(dragd3d_test_support)
 dragd3d_torch_pch(dragd3d_test_support)
 
+# dragd3d_test_module(NAME [SERIAL] DEPS...): SERIAL for tests that measure the machine's load,
+# which CTest then runs alone.
 function(dragd3d_test_module name)
+  cmake_parse_arguments(PARSE_ARGV 1 _m "SERIAL" "" "")
   file(GLOB _tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${name}/*.cpp)
   if(NOT _tests)
     return()
   endif()
   add_executable(${name}_tests ${_tests})
-  target_link_libraries(${name}_tests PRIVATE dragd3d_test_support ${ARGN})
+  target_link_libraries(${name}_tests PRIVATE dragd3d_test_support ${_m_UNPARSED_ARGUMENTS})
   dragd3d_warnings(${name}_tests)
   dragd3d_torch_pch(${name}_tests)  # for its sources that include <torch/torch.h>
-  gtest_discover_tests(${name}_tests PROPERTIES LABELS ${name} DISCOVERY_TIMEOUT 120
+  set(_serial)
+  if(_m_SERIAL)
+    set(_serial RUN_SERIAL TRUE)
+  endif()
+  gtest_discover_tests(${name}_tests PROPERTIES LABELS ${name} ${_serial} DISCOVERY_TIMEOUT 120
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 endfunction()
 
@@ -40,6 +47,10 @@ dragd3d_test_module(serve dragd3d_serve dragd3d_httplib nlohmann_json::nlohmann_
 dragd3d_test_module(e2e dragd3d_mesh dragd3d_render dragd3d_diffusion nlohmann_json::nlohmann_json dragd3d_job)
 if(TARGET e2e_tests)
   add_dependencies(e2e_tests dragd3d)
+endif()
+dragd3d_test_module(load SERIAL dragd3d_core)  # adaptive threads under a competing process
+if(TARGET load_tests)
+  add_dependencies(load_tests dragd3d)
 endif()
 
 # The install tree and the .deb, as a library user and a package user meet them.

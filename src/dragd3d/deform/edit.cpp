@@ -8,6 +8,7 @@
 
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/log.h"
+#include "dragd3d/core/threads.h"
 #include "dragd3d/deform/adan.h"
 #include "dragd3d/deform/rotation6d.h"
 #include "dragd3d/geometry/operators.h"
@@ -391,6 +392,7 @@ void Edit::restore_parameters(const DeformParameters& from) {
 }
 
 LossTerms Edit::step() {
+  adapt_threads();  // fewer threads while other processes keep cores busy (core/threads.h)
   const auto t0 = std::chrono::steady_clock::now();
   optimizer_->set_learning_rate(adan_learning_rate(settings_.learning_rate, iteration_, settings_.lr_decay));
   optimizer_->zero_grad();
@@ -406,6 +408,7 @@ LossTerms Edit::step() {
   stages.optimiser = ms_since(t1);
   ++iteration_;
   t.stages = stages;
+  t.threads = at::get_num_threads();
   t.milliseconds = ms_since(t0);
   return t;
 }

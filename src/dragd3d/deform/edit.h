@@ -119,6 +119,7 @@ struct LossTerms {
   double max_handle_error_pct = 0;  ///< % of the input's bounding-box diagonal
   double learning_rate = 0;
   double milliseconds = 0;          ///< wall time of the step
+  int threads = 0;                  ///< CPU threads the step ran with (adaptive: core/threads.h)
   StageTimes stages;                ///< per-stage wall times of the step
 };
 

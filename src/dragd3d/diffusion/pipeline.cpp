@@ -5,6 +5,7 @@
 #include <torch/torch.h>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/core/threads.h"
 #include "dragd3d/diffusion/model_source.h"
 
 namespace dragd3d {
@@ -99,6 +100,7 @@ Txt2ImgResult StableDiffusionPipeline::txt2img(const Txt2ImgOptions& o) {
   // 4. denoising loop
   const int64_t n = static_cast<int64_t>(r.timesteps.size());
   for (int64_t i = 0; i < n; ++i) {
+    adapt_threads();  // fewer threads while other processes keep cores busy (core/threads.h)
     const int64_t t = r.timesteps[static_cast<size_t>(i)];
     const auto model_input = cfg ? torch::cat({latents, latents}) : latents;
     auto noise_pred = unet_.forward(model_input, torch::tensor(t, torch::kInt64).to(device), embeds);

@@ -6,6 +6,8 @@
 #include <thread>
 #include <vector>
 
+#include "dragd3d/core/threads.h"
+
 namespace dragd3d {
 
 int parallel_for_threads() {
@@ -16,6 +18,12 @@ int parallel_for_threads() {
   });
   std::sort(ids.begin(), ids.end());
   return static_cast<int>(std::unique(ids.begin(), ids.end()) - ids.begin());
+}
+
+int configure_threads() {
+  at::set_num_threads(thread_count());
+  enable_adaptive_threads([] { return at::get_num_threads(); }, [](int n) { at::set_num_threads(n); });
+  return at::get_num_threads();
 }
 
 }  // namespace dragd3d

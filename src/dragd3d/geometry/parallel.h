@@ -11,4 +11,10 @@ namespace dragd3d {
 /// at::get_num_threads() in a correct build, 1 in one compiled without OpenMP.
 int parallel_for_threads();
 
+/// What the executables do before their first parallel region: LibTorch's thread count from
+/// thread_count() (DRAGD3D_THREADS or the hardware's), and adaptive threads on LibTorch's count
+/// (core/threads.h) unless the count was fixed (DRAGD3D_THREADS set, DRAGD3D_ADAPTIVE_THREADS=0).
+/// Returns the thread count.
+int configure_threads();
+
 }  // namespace dragd3d

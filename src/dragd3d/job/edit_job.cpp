@@ -161,7 +161,8 @@ json edit_log_line(const LossTerms& t, const DiffusionPrior* prior) {
             {"max_handle_error", t.max_handle_error},
             {"max_handle_error_pct", t.max_handle_error_pct},
             {"lr", t.learning_rate},
-            {"ms", t.milliseconds}};
+            {"ms", t.milliseconds},
+            {"threads", t.threads}};
   const StageTimes& st = t.stages;
   json stages{{"poisson", st.poisson}, {"backward", st.backward}, {"optimiser", st.optimiser}};
   if (prior) {
@@ -259,6 +260,7 @@ EditJobResult EditJob::run(const EditJobHooks& hooks) {
   result.iterations_done = edit.iteration();
   json summary = edit_log_line(result.final_terms);
   summary.erase("ms");
+  summary.erase("threads");
   summary.erase("stages");
   summary["final"] = true;
   summary["partial"] = result.partial;

@@ -1,0 +1,122 @@
+// Adaptive threads (core/threads.h) under a real competing process: a child that keeps one core
+// busy makes the count drop to the cores left free, and its end gives them back; the dragd3d
+// executable does it on its own and says so, and log.jsonl records the count of each iteration.
+// A geometry-only result does not depend on the count (the prior's does: docs/edit.md).
+// These tests measure the machine, so CTest runs them alone (RUN_SERIAL, tests/CMakeLists.txt).
+#include <gtest/gtest.h>
+#include <sched.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <thread>
+
+#include "dragd3d/core/threads.h"
+#include "support/fixtures.h"
+
+namespace dragd3d {
+namespace {
+
+int cpus_in_mask() {
+  cpu_set_t mask;
+  CPU_ZERO(&mask);
+  return sched_getaffinity(0, sizeof mask, &mask) == 0 ? CPU_COUNT(&mask) : 1;
+}
+
+/// A child process that spins on one core until it is killed.
+struct BusyChild {
+  pid_t pid = -1;
+  BusyChild() {
+    pid = fork();
+    if (pid == 0) {
+      volatile unsigned long spins = 0;
+      for (;;) spins = spins + 1u;
+    }
+  }
+  void stop() {
+    if (pid > 0) kill(pid, SIGKILL), waitpid(pid, nullptr, 0);
+    pid = -1;
+  }
+  ~BusyChild() { stop(); }
+};
+
+int g_count = 0;
+int get_count() { return g_count; }
+void set_count(int n) { g_count = n; }
+
+/// Calls adapt_threads() every 10 ms until the count is `want` or `seconds` passed.
+bool wait_for_count(int want, double seconds) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (std::chrono::steady_clock::now() < until) {
+    adapt_threads();
+    if (g_count == want) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return false;
+}
+
+TEST(AdaptiveThreadsUnderLoad, ABusyCoreIsGivenUpAndTakenBack) {
+  const int n = cpus_in_mask();
+  if (n < 2) GTEST_SKIP() << "needs two CPUs or more in the affinity mask, has " << n;
+  ::unsetenv("DRAGD3D_THREADS");
+  ::unsetenv("DRAGD3D_ADAPTIVE_THREADS");
+  g_count = n;
+  ASSERT_TRUE(enable_adaptive_threads(get_count, set_count));
+  EXPECT_FALSE(wait_for_count(n - 1, 0.5)) << "the count dropped on a quiet machine";
+  EXPECT_EQ(g_count, n);
+  {
+    BusyChild busy;
+    EXPECT_TRUE(wait_for_count(n - 1, 2.0)) << "one busy core, " << n << " CPUs: count " << g_count;
+    busy.stop();
+    EXPECT_TRUE(wait_for_count(n, 2.0)) << "the busy process ended: count " << g_count;
+  }
+  disable_adaptive_threads();
+}
+
+TEST(AdaptiveThreadsUnderLoad, TheEditDropsAThreadAndLogsIt) {
+  const int n = cpus_in_mask();
+  if (n < 2) GTEST_SKIP() << "needs two CPUs or more in the affinity mask, has " << n;
+  const auto dir = test::temp_dir("adaptive_edit");
+  BusyChild busy;
+  const auto r = test::run_command("env -u DRAGD3D_THREADS -u DRAGD3D_ADAPTIVE_THREADS '" +
+                                   test::dragd3d_binary().string() + "' edit '" +
+                                   (test::source_dir() / "examples/elephant_trunk.json").string() + "' --out '" +
+                                   dir.string() + "' 2>&1");
+  busy.stop();
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find(" instead of " + std::to_string(n) + " (a thread on a busy core"), std::string::npos) << r.out;
+  std::ifstream log(dir / "log.jsonl");
+  std::string line, last;
+  int fewer = 0;
+  while (std::getline(log, line)) {
+    if (line.find("\"final\"") != std::string::npos) break;
+    if (line.find("\"threads\":" + std::to_string(n - 1) + ",") != std::string::npos ||
+        line.find("\"threads\":" + std::to_string(n - 1) + "}") != std::string::npos)
+      ++fewer;
+    last = line;
+  }
+  EXPECT_GT(fewer, 1000) << "of 2000 iterations ran with " << n - 1 << " threads; last: " << last;
+}
+
+TEST(AdaptiveThreadsUnderLoad, GeometryOnlyResultIsTheSameOnOneAndTwoThreads) {
+  std::string mesh[2];
+  for (int t = 1; t <= 2; ++t) {
+    const auto dir = test::temp_dir("threads_" + std::to_string(t));
+    const auto r = test::run_command("DRAGD3D_THREADS=" + std::to_string(t) + " '" + test::dragd3d_binary().string() +
+                                     "' edit '" + (test::source_dir() / "examples/elephant_trunk.json").string() +
+                                     "' --iterations 300 --no-renders --no-report --quiet --out '" + dir.string() +
+                                     "' 2>&1");
+    ASSERT_EQ(r.exit_code, 0) << r.out;
+    std::ifstream in(dir / "elephant.off", std::ios::binary);
+    mesh[t - 1].assign(std::istreambuf_iterator<char>(in), {});
+    ASSERT_FALSE(mesh[t - 1].empty());
+  }
+  EXPECT_TRUE(mesh[0] == mesh[1]) << "the elephant edit differs between 1 and 2 threads";
+}
+
+}  // namespace
+}  // namespace dragd3d
