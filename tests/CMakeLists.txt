@@ -16,6 +16,11 @@ dragd3d_torch_pch(dragd3d_test_support)
 
 # dragd3d_test_module(NAME [SERIAL] DEPS...): SERIAL for tests that measure the machine's load,
 # which CTest then runs alone.
+# The tests run at a fixed thread count (the machine's), not with adaptive threads: they compare
+# results of separate runs byte for byte, and a prior's result depends on the count, which
+# adaptive threads would make depend on what else CTest runs. tests/load tests the adaptive mode.
+cmake_host_system_information(RESULT DRAGD3D_TEST_THREADS QUERY NUMBER_OF_LOGICAL_CORES)
+
 function(dragd3d_test_module name)
   cmake_parse_arguments(PARSE_ARGV 1 _m "SERIAL" "" "")
   file(GLOB _tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${name}/*.cpp)
@@ -31,6 +36,7 @@ function(dragd3d_test_module name)
     set(_serial RUN_SERIAL TRUE)
   endif()
   gtest_discover_tests(${name}_tests PROPERTIES LABELS ${name} ${_serial} DISCOVERY_TIMEOUT 120
+    ENVIRONMENT DRAGD3D_THREADS=${DRAGD3D_TEST_THREADS}
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 endfunction()
 

@@ -68,6 +68,23 @@ TEST(EditSpec, DefaultsOnMinimalSpec) {
   EXPECT_EQ(r.settings.region_faces.size(), 32u);
 }
 
+TEST(EditSpec, LrDecayDefaultFollowsOptimiserAndPrior) {
+  GridCase g;
+  const auto parse = [&](const std::string& extra) {
+    return parse_edit_spec_text(R"({"mesh": "grid.off", "handles": [{"vertex": 12, "offset": [0, 0, 0.1]}])" + extra + "}",
+                                g.dir, "t.json");
+  };
+  EXPECT_EQ(parse("").lr_decay, 0.0002);                                        // dds: the released schedule
+  EXPECT_EQ(parse(R"(, "prior": "none")").lr_decay, 0.0001);                    // geometry-only adan_prox
+  EXPECT_EQ(parse(R"(, "prior": "none", "optimiser": "adan")").lr_decay, 0.0002);
+  EXPECT_EQ(parse(R"(, "prior": "sds")").lr_decay, 0.0002);
+  EXPECT_EQ(parse(R"(, "weights": {"prior": 0})").lr_decay, 0.0001);  // a zero prior weight is geometry-only
+  EXPECT_EQ(parse(R"(, "prior": "none", "lr_decay": 0.0003)").lr_decay, 0.0003);  // given: kept
+  // spec.resolved.json records the value, so a resolved spec repeats it whatever the defaults.
+  const EditSpec s = parse(R"(, "prior": "none")");
+  EXPECT_EQ(resolved_spec_json(s, resolve_edit_spec(s, read_mesh(s.mesh)))["lr_decay"], 0.0001);
+}
+
 TEST(EditSpec, ChairSpecsAreValidAndScreenHandlesResolve) {
   DRAGD3D_REQUIRE_DATA(chair_dir() / "edit_screen.json", "chair case");
   const EditSpec a = parse_edit_spec(chair_dir() / "edit.json");

@@ -27,7 +27,7 @@ using test::read_text;
 constexpr int kIterations = 400;
 
 // The elephant example with an absolute mesh path, `extra` merged in, run for kIterations.
-std::vector<json> run_elephant(const std::string& name, const json& extra) {
+std::vector<json> run_elephant(const std::string& name, const json& extra, int iterations = kIterations) {
   const fs::path ex = test::source_dir() / "examples";
   json spec = json::parse(read_text(ex / "elephant_trunk.json"));
   spec["mesh"] = (ex / spec["mesh"].get<std::string>()).lexically_normal().string();
@@ -35,7 +35,7 @@ std::vector<json> run_elephant(const std::string& name, const json& extra) {
   spec.update(extra);
   const fs::path dir = test::temp_dir("edit-convergence-" + name);
   std::ofstream(dir / "spec.json") << spec.dump();
-  const auto r = edit(quote(dir / "spec.json") + " --iterations " + std::to_string(kIterations) +
+  const auto r = edit(quote(dir / "spec.json") + " --iterations " + std::to_string(iterations) +
                       " --no-renders --no-report --quiet --out " + quote(dir / "out"));
   EXPECT_EQ(r.exit_code, 0) << r.out;
   return read_log(dir / "out" / "log.jsonl");
@@ -44,7 +44,8 @@ std::vector<json> run_elephant(const std::string& name, const json& extra) {
 // The measure: median over the last 200 iterations of |L_k − L_{k−1}| / L_{k−1}.
 double median_relative_change(const std::vector<json>& log) {
   std::vector<double> rel;
-  for (int k = kIterations - 200; k < kIterations; ++k) {
+  const int n = static_cast<int>(log.size()) - 1;  // the last line is the final evaluation
+  for (int k = n - 200; k < n; ++k) {
     const double a = log[k - 1]["loss"].get<double>(), b = log[k]["loss"].get<double>();
     rel.push_back(std::abs(b - a) / std::abs(a));
   }
@@ -75,22 +76,21 @@ TEST(EditConvergence, AdanOptimiserGivesTheReleasedDynamics) {
 
 TEST(EditConvergence, DefaultConvergesWhereTheReleasedDynamicsCycle) {
   if (!have_elephant()) GTEST_SKIP() << "skipped: data/cgal/meshes/elephant.off missing (scripts/setup.sh --deps-only)";
-  const std::vector<json> def = run_elephant("default", json::object());
-  const std::vector<json> adan = run_elephant("adan-ref", {{"optimiser", "adan"}});
-  ASSERT_EQ(def.size(), kIterations + 1u);
-  ASSERT_EQ(adan.size(), kIterations + 1u);
+  // The example as it runs (2000 iterations), the measure and its "no worse".
+  constexpr int kExample = 2000;
+  const std::vector<json> def = run_elephant("default", json::object(), kExample);
+  const std::vector<json> adan = run_elephant("adan-ref", {{"optimiser", "adan"}}, kExample);
+  ASSERT_EQ(def.size(), kExample + 1u);
+  ASSERT_EQ(adan.size(), kExample + 1u);
   const double m = median_relative_change(def);
-  std::printf("adan_prox: median relative change of L_total over iterations %d-%d: %.3g %%\n", kIterations - 200,
-              kIterations - 1, 100 * m);
+  std::printf("adan_prox: median relative change of L_total over the last 200 of %d iterations: %.3g %%\n", kExample,
+              100 * m);
   EXPECT_LT(m, 0.02);
+  EXPECT_DOUBLE_EQ(def[1]["lr"].get<double>(), 0.005 * std::pow(10.0, -0.0001));  // geometry-only adan_prox schedule
+  EXPECT_DOUBLE_EQ(adan[1]["lr"].get<double>(), 0.005 * std::pow(10.0, -0.0002));  // the released one
   const json& d = def.back();
   const json& a = adan.back();
-  // Both minimise the same L_total, so the handle errors agree to a few millionths of the
-  // diagonal (the released dynamics' value also moves with the parity of the iteration count):
-  // no worse than the worse of its last two iterations plus 0.001 % of the diagonal.
-  const double released = std::max(a["max_handle_error_pct"].get<double>(),
-                                   adan[kIterations - 1]["max_handle_error_pct"].get<double>());
-  EXPECT_LE(d["max_handle_error_pct"].get<double>(), released + 0.001);
+  EXPECT_LE(d["max_handle_error_pct"].get<double>(), a["max_handle_error_pct"].get<double>());
   EXPECT_LE(d["flipped_faces"].get<int>(), a["flipped_faces"].get<int>());
 }
 

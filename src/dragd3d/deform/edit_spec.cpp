@@ -476,9 +476,9 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
   }
   if (j.contains("device")) s.device = r.string(j["device"], "device");
   if (j.contains("learning_rate")) s.learning_rate = r.positive(j["learning_rate"], "learning_rate");
-  if (j.contains("lr_decay")) s.lr_decay = r.non_negative(j["lr_decay"], "lr_decay");
   if (j.contains("optimiser"))
     s.optimiser = rethrow_as_field(r, [&] { return parse_optimiser(r.string(j["optimiser"], "optimiser")); });
+  s.lr_decay = j.contains("lr_decay") ? r.non_negative(j["lr_decay"], "lr_decay") : default_lr_decay(s);
   if (j.contains("output")) {
     const std::string o = r.string(j["output"], "output");
     if (o.empty()) r.fail("output", " must not be empty");
@@ -489,6 +489,11 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
   s.output = s.output.lexically_normal();
   validate_edit_spec(s);
   return s;
+}
+
+double default_lr_decay(const EditSpec& spec) {
+  const bool geometry_only = spec.prior == "none" || spec.weight_prior == 0;
+  return spec.optimiser == Optimiser::AdanProx && geometry_only ? 0.0001 : 0.0002;
 }
 
 EditSpec parse_edit_spec(const fs::path& path) {

@@ -111,10 +111,18 @@ struct EditSpec {
   std::vector<TargetChange> target_schedule;  ///< increasing iterations, each with one target per handle
   std::uint64_t seed = 0;
   std::string device = "cpu";
-  double learning_rate = 0.005, lr_decay = 0.0002;
+  double learning_rate = 0.005;
+  double lr_decay = 0.0002;  ///< when the file has none: default_lr_decay(*this)
   Optimiser optimiser = Optimiser::AdanProx;  ///< "adan_prox" (converges) or "adan" (the released code's dynamics)
   std::filesystem::path output;  ///< default: out/<spec file stem> beside the spec
 };
+
+/// lr_decay when the specification gives none: the released code's 0.0002, except for a
+/// geometry-only edit (prior "none" or weights.prior 0) with adan_prox, 0.0001. Adan's oscillation across L_bd's
+/// kink needed the step to shrink; adan_prox's iterates settle, so the step can stay larger for
+/// longer, and the handles get closer in the same iterations (docs/edit.md "Convergence"). Edits
+/// with a prior keep the released schedule (the paper's guided results were made with it).
+double default_lr_decay(const EditSpec& spec);
 
 /// Reads and validates a specification file.
 /// \throw IoError when unreadable; \throw InvalidInput naming the file and field otherwise
