@@ -35,9 +35,9 @@ function(dragd3d_test_module name)
   if(_m_SERIAL)
     set(_serial RUN_SERIAL TRUE)
   endif()
-  gtest_discover_tests(${name}_tests PROPERTIES LABELS ${name} ${_serial} DISCOVERY_TIMEOUT 120
-    ENVIRONMENT DRAGD3D_THREADS=${DRAGD3D_TEST_THREADS}
-    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  # PROPERTIES comes last: it takes every argument up to the next keyword of gtest_discover_tests.
+  gtest_discover_tests(${name}_tests DISCOVERY_TIMEOUT 120 WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}
+    PROPERTIES LABELS ${name} ${_serial} ENVIRONMENT DRAGD3D_THREADS=${DRAGD3D_TEST_THREADS})
 endfunction()
 
 dragd3d_test_module(core dragd3d_core)
@@ -91,3 +91,9 @@ add_test(NAME batch.slurm_harness COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slur
 add_test(NAME batch.slurm COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slurm_batch_test.sh $<TARGET_FILE:dragd3d> ${DRAGD3D_DATA_DIR})
 set_tests_properties(batch.slurm_harness batch.slurm PROPERTIES LABELS "batch;slurm" SKIP_RETURN_CODE 77 TIMEOUT 600)
 
+
+# The script tests run the CLI at the same fixed thread count as the GoogleTest modules.
+get_property(_script_tests DIRECTORY PROPERTY TESTS)
+if(_script_tests)
+  set_tests_properties(${_script_tests} PROPERTIES ENVIRONMENT DRAGD3D_THREADS=${DRAGD3D_TEST_THREADS})
+endif()
