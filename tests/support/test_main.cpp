@@ -1,8 +1,9 @@
 // GoogleTest main for every test executable: LibTorch uses the machine's threads (or
 // DRAGD3D_THREADS), as the CLI does, and the count is fixed for the commands the tests run too
 // (DRAGD3D_THREADS is set when CTest has not set it), so that no result of theirs depends on the
-// machine's load through adaptive threads; tests/load unsets it where it tests them. The folders the tests made under the temp folder are removed
-// after a run in which every test passed; a failed run (or DRAGD3D_KEEP_TEST_DIRS) keeps them.
+// machine's load through adaptive threads; tests/load unsets it where it tests them. The folders
+// the tests made under the temp folder are removed after a run in which every test passed; a
+// failed run (or DRAGD3D_KEEP_TEST_DIRS) keeps them.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
