@@ -1,7 +1,7 @@
 // One full DragD3D iteration with the diffusion prior on the SD 2.1-base architecture with RANDOM
 // weights (no real weights are needed): Edit::step's per-stage times (render, VAE encode, UNet +
 // guidance, backward, Poisson, Adan) and the geometry-only iteration of the same edit, measured
-// in the same run. This is the iteration scripts/gpu-bench.sh times on a CUDA GPU (4 views at
+// in the same run. This is the iteration scripts/gpu-check.sh times on a CUDA GPU (4 views at
 // 512², one UNet batch of all samples, bfloat16); prior_bench times the tiny golden model instead.
 //
 //   iteration_bench [--device=cpu|cuda] [--dtype=float32|bfloat16|float16] [--views=4] [--res=512]

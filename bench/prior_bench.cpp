@@ -4,7 +4,7 @@
 // Poisson adjoint), forward geometry (Poisson) and Adan, as milliseconds and as a ratio to the
 // geometry-only iteration measured in the same run. 4 views, at 64² and 128² renders (with and without VAE checkpointing). The tiny
 // model makes the network cheap, so this shows what the renderer and the plumbing cost; the full
-// SD 2.1-base figure needs a GPU (scripts/gpu-bench.sh).
+// SD 2.1-base figure needs a GPU (scripts/gpu-check.sh).
 //
 //   ./build/bench/prior_bench --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>

@@ -10,8 +10,9 @@
 # Stages: environment; build; CUDA-vs-CPU rasteriser (forward + gradients); the networks in
 # bfloat16 and float16 (diffusion_bench); one full iteration at 4 x 512² on SD 2.1-base random
 # weights with its stage table (iteration_bench); a 200-iteration guided edit (DDS, random weights,
-# the chair case of ../shared if present, else examples/elephant_trunk.json): iterations per
-# second, peak GPU memory, the projected time of a 2000-iteration edit.
+# the chair case of ../shared if present, else examples/elephant_trunk.json where setup.sh has
+# extracted its mesh, else a horned sphere the check writes itself: scripts/make_edit_case.py):
+# iterations per second, peak GPU memory, the projected time of a 2000-iteration edit.
 # Environment: DEPS (carried folder, default .dev/gpu-deps; unused when absent), BUILD_DIR
 # (default build-gpu, build-gpu-dry for --dry-run), JOBS (default nproc), PYTHON (default python3),
 # EDIT_ITERS (default 200).
@@ -24,7 +25,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --out) [ $# -ge 2 ] || { echo "gpu-check.sh: --out needs a folder" >&2; exit 2; }; out=$2; shift ;;
     --dry-run) mode=dry ;;
-    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
     *) echo "gpu-check.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift
@@ -95,10 +96,20 @@ row build "$status" "$(( $(date +%s) - start ))s since start; targets ${targets[
 built=0; [ "$status" = ok ] && built=1
 if [ -f "$deps/env.sh" ]; then source "$deps/env.sh"; fi
 
+# The edit to time: ITERATION_SPEC, else the chair case of ../shared, else the CGAL elephant of
+# scripts/setup.sh, else (a bare machine or a fresh clone: neither travels) a horned sphere that
+# scripts/make_edit_case.py writes into OUT.
 spec=${ITERATION_SPEC:-}
 if [ -z "$spec" ]; then
-  spec=$root/examples/elephant_trunk.json
-  [ -f "$root/../shared/cases/chair/edit.json" ] && spec=$root/../shared/cases/chair/edit.json
+  if [ -f "$root/../shared/cases/chair/edit.json" ]; then
+    spec=$root/../shared/cases/chair/edit.json
+  elif [ -f "$root/data/cgal/meshes/elephant.off" ]; then
+    spec=$root/examples/elephant_trunk.json
+  elif "$PYTHON" "$root/scripts/make_edit_case.py" "$out/case" >"$out/case.log" 2>&1; then
+    spec=$out/case/horned_sphere.json
+  else
+    row "edit case (scripts/make_edit_case.py)" "FAILED" "$(tail -1 "$out/case.log")" case.log
+  fi
 fi
 
 # 2. The rasteriser (and, as they gain CUDA paths, the render stages): CUDA against the CPU kernels.

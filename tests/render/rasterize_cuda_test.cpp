@@ -1,6 +1,6 @@
 // The CUDA rasteriser against the CPU one, forward (face ids, barycentrics, depth) and gradient
 // w.r.t. clip coordinates. Skipped without a CUDA device or without a DRAGD3D_CUDA build;
-// scripts/gpu-render-check.sh builds and runs it on a GPU machine.
+// scripts/gpu-check.sh builds and runs it on a GPU machine.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 

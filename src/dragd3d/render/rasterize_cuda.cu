@@ -3,7 +3,7 @@
 // and keeps the nearest fragment per pixel with a 64-bit atomicMin on (depth bits, face id), so
 // equal depths go to the lower face index as on the CPU; one thread per pixel then resolves the
 // perspective-correct barycentrics. Backward: one thread per pixel, atomicAdd into grad_clip.
-// Tested against the CPU implementation by scripts/gpu-render-check.sh.
+// Tested against the CPU implementation by scripts/gpu-check.sh (its rasteriser stage).
 #include <ATen/ATen.h>
 #include <ATen/cuda/CUDAContext.h>
 #include <c10/cuda/CUDAGuard.h>
