@@ -17,7 +17,7 @@ foreach(_b ${_benches})
   endif()
   target_link_libraries(${_name} PRIVATE benchmark::benchmark ${_deps} nlohmann_json::nlohmann_json)
   target_compile_definitions(${_name} PRIVATE DRAGD3D_SHARED_DIR="${DRAGD3D_SHARED_DIR}"
-    DRAGD3D_DATA_DIR="${DRAGD3D_DATA_DIR}")
+    DRAGD3D_DATA_DIR="${DRAGD3D_DATA_DIR}" DRAGD3D_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   dragd3d_warnings(${_name})
   dragd3d_torch_pch(${_name})
 endforeach()

@@ -39,6 +39,10 @@ Eigen::MatrixXd to_matrix(const at::Tensor& t) {
   return M;
 }
 
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
 at::Tensor vec_tensor(const std::vector<double>& v) { return torch::tensor(v, kF64); }
 
 // The proximal operator of u·‖x − ref‖ (a row of k numbers) in the metric diag(a):
@@ -92,6 +96,8 @@ Edit::~Edit() = default;
 
 Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings settings)
     : settings_(std::move(settings)), V_input_(V), F_input_(F) {
+  const auto t_start = std::chrono::steady_clock::now();
+  auto t_stage = t_start;
   const EditSettings& s = settings_;
   DRAGD3D_CHECK(V.rows() > 0 && F.rows() > 0, "edit: the mesh is empty");
   DRAGD3D_CHECK(!s.handles.empty(), "handles: at least one handle is needed");
@@ -135,6 +141,8 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   const bool whole = roi_.boundary_vertices.empty();
   DRAGD3D_CHECK(!(whole && s.boundary == BoundaryMode::Hard),
                 "boundary = \"hard\": the region has no boundary (it covers whole components); use \"soft\"");
+  setup_times_.submesh = ms_since(t_stage);
+  t_stage = std::chrono::steady_clock::now();
   PoissonOptions po;
   po.boundary = s.boundary;
   po.anchor_vertices = roi_.boundary_vertices;
@@ -144,6 +152,8 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
     J_ = torch::empty({m, 3, 3}, kF64);
     std::copy(J.data(), J.data() + 9 * m, J_.data_ptr<double>());
   }
+  setup_times_.factorisation = ms_since(t_stage);
+  t_stage = std::chrono::steady_clock::now();
 
   // Regulariser coefficients: DESIGN §1.3, the released code's area weighting.
   graph_ = face_graph(roi_.F);
@@ -213,9 +223,12 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   proximal_ = s.optimiser == Optimiser::AdanProx && s.reg_norm == RegNorm::L2 && !vertex;
   if (proximal_) {
     const bool bd = nb > 0;
+    // One pass per vector: scanning reg_w inside the loop made the constructor O(m²).
     auto identity_weights = [&](const std::vector<double>& reg_w) {
-      std::vector<double> u(m);
-      for (int64_t i = 0; i < m; ++i) u[i] = (any(reg_w) ? reg_w[i] : 0.0) + (bd ? s.lambda_boundary * bf[i] : 0.0);
+      std::vector<double> u(m, 0.0);
+      if (any(reg_w)) u = reg_w;
+      if (bd)
+        for (int64_t i = 0; i < m; ++i) u[i] += s.lambda_boundary * bf[i];
       return u;
     };
     if (free) {
@@ -257,13 +270,9 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   }
   if (whole) list.push_back(params_.translation);
   optimizer_ = std::make_unique<Adan>(list, AdanOptions(s.learning_rate));
+  setup_times_.regulariser = ms_since(t_stage);
+  setup_times_.total = ms_since(t_start);
 }
-
-namespace {
-double ms_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-}
-}  // namespace
 
 Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, StageTimes* times) {
   return losses(p, with_prior, times, false);

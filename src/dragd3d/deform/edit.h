@@ -53,6 +53,15 @@ struct StageTimes {
   double render = 0, vae_encode = 0, unet = 0, backward = 0, poisson = 0, optimiser = 0;
 };
 
+/// Wall times of the Edit's set-up (its constructor), in ms: what a large mesh waits for before
+/// its first iteration (bench/edit_scaling_bench).
+struct SetupTimes {
+  double submesh = 0;        ///< normalisation, ROI extraction (components), index maps
+  double factorisation = 0;  ///< operators (gradient, mass, Laplacian) and the CHOLMOD factorisation
+  double regulariser = 0;    ///< face graph, per-face and per-pair weights, L_bd and L_user data
+  double total = 0;
+};
+
 /// What a prior term receives each iteration (all in the normalised frame, differentiable).
 struct PriorInput {
   int64_t iteration = 0;
@@ -169,6 +178,7 @@ class Edit {
   const FaceWeights& weights() const { return weights_; }
   const DeformParameters& parameters() const { return params_; }
   const EditSettings& settings() const { return settings_; }
+  const SetupTimes& setup_times() const { return setup_times_; }
   /// True when the ROI has no boundary and a global translation is optimised (DESIGN §1.1).
   bool has_translation() const { return params_.translation.defined(); }
 
@@ -196,6 +206,7 @@ class Edit {
   void proximal_step(double lr);
 
   EditSettings settings_;
+  SetupTimes setup_times_;
   Eigen::MatrixXd V_input_;
   Eigen::MatrixXi F_input_;
   double diagonal_ = 1;

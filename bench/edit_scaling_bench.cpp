@@ -1,0 +1,159 @@
+// How a geometry-only edit's wait grows with the mesh: CGAL's elephant.off refined by 0, 2, 3 and 4
+// midpoint subdivisions (5.5k, 89k, 356k, 1.42M faces; midpoint subdivision keeps the original
+// vertex indices, so examples/elephant_trunk.json's handle and sphere region apply at every size).
+// Each size is made here, written to a temporary OFF file and read back (the read is part of what
+// a user waits for); nothing is kept.
+//
+// BM_TimeToFirstIteration: read, spec resolution, the Edit's set-up (ROI extraction, operators and
+// factorisation, regulariser data) and the first step, each in seconds and per face of the mesh
+// (µs/face): a µs/face column that rises faster than log n shows a super-linear stage.
+// BM_EditIteration: the steps per second after the first, with the step's stages (Poisson solve,
+// backward, optimiser) in ms and ns per region face. Figures: BENCHMARKS.md "Large meshes".
+//
+//   ./build/bench/edit_scaling_bench --benchmark_counters_tabular=true
+#include <benchmark/benchmark.h>
+#include <spdlog/spdlog.h>
+#include <torch/torch.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <map>
+#include <memory>
+
+#include "dragd3d/deform/edit.h"
+#include "dragd3d/deform/edit_spec.h"
+#include "dragd3d/mesh/mesh_io.h"
+#include "support/mesh_gen.h"
+
+namespace fs = std::filesystem;
+using namespace dragd3d;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+const fs::path kSpec = fs::path(DRAGD3D_SOURCE_DIR) / "examples" / "elephant_trunk.json";
+const fs::path kElephant = fs::path(DRAGD3D_DATA_DIR) / "cgal" / "meshes" / "elephant.off";
+
+// The refined elephant as a file in the temporary folder (made once per size, removed at exit).
+struct RefinedMesh {
+  fs::path path;
+  int64_t faces = 0;
+  ~RefinedMesh() {
+    std::error_code ec;
+    if (!path.empty()) fs::remove(path, ec);
+  }
+};
+
+const RefinedMesh* refined(int subdivisions) {
+  static std::map<int, std::unique_ptr<RefinedMesh>> cache;
+  auto& slot = cache[subdivisions];
+  if (!slot) {
+    const Mesh base = read_mesh(kElephant);
+    Mesh mesh;  // positions and triangles only: the file's polygons do not survive subdivision
+    mesh.V = base.V;
+    mesh.F = base.F;
+    for (int i = 0; i < subdivisions; ++i) test::subdivide_midpoint(mesh.V, mesh.F);
+    slot = std::make_unique<RefinedMesh>();
+    slot->faces = mesh.num_faces();
+    slot->path = fs::temp_directory_path() /
+                 ("dragd3d_edit_scaling_" + std::to_string(::getpid()) + "_" + std::to_string(subdivisions) + ".off");
+    write_mesh(mesh, slot->path);
+  }
+  return slot.get();
+}
+
+EditSpec elephant_spec(const fs::path& mesh) {
+  EditSpec spec = parse_edit_spec(kSpec);
+  spec.mesh = mesh;
+  return spec;
+}
+
+bool inputs_missing(benchmark::State& state) {
+  if (fs::exists(kElephant)) return false;
+  state.SkipWithError("data/cgal/meshes/elephant.off not found (run scripts/setup.sh)");
+  return true;
+}
+
+void BM_TimeToFirstIteration(benchmark::State& state) {
+  if (inputs_missing(state)) return;
+  const RefinedMesh* file = refined(static_cast<int>(state.range(0)));
+  double read = 0, resolve = 0, setup = 0, first = 0;
+  SetupTimes stages;
+  int64_t region = 0;
+  for (auto _ : state) {
+    auto t0 = Clock::now();
+    const Mesh mesh = read_mesh(file->path);
+    read = seconds_since(t0);
+    t0 = Clock::now();
+    const ResolvedEdit resolved = resolve_edit_spec(elephant_spec(file->path), mesh);
+    resolve = seconds_since(t0);
+    t0 = Clock::now();
+    Edit edit(mesh.V, mesh.F, resolved.settings);
+    setup = seconds_since(t0);
+    t0 = Clock::now();
+    benchmark::DoNotOptimize(edit.step());
+    first = seconds_since(t0);
+    region = edit.roi().F.rows();
+    stages = edit.setup_times();
+  }
+  const double total = read + resolve + setup + first, per_face = 1e6 / static_cast<double>(file->faces);
+  state.counters["faces"] = static_cast<double>(file->faces);
+  state.counters["region_faces"] = static_cast<double>(region);
+  state.counters["read_s"] = read;
+  state.counters["resolve_s"] = resolve;
+  state.counters["setup_s"] = setup;
+  state.counters["submesh_s"] = stages.submesh / 1000;
+  state.counters["factor_s"] = stages.factorisation / 1000;
+  state.counters["reg_data_s"] = stages.regulariser / 1000;
+  state.counters["first_step_s"] = first;
+  state.counters["total_s"] = total;
+  state.counters["total_us_per_face"] = total * per_face;
+  state.counters["setup_us_per_face"] = setup * per_face;
+}
+
+void BM_EditIteration(benchmark::State& state) {
+  if (inputs_missing(state)) return;
+  const RefinedMesh* file = refined(static_cast<int>(state.range(0)));
+  const Mesh mesh = read_mesh(file->path);
+  Edit edit(mesh.V, mesh.F, resolve_edit_spec(elephant_spec(file->path), mesh).settings);
+  edit.step();  // the first step allocates what the others reuse
+  StageTimes sum;
+  double ms = 0;
+  int64_t steps = 0;
+  for (auto _ : state) {
+    const LossTerms t = edit.step();
+    ms += t.milliseconds;
+    sum.poisson += t.stages.poisson;
+    sum.backward += t.stages.backward;
+    sum.optimiser += t.stages.optimiser;
+    ++steps;
+  }
+  const double region = static_cast<double>(edit.roi().F.rows()), n = static_cast<double>(steps);
+  state.counters["faces"] = static_cast<double>(file->faces);
+  state.counters["region_faces"] = region;
+  state.counters["it_per_s"] = 1000.0 * n / ms;
+  state.counters["step_ms"] = ms / n;
+  state.counters["poisson_ms"] = sum.poisson / n;
+  state.counters["backward_ms"] = sum.backward / n;
+  state.counters["optimiser_ms"] = sum.optimiser / n;
+  state.counters["step_ns_per_region_face"] = 1e6 * ms / n / region;
+}
+
+}  // namespace
+
+BENCHMARK(BM_TimeToFirstIteration)->ArgName("subdivisions")->Arg(0)->Arg(2)->Arg(3)->Arg(4)
+    ->Iterations(1)->Unit(benchmark::kSecond);
+BENCHMARK(BM_EditIteration)->ArgName("subdivisions")->Arg(0)->Arg(2)->Arg(3)->Arg(4)
+    ->MinTime(2.0)->Unit(benchmark::kMillisecond);
+
+int main(int argc, char** argv) {
+  spdlog::set_level(spdlog::level::warn);
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
