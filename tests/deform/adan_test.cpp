@@ -1,5 +1,5 @@
 // Adan against a scalar transcription of the update rule, on the fused (float64) and the
-// tensor-op (float32) paths, and the learning-rate schedule.
+// tensor-op (float32) paths, the learning-rate schedule, and the denominator the proximal step reads.
 #include "dragd3d/deform/adan.h"
 
 #include <gtest/gtest.h>
@@ -7,6 +7,8 @@
 
 #include <cmath>
 #include <vector>
+
+#include "dragd3d/core/error.h"
 
 namespace dragd3d {
 namespace {
@@ -67,6 +69,29 @@ TEST(Adan, SetLearningRate) {
   Adan opt({x});
   opt.set_learning_rate(0.25);
   EXPECT_EQ(static_cast<const AdanOptions&>(opt.param_groups()[0].options()).lr(), 0.25);
+}
+
+// The proximal step's rows-only denominator: bit-equal to the whole-tensor one at every row, and
+// refused before the first step and for a row out of range.
+TEST(Adan, DenominatorRowsEqualsTheWholeDenominator) {
+  torch::manual_seed(3);
+  torch::Tensor x = torch::randn({50, 6}, torch::kFloat64).set_requires_grad(true);
+  Adan opt({x});
+  std::vector<double> out(12);
+  EXPECT_THROW(opt.denominator_rows(x, {0, 1}, out.data()), InvalidInput);
+  for (int k = 0; k < 3; ++k) {
+    opt.zero_grad();
+    (x.pow(4).sum() + x.sin().sum()).backward();
+    opt.step();
+  }
+  const torch::Tensor whole = opt.denominator(x).contiguous();
+  const std::vector<int64_t> rows = {49, 0, 17, 17};
+  out.resize(rows.size() * 6);
+  opt.denominator_rows(x, rows, out.data());
+  for (size_t r = 0; r < rows.size(); ++r)
+    for (int j = 0; j < 6; ++j)
+      EXPECT_EQ(out[6 * r + j], whole[rows[r]][j].item<double>()) << "row " << rows[r] << ", column " << j;
+  EXPECT_THROW(opt.denominator_rows(x, {50}, out.data()), InvalidInput);
 }
 
 }  // namespace

@@ -38,6 +38,23 @@ torch::Tensor Adan::denominator(const torch::Tensor& p) const {
   return it->second.n.sqrt() / std::sqrt(bc3) + o.eps();
 }
 
+void Adan::denominator_rows(const torch::Tensor& p, const std::vector<int64_t>& rows, double* out) const {
+  const auto it = states_.find(p.unsafeGetTensorImpl());
+  DRAGD3D_CHECK(it != states_.end() && it->second.n.defined(),
+                "Adan::denominator_rows: the parameter has not been stepped");
+  const torch::Tensor& n = it->second.n;
+  DRAGD3D_CHECK(n.device().is_cpu() && n.scalar_type() == torch::kFloat64 && n.is_contiguous() && n.dim() >= 1,
+                "Adan::denominator_rows: needs a contiguous CPU float64 parameter");
+  const auto& o = static_cast<const AdanOptions&>(param_groups().front().options());
+  const double sqrt_bc3 = std::sqrt(1 - std::pow(o.beta3(), static_cast<double>(step_))), eps = o.eps();
+  const int64_t k = n.numel() / n.size(0);
+  const double* pn = n.data_ptr<double>();
+  for (size_t r = 0; r < rows.size(); ++r) {
+    DRAGD3D_CHECK(rows[r] >= 0 && rows[r] < n.size(0), "Adan::denominator_rows: row {} is out of range", rows[r]);
+    for (int64_t j = 0; j < k; ++j) out[k * r + j] = std::sqrt(pn[k * rows[r] + j]) / sqrt_bc3 + eps;
+  }
+}
+
 torch::Tensor Adan::step(LossClosure closure) {
   torch::Tensor loss;
   if (closure) {

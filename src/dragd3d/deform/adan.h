@@ -59,6 +59,12 @@ class Adan : public torch::optim::Optimizer {
   /// been stepped.
   torch::Tensor denominator(const torch::Tensor& p) const;
 
+  /// The same denominator at some rows only: `p` seen as [rows, k] (k = p.numel() / p.size(0)),
+  /// out[k·r + j] = denominator(p)[rows[r]][j], bit-equal to denominator() (the same IEEE
+  /// operations) without a pass over the whole parameter. Needs a CPU float64 p.
+  /// \throw InvalidInput when p has not been stepped.
+  void denominator_rows(const torch::Tensor& p, const std::vector<int64_t>& rows, double* out) const;
+
  private:
   struct State {
     torch::Tensor m, v, n, previous_grad;

@@ -51,7 +51,7 @@ at::Tensor vec_tensor(const std::vector<double>& v) { return torch::tensor(v, kF
 // Σ_j (a_j c_j/(a_j ρ + u))² = 1 in (0, ‖c‖] (decreasing in ρ; > 1 at 0, < 1 at ‖c‖):
 // safeguarded Newton.
 void proximal_group(double* x, const double* ref, const double* a, double u, int k) {
-  double c[9], ac2 = 0, c2 = 0;
+  double c[9] = {}, ac2 = 0, c2 = 0;
   for (int j = 0; j < k; ++j) {
     c[j] = x[j] - ref[j];
     ac2 += a[j] * a[j] * c[j] * c[j];
@@ -229,13 +229,19 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
       if (any(reg_w)) u = reg_w;
       if (bd)
         for (int64_t i = 0; i < m; ++i) u[i] += s.lambda_boundary * bf[i];
-      return u;
+      ProximalRows p;
+      for (int64_t i = 0; i < m; ++i)
+        if (u[i] > 0) {
+          p.rows.push_back(i);
+          p.u.push_back(u[i]);
+        }
+      return p;
     };
     if (free) {
-      prox_free_w_ = identity_weights(rf);
+      prox_free_ = identity_weights(rf);
     } else {
-      prox_rot_w_ = identity_weights(rf);
-      prox_str_w_ = identity_weights(sf);
+      prox_rot_ = identity_weights(rf);
+      prox_str_ = identity_weights(sf);
     }
   }
 
@@ -424,25 +430,28 @@ LossTerms Edit::step() {
 
 void Edit::proximal_step(double lr) {
   torch::NoGradGuard no_grad;
-  auto block = [&](at::Tensor& P, const double* ref, const std::vector<double>& u) {
-    if (!P.grad().defined()) return;  // not stepped (no gradient reached it)
-    const at::Tensor D = optimizer_->denominator(P).contiguous();
+  // Only the faces with an identity term: the denominator of those rows, not of the whole
+  // parameter (three passes over 12 numbers per face were most of the step at 277k faces).
+  auto block = [&](at::Tensor& P, const double* ref, const ProximalRows& p) {
+    if (!P.grad().defined() || p.rows.empty()) return;  // not stepped (no gradient reached it)
     const int k = static_cast<int>(P.size(1));
+    std::vector<double> d(p.rows.size() * static_cast<size_t>(k));
+    optimizer_->denominator_rows(P, p.rows, d.data());
     double* x = P.data_ptr<double>();
-    const double* d = D.data_ptr<double>();
-    double a[9];
-    for (int64_t i = 0; i < P.size(0); ++i) {
-      if (u[i] <= 0) continue;
-      for (int j = 0; j < k; ++j) a[j] = d[k * i + j] / lr;
-      proximal_group(x + k * i, ref, a, u[i], k);
-    }
+    at::parallel_for(0, static_cast<int64_t>(p.rows.size()), 512, [&](int64_t begin, int64_t end) {
+      double a[9];
+      for (int64_t r = begin; r < end; ++r) {
+        for (int j = 0; j < k; ++j) a[j] = d[k * r + j] / lr;
+        proximal_group(x + k * p.rows[r], ref, a, p.u[r], k);
+      }
+    });
   };
   static const double kFreeIdentity[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
   if (params_.free.defined()) {
-    block(params_.free, kFreeIdentity, prox_free_w_);
+    block(params_.free, kFreeIdentity, prox_free_);
   } else {
-    block(params_.rotation, kIdentityRotation6d, prox_rot_w_);
-    block(params_.stretch, kIdentityStretch6d, prox_str_w_);
+    block(params_.rotation, kIdentityRotation6d, prox_rot_);
+    block(params_.stretch, kIdentityStretch6d, prox_str_);
   }
 }
 

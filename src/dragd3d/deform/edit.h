@@ -220,9 +220,14 @@ class Edit {
   bool regulariser_ = true;  // L_reg is evaluated (EditSettings::regulariser, a parameterisation with R, S or T)
   at::Tensor rest_roi_, movable_;  // Parameterisation::Vertex: rest ROI vertices; hard boundary's [n, 1] mask
   bool proximal_ = false;  // Optimiser::AdanProx with reg_norm l2: the identity terms take proximal steps
-  // Per parameter block (rotation, stretch; or free): the identity terms' total weight per face
-  // (λ_bd·L_bd's boundary-face weight + L_reg's identity weight), the proximal step's data.
-  std::vector<double> prox_rot_w_, prox_str_w_, prox_free_w_;
+  // Per parameter block (rotation, stretch; or free): the faces with an identity term and their
+  // total weight u (λ_bd·L_bd's boundary-face weight + L_reg's identity weight), the proximal
+  // step's data. Only these faces are stepped (often just the boundary faces).
+  struct ProximalRows {
+    std::vector<int64_t> rows;
+    std::vector<double> u;
+  };
+  ProximalRows prox_rot_, prox_str_, prox_free_;
   at::Tensor handle_corners_, handle_bary_, handle_targets_;       // L_user data (normalised)
   at::Tensor full_rest_n_;                                         // [n, 3] normalised full mesh
   at::Tensor vertex_to_full_;
