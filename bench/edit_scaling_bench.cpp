@@ -21,8 +21,10 @@
 #include <map>
 #include <memory>
 
+#include "dragd3d/core/threads.h"
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
+#include "dragd3d/geometry/parallel.h"
 #include "dragd3d/mesh/mesh_io.h"
 #include "support/mesh_gen.h"
 
@@ -149,8 +151,13 @@ BENCHMARK(BM_TimeToFirstIteration)->ArgName("subdivisions")->Arg(0)->Arg(2)->Arg
 BENCHMARK(BM_EditIteration)->ArgName("subdivisions")->Arg(0)->Arg(2)->Arg(3)->Arg(4)
     ->MinTime(2.0)->Unit(benchmark::kMillisecond);
 
+// The OpenMP wait policy of the CLI (core/threads.h): a bounded spin at a fixed thread count.
+DRAGD3D_OPENMP_BOUNDED_SPIN();
+
 int main(int argc, char** argv) {
+  configure_allocator();  // as the CLI (app/main.cpp): no mmap/page-fault churn per step
   spdlog::set_level(spdlog::level::warn);
+  configure_threads();    // as the CLI: DRAGD3D_THREADS or the hardware's count, adaptive
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();
