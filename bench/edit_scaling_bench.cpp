@@ -7,8 +7,10 @@
 // BM_TimeToFirstIteration: read, spec resolution, the Edit's set-up (ROI extraction, operators and
 // factorisation, regulariser data) and the first step, each in seconds and per face of the mesh
 // (µs/face): a µs/face column that rises faster than log n shows a super-linear stage.
-// BM_EditIteration: the steps per second after the first, with the step's stages (Poisson solve,
-// backward, optimiser) in ms and ns per region face. Figures: BENCHMARKS.md "Large meshes".
+// BM_EditIteration: the steps per second after the first, with the step's stages (forward:
+// Jacobians, Poisson solve, losses; backward; optimiser) in ms and ns per region face, and as a
+// ratio to one Poisson forward + adjoint solve on the same ROI (the floor an iteration cannot go
+// below). Figures: BENCHMARKS.md "Large meshes".
 //
 //   ./build/bench/edit_scaling_bench --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
@@ -25,6 +27,7 @@
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/geometry/parallel.h"
+#include "dragd3d/geometry/poisson.h"
 #include "dragd3d/mesh/mesh_io.h"
 #include "support/mesh_gen.h"
 
@@ -121,6 +124,21 @@ void BM_EditIteration(benchmark::State& state) {
   const RefinedMesh* file = refined(static_cast<int>(state.range(0)));
   const Mesh mesh = read_mesh(file->path);
   Edit edit(mesh.V, mesh.F, resolve_edit_spec(elephant_spec(file->path), mesh).settings);
+  // The floor: one Poisson forward + adjoint solve on the same ROI with the same options (an
+  // iteration needs exactly these two), timed before the steps.
+  PoissonOptions po;
+  po.boundary = edit.settings().boundary;
+  po.anchor_vertices = edit.roi().boundary_vertices;
+  const PoissonSolver solver(edit.roi().V, edit.roi().F, po);
+  const JacobianStack M = solver.rest_jacobians();
+  Eigen::MatrixXd X = solver.solve(M);
+  const int reps = 5;
+  auto t0 = Clock::now();
+  for (int i = 0; i < reps; ++i) {
+    X = solver.solve(M);
+    benchmark::DoNotOptimize(solver.solve_adjoint(X, X).data());
+  }
+  const double solves_ms = 1000 * seconds_since(t0) / reps;
   edit.step();  // the first step allocates what the others reuse
   StageTimes sum;
   double ms = 0;
@@ -142,6 +160,8 @@ void BM_EditIteration(benchmark::State& state) {
   state.counters["backward_ms"] = sum.backward / n;
   state.counters["optimiser_ms"] = sum.optimiser / n;
   state.counters["step_ns_per_region_face"] = 1e6 * ms / n / region;
+  state.counters["solves_ms"] = solves_ms;
+  state.counters["step_over_solves"] = ms / n / solves_ms;
 }
 
 }  // namespace
