@@ -14,6 +14,7 @@
 #include "command.h"
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/log.h"
+#include "dragd3d/serve/auth.h"
 #include "dragd3d/serve/file_access.h"
 #include "dragd3d/serve/server.h"
 
@@ -23,9 +24,9 @@ namespace {
 namespace fs = std::filesystem;
 
 struct ServeArgs {
-  std::string path, root, host = "127.0.0.1", web_dir;
+  std::string path, root, host = "127.0.0.1", web_dir, token_file;
   int port = 8080, orphan_timeout = 30;
-  bool open = false;
+  bool open = false, generate_token = false;
 };
 
 serve::EditorServer* g_server = nullptr;
@@ -68,9 +69,14 @@ int run_serve(const ServeArgs& a) {
   o.port = a.port;
   o.orphan_timeout = std::chrono::seconds(a.orphan_timeout);
   if (!a.web_dir.empty()) o.web_dir = a.web_dir;
-  if (!serve::is_loopback(o.host))
-    log::warn("--host {}: anyone who can reach this address can read the meshes under {} and start jobs",
-              o.host, files.root().string());
+  DRAGD3D_CHECK(a.token_file.empty() || !a.generate_token, "--token-file and --generate-token: give one of them");
+  if (!a.token_file.empty()) o.token = serve::read_token_file(a.token_file);
+  if (a.generate_token) o.token = serve::generate_token();
+  // Off this machine, the token is what stands between the port and the meshes.
+  DRAGD3D_CHECK(serve::is_loopback(o.host) || !o.token.empty(),
+                "--host {} is not a loopback address: pass --token-file F (or --generate-token) so that only "
+                "clients holding the token can read the meshes under {} and start jobs",
+                o.host, files.root().string());
 
   serve::EditorServer server(o);
   const int port = server.bind();
@@ -78,6 +84,7 @@ int run_serve(const ServeArgs& a) {
   const std::string url = fmt::format("http://{}:{}/", shown == "0.0.0.0" ? "127.0.0.1" : shown, port);
   std::printf("dragd3d serve: %s (files under %s); Ctrl-C stops\nopen %s\n", url.c_str(),
               files.root().string().c_str(), url.c_str());
+  if (a.generate_token) std::printf("token: %s\n", o.token.c_str());
   std::fflush(stdout);
   g_server = &server;
   auto prev_int = std::signal(SIGINT, on_signal);
@@ -102,8 +109,13 @@ const Registrar registrar(60, [](CLI::App& parent) {
                   "The folder whose meshes and specifications are served; nothing outside it is read (default: "
                   "the folder of PATH, else the current folder)");
   sub->add_option("--host", args->host,
-                  "Address to listen on (default 127.0.0.1: this machine only; any other address warns that "
-                  "anyone on that network can read the meshes and start jobs)");
+                  "Address to listen on (default 127.0.0.1: this machine only; any other address needs "
+                  "--token-file or --generate-token)");
+  sub->add_option("--token-file", args->token_file,
+                  "A file whose first line is the API token (at least 16 characters): every /api/ request must "
+                  "send `Authorization: Bearer <token>`");
+  sub->add_flag("--generate-token", args->generate_token,
+                "Make a random API token and print it at start (`token: ...`), instead of --token-file");
   sub->add_option("--port", args->port, "Port (default 8080; 0: any free port, printed)");
   sub->add_flag("--open", args->open, "Open the URL in the desktop's browser (xdg-open)");
   sub->add_option("--orphan-timeout", args->orphan_timeout,

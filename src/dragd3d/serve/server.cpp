@@ -14,9 +14,11 @@
 #include "dragd3d/job/edit_job.h"
 #include "dragd3d/job/report.h"
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/serve/auth.h"
 #include "dragd3d/serve/file_access.h"
 #include "dragd3d/serve/jobs.h"
 #include "dragd3d/serve/mesh_payload.h"
+#include "dragd3d/serve/uploads.h"
 #include "dragd3d/serve/web_assets.h"
 
 // Last: it includes <resolv.h>, whose `_res` macro breaks Eigen's headers.
@@ -125,7 +127,9 @@ struct EditorServer::Impl {
     http.set_read_timeout(10);
     http.set_write_timeout(10);
     http.set_keep_alive_max_count(1000);
+    require_token();
     routes();
+    upload_route();
   }
 
   // Every handler's errors become {"error": one line} with the right status.
@@ -177,6 +181,34 @@ struct EditorServer::Impl {
     if (!files.contains(p)) return "";
     std::string rel = files.relative(p);
     return "/api/file?path=" + httplib::detail::encode_query_param(rel);
+  }
+
+  // --token-file: every /api/ request carries the token; the page's own files stay public (they
+  // are the same in every copy of the binary).
+  void require_token() {
+    if (options.token.empty()) return;
+    http.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
+      if (req.path.rfind("/api/", 0) != 0 || bearer_token_matches(req.get_header_value("Authorization"), options.token))
+        return httplib::Server::HandlerResponse::Unhandled;
+      res.set_header("WWW-Authenticate", "Bearer");
+      send_error(res, 401,
+                 req.has_header("Authorization")
+                     ? "wrong token: send the server's token (dragd3d serve --token-file) as Authorization: Bearer <token>"
+                     : "this server needs a token: send Authorization: Bearer <token> (dragd3d serve --token-file)");
+      return httplib::Server::HandlerResponse::Handled;
+    });
+  }
+
+  // POST /api/meshes?name=N, the mesh file's bytes as the body (uploads.h).
+  void upload_route() {
+    http.Post("/api/meshes", guarded([this](const httplib::Request& req, httplib::Response& res) {
+      try {
+        const StoredUpload u = store_upload(files, req.get_param_value("name"), req.body);
+        send_json(res, json{{"path", u.path}, {"vertex_count", u.vertex_count}, {"face_count", u.face_count}}, 201);
+      } catch (const UploadOutsideRoot& e) {
+        throw HttpError(403, e.what());
+      }
+    }));
   }
 
   void routes() {

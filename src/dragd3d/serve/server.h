@@ -18,6 +18,7 @@ struct ServerOptions {
   std::string open;                       ///< the MESH or SPEC given on the command line (relative to root)
   std::chrono::seconds orphan_timeout{30};
   std::size_t max_body = 8u << 20;        ///< larger request bodies get 413
+  std::string token;                      ///< non-empty: /api/ requests need `Authorization: Bearer <token>` (401)
 };
 
 class EditorServer {

@@ -1,0 +1,23 @@
+// The API token of `dragd3d serve --token-file F` / `--generate-token` (docs/serve.md): every
+// /api/ request must carry `Authorization: Bearer <token>`. Required whenever the server listens on
+// an address other than loopback, so that reaching the port is not enough to read the meshes.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+namespace dragd3d::serve {
+
+/// The token in `path`: its first line, surrounding whitespace removed.
+/// \throw InvalidInput when the file cannot be read, or the token is shorter than 16 characters or
+/// holds characters other than printable ASCII.
+std::string read_token_file(const std::filesystem::path& path);
+
+/// A fresh random token: 32 lowercase hex digits (128 bits from std::random_device).
+std::string generate_token();
+
+/// True when `authorization` (the header's value) is exactly "Bearer <token>". Compares in time
+/// independent of where the strings first differ, so the token cannot be guessed byte by byte.
+bool bearer_token_matches(const std::string& authorization, const std::string& token);
+
+}  // namespace dragd3d::serve
