@@ -32,6 +32,7 @@ packages=(
   ccache dpkg-dev                             # compiler cache; dpkg-shlibdeps for the .deb
   chromium                                    # the editor's browser test (Playwright drives it)
   slurm-wlm munge                             # dragd3d batch --slurm: the single-node cluster test
+  blender                                     # the Blender add-on's headless tests (ctest -L blender)
 )
 # The editor's npm packages need Node.js and npm: Debian's, unless the machine already has both
 # (a NodeSource nodejs bundles npm and conflicts with Debian's npm package).
@@ -67,8 +68,8 @@ fi
 if [ "$build" = 1 ]; then
   phase "configure (Release, build/)"
   cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
-  phase "build the dragd3d binary"
-  cmake --build build --target dragd3d
+  phase "build the dragd3d binary and the Blender add-on's zip"
+  cmake --build build --target dragd3d dragd3d_blender_zip
 fi
 
 if [ "$run_example" = 1 ]; then

@@ -99,3 +99,6 @@ get_property(_script_tests DIRECTORY PROPERTY TESTS)
 if(_script_tests)
   set_tests_properties(${_script_tests} PROPERTIES ENVIRONMENT DRAGD3D_THREADS=${DRAGD3D_TEST_THREADS})
 endif()
+
+# The Blender add-on in Debian's Blender, headless (tests/blender/README in run_blender_test.py).
+add_subdirectory(blender)

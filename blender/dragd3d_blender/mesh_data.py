@@ -1,0 +1,195 @@
+"""The object's base mesh as the server sees it, and the edit specification built from the
+add-on's settings.
+
+The edit works on the base mesh in object space: the vertex positions of the mesh data (the basis
+shape key when there are shape keys), modifiers not applied. Quads and n-gons go to the server as
+Blender's own triangulation of them (``loop_triangles``); the server's vertices are the mesh's
+vertices in the same order, so the result maps back one to one.
+"""
+
+import hashlib
+from array import array
+
+import bpy
+from mathutils import Vector
+
+from .client import DragD3DError
+
+SHAPE_KEY = "DragD3D"
+
+
+def base_positions(mesh):
+    """Flat float32 array of the base positions (#V×3)."""
+    co = array("f", [0.0]) * (3 * len(mesh.vertices))
+    keys = mesh.shape_keys
+    if keys and keys.reference_key:
+        keys.reference_key.data.foreach_get("co", co)
+    else:
+        mesh.vertices.foreach_get("co", co)
+    return co
+
+
+def triangles(mesh):
+    """Flat uint32 array of Blender's triangulation (#T×3 vertex indices)."""
+    mesh.calc_loop_triangles()
+    tris = array("I", [0]) * (3 * len(mesh.loop_triangles))
+    mesh.loop_triangles.foreach_get("vertices", tris)
+    return tris
+
+
+def obj_bytes(positions, tris):
+    """An OBJ file of the mesh. repr() of each float32 value as a double is exact, so the server
+    reads the very values Blender holds and unmoved vertices come back bit for bit."""
+    out = ["# dragd3d_blender: the base mesh, triangulated\n"]
+    p = positions
+    out.extend(f"v {p[i]!r} {p[i + 1]!r} {p[i + 2]!r}\n" for i in range(0, len(p), 3))
+    t = tris
+    out.extend(f"f {t[i] + 1} {t[i + 1] + 1} {t[i + 2] + 1}\n" for i in range(0, len(t), 3))
+    return "".join(out).encode("ascii")
+
+
+def mesh_digest(data):
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+def group_vertices(obj, name, what):
+    """Indices of the vertices in vertex group `name` with a weight above 0."""
+    group = obj.vertex_groups.get(name)
+    if group is None:
+        raise DragD3DError(f"{what} vertex group {name!r}: {obj.name} has no such vertex group")
+    gi = group.index
+    out = [v.index for v in obj.data.vertices if any(g.group == gi and g.weight > 0.0 for g in v.groups)]
+    if not out:
+        raise DragD3DError(f"{what} vertex group {name!r} of {obj.name} is empty: assign vertices to it, or pick another")
+    return out
+
+
+def local_target(obj, empty):
+    """The empty's position in the object's local coordinates (its world position mapped back)."""
+    return tuple(obj.matrix_world.inverted() @ empty.matrix_world.translation)
+
+
+def handle_targets(obj):
+    """[(vertex, (x, y, z))] from the object's handles and their empties, local coordinates."""
+    s = obj.dragd3d
+    out = []
+    for h in s.handles:
+        if h.empty is None:
+            raise DragD3DError(f"handle at vertex {h.vertex}: its empty was deleted; clear the handles and add them again")
+        out.append((h.vertex, local_target(obj, h.empty)))
+    return out
+
+
+def settings_dict(obj):
+    """The spec fields the panel sets (the spec's own names)."""
+    s = obj.dragd3d
+    d = {
+        "mode": s.mode,
+        "prior": s.prior,
+        "iterations": s.iterations,
+        "boundary": s.boundary,
+        "device": s.device,
+        "seed": s.seed,
+        "weights": {"user": s.weight_user, "boundary": s.weight_boundary},
+    }
+    if s.prompt:
+        d["prompt"] = s.prompt
+    if s.model:
+        d["model"] = s.model
+    return d
+
+
+def build_spec(obj, mesh_path, handles, region_group=None, rigid_group=None, **settings):
+    """The edit specification (schema/edit_spec.schema.json) of an edit of `obj`'s base mesh.
+    `handles` [(vertex, (x, y, z))] in local coordinates; `settings` spec fields merged on top."""
+    n = len(obj.data.vertices)
+    if not handles:
+        raise DragD3DError(f"{obj.name}: no handles; select vertices in Edit Mode and press Add Handles")
+    spec = {"mesh": mesh_path, "handles": []}
+    for k, (v, t) in enumerate(handles):
+        if not 0 <= int(v) < n:
+            raise DragD3DError(f"handles[{k}]: vertex {v} is out of range ({obj.name} has {n} vertices)")
+        spec["handles"].append({"vertex": int(v), "target": [float(t[0]), float(t[1]), float(t[2])]})
+    spec["region"] = {"vertices": group_vertices(obj, region_group, "region")} if region_group else "all"
+    if rigid_group:
+        spec["rigid"] = {"vertices": group_vertices(obj, rigid_group, "rigid")}
+    for key, value in settings.items():
+        if key == "weights" and isinstance(value, dict):
+            spec.setdefault("weights", {}).update(value)
+        elif value is not None:
+            spec[key] = value
+    if region_group:
+        region = set(spec["region"]["vertices"])
+        for k, h in enumerate(spec["handles"]):
+            if h["vertex"] not in region:
+                raise DragD3DError(
+                    f"handles[{k}]: vertex {h['vertex']} is outside the region (vertex group {region_group!r})")
+    return spec
+
+
+def ensure_shape_key(obj):
+    """The DragD3D shape key (made with a basis when the mesh has none), at value 1."""
+    mesh = obj.data
+    created_basis = False
+    if mesh.shape_keys is None:
+        obj.shape_key_add(name="Basis", from_mix=False)
+        created_basis = True
+    key = mesh.shape_keys.key_blocks.get(SHAPE_KEY)
+    if key is None:
+        key = obj.shape_key_add(name=SHAPE_KEY, from_mix=False)
+        if created_basis:
+            obj["dragd3d_created_basis"] = True
+    key.value = 1.0
+    return key
+
+
+def remove_shape_key(obj):
+    """Removes the DragD3D key, and the basis too when the add-on made it and nothing else uses it."""
+    keys = obj.data.shape_keys
+    if keys is None:
+        return False
+    key = keys.key_blocks.get(SHAPE_KEY)
+    if key is None:
+        return False
+    obj.shape_key_remove(key)
+    keys = obj.data.shape_keys
+    if obj.get("dragd3d_created_basis") and keys is not None and len(keys.key_blocks) == 1:
+        obj.shape_key_remove(keys.key_blocks[0])
+    if "dragd3d_created_basis" in obj:
+        del obj["dragd3d_created_basis"]
+    return True
+
+
+def apply_shape_key(obj):
+    """Bakes DragD3D into the base mesh (and every other shape key keeps its offset from the basis)."""
+    mesh = obj.data
+    keys = mesh.shape_keys
+    key = keys.key_blocks.get(SHAPE_KEY) if keys else None
+    if key is None:
+        raise DragD3DError(f"{obj.name} has no {SHAPE_KEY} shape key to apply: run an edit first")
+    n = len(mesh.vertices)
+    new = array("f", [0.0]) * (3 * n)
+    key.data.foreach_get("co", new)
+    old = array("f", [0.0]) * (3 * n)
+    keys.reference_key.data.foreach_get("co", old)
+    for other in keys.key_blocks:
+        if other == key or other == keys.reference_key:
+            continue
+        co = array("f", [0.0]) * (3 * n)
+        other.data.foreach_get("co", co)
+        for i in range(3 * n):
+            co[i] += new[i] - old[i]
+        other.data.foreach_set("co", co)
+    keys.reference_key.data.foreach_set("co", new)
+    mesh.vertices.foreach_set("co", new)
+    remove_shape_key(obj)
+    mesh.update()
+
+
+def diagonal(obj):
+    p = base_positions(obj.data)
+    if not p:
+        return 1.0
+    lo = [min(p[c::3]) for c in range(3)]
+    hi = [max(p[c::3]) for c in range(3)]
+    return max((Vector(hi) - Vector(lo)).length, 1e-9)

@@ -1,0 +1,379 @@
+"""One edit job of one object, driven from Blender's main thread by a timer.
+
+Threads do the waiting (the event stream, posting targets, fetching the final vertices); the timer
+(``tick``) is the only code that touches ``bpy``: it posts moved empties as new targets and copies
+the newest streamed frame into the DragD3D shape key. Nothing on the main thread waits on the
+network except starting the job.
+"""
+
+import atexit
+import base64
+import threading
+import time
+from array import array
+
+import bpy
+
+from . import client, mesh_data
+from .client import DragD3DError
+
+# The object name -> its Session; the panel and the status bar read it.
+sessions = {}
+# Every report the add-on made (level, message), newest last: what scripts and tests can read.
+report_log = []
+
+# The local server, started on first use and shared by every session.
+_local = {"server": None}
+# (server URL, mesh digest) -> the path the upload got, so a mesh is uploaded once per server.
+_uploads = {}
+
+LIVE_ITERATIONS = 10_000_000  # Live runs until Stop
+
+
+def preferences():
+    addon = bpy.context.preferences.addons.get(__package__)
+    return addon.preferences if addon else None
+
+
+def connection():
+    """(Connection, LocalServer or None): the configured remote server, else the local one."""
+    prefs = preferences()
+    url = prefs.server_url.strip() if prefs else ""
+    if url:
+        # Blender 4.2+: a remote server is online access, which the user may have turned off.
+        host = url.split("//", 1)[-1].split("/", 1)[0].rsplit(":", 1)[0].strip("[]")
+        if not getattr(bpy.app, "online_access", True) and host not in ("127.0.0.1", "localhost", "::1"):
+            raise DragD3DError(f"server URL {url}: Blender's online access is off (Preferences > System)")
+        token = prefs.token.strip()
+        if not token and prefs.token_file:
+            try:
+                with open(bpy.path.abspath(prefs.token_file)) as f:
+                    token = f.readline().strip()
+            except OSError as e:
+                raise DragD3DError(f"token file {prefs.token_file!r}: {client.one_line(e)}")
+        return client.Connection(url, token), None
+    server = _local["server"]
+    if server is None or not server.alive():
+        binary = client.find_binary(prefs.binary if prefs else "")
+        server = client.LocalServer(binary)
+        _local["server"] = server
+    return server.connection(), server
+
+
+def stop_local_server():
+    server = _local["server"]
+    _local["server"] = None
+    if server is not None:
+        server.stop()
+    _uploads.clear()
+
+
+atexit.register(stop_local_server)  # never leave a server behind when Blender quits
+
+
+def report(level, message):
+    """A Blender report (Info editor and status bar), also kept in report_log."""
+    report_log.append((level, message))
+    try:
+        bpy.ops.dragd3d.report(level=level, message=message)
+    except Exception:  # no window (background) or a context without operators: report_log has it
+        print(f"DragD3D {level.lower()}: {message}")
+
+
+class Session:
+    """A job on the server for `obj`: started by start(), advanced by tick()."""
+
+    def __init__(self, obj, handles, region_group=None, rigid_group=None, method="edit", live=False,
+                 empties=None, **settings):
+        self.obj_name = obj.name
+        self.method = method
+        self.live = live
+        self.handles = list(handles)
+        self.empties = list(empties or [])  # names, one per handle, or empty: fixed targets
+        self.region_group, self.rigid_group = region_group, rigid_group
+        self.settings = settings
+        self.status = "starting"
+        self.error = ""
+        self.job_id = None
+        self.iteration = 0
+        self.iterations = settings.get("iterations", 0)
+        self.handle_error_pct = None
+        self.summary = None
+        self.frames_applied = 0
+        self.frame_times = []       # time.monotonic() of each applied frame
+        self.target_times = []      # (time posted, iteration returned) of each target change
+        self.applied_iteration = -1
+        self.finished = False
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._frame = None          # (iteration, bytes) newest unapplied
+        self._final = None          # bytes of the whole mesh, when done
+        self._pending_targets = None
+        self._targets_cv = threading.Condition(self._lock)
+        self._posted = None
+        self._failure = None
+        self._prior_key = None      # the DragD3D key's positions before this run, or None: no key
+
+    # -- start (main thread) --------------------------------------------------------------------
+    def start(self):
+        obj = bpy.data.objects[self.obj_name]
+        if obj.type != "MESH":
+            raise DragD3DError(f"{obj.name} is not a mesh")
+        if obj.mode == "EDIT":
+            obj.update_from_editmode()
+        mesh = obj.data
+        self.n = len(mesh.vertices)
+        self.basis = mesh_data.base_positions(mesh)
+        tris = mesh_data.triangles(mesh)
+        if not tris:
+            raise DragD3DError(f"{obj.name} has no faces")
+        spec_settings = dict(self.settings)
+        if self.live and self.method == "edit":
+            spec_settings["iterations"] = LIVE_ITERATIONS
+        self.iterations = spec_settings.get("iterations", self.iterations)
+        # The spec is checked here first (an empty group, a handle outside the region) so that the
+        # common mistakes never reach the server.
+        spec = mesh_data.build_spec(obj, "", self.handles, self.region_group, self.rigid_group, **spec_settings)
+        self.conn, self.server = connection()
+        data = mesh_data.obj_bytes(self.basis, tris)
+        key = (self.conn.url, mesh_data.mesh_digest(data))
+        if key not in _uploads:
+            stem = "".join(c if c.isalnum() or c in "_-" else "_" for c in obj.name)[:60] or "mesh"
+            up = self.conn.upload(stem + ".obj", data)
+            if up.get("vertex_count") != self.n:
+                raise DragD3DError(f"{obj.name}: the server read {up.get('vertex_count')} vertices, Blender has {self.n}")
+            _uploads[key] = up["path"]
+        spec["mesh"] = _uploads[key]
+        self.spec = spec
+        answer = self.conn.start_job(spec, method=self.method)
+        self.job_id = answer["id"]
+        self.status = answer.get("status", "running")
+        self.iterations = answer.get("iterations", self.iterations)
+        self.roi = array("I")
+        self.roi.frombytes(base64.b64decode(answer["roi_vertices"]))
+        self.roi_is_everything = len(self.roi) == self.n and all(v == i for i, v in enumerate(self.roi))
+        self._posted = [tuple(t) for _, t in self.handles]
+        keys = mesh.shape_keys
+        old = keys.key_blocks.get(mesh_data.SHAPE_KEY) if keys else None
+        if old is not None:
+            self._prior_key = array("f", [0.0]) * (3 * self.n)
+            old.data.foreach_get("co", self._prior_key)
+        self.current = array("f", self.basis)
+        threading.Thread(target=self._watch, daemon=True, name=f"dragd3d events {self.job_id}").start()
+        threading.Thread(target=self._post_loop, daemon=True, name=f"dragd3d targets {self.job_id}").start()
+
+    # -- worker threads -------------------------------------------------------------------------
+    def _watch(self):
+        try:
+            for event, data in self.conn.events(self.job_id, self._stop):
+                if event == "progress":
+                    with self._lock:
+                        self.iteration = data.get("iteration", self.iteration)
+                        self.handle_error_pct = data.get("max_handle_error_pct", self.handle_error_pct)
+                elif event == "frame" and "positions" in data:
+                    with self._lock:
+                        self._frame = (data["iteration"], data["positions"])
+                elif event == "done":
+                    if data.get("status") == "failed":
+                        raise DragD3DError(data.get("error") or "the job failed")
+                    final = self.conn.vertices(self.job_id)
+                    with self._lock:
+                        self._final = final
+                        self.summary = data.get("summary")
+                        self.status = data.get("status", "done")
+                    return
+            if not self._stop.is_set():
+                raise DragD3DError("the dragd3d server closed the event stream before the job ended")
+        except DragD3DError as e:
+            self._fail(self._why(str(e)))
+        except Exception as e:  # anything unexpected is still one line for the user
+            self._fail(self._why(f"{type(e).__name__}: {client.one_line(e)}"))
+
+    def _why(self, message):
+        if self.server is not None:
+            for _ in range(20):  # a dying server closes the stream just before its exit code is known
+                death = self.server.death()
+                if death:
+                    last = self.server.last_error_line()
+                    return f"{death}: {last}" if last else death
+                time.sleep(0.01)
+        return message
+
+    def _fail(self, message):
+        with self._lock:
+            if self._failure is None and not self._stop.is_set():
+                self._failure = message
+            self._targets_cv.notify_all()
+
+    def _post_loop(self):
+        while True:
+            with self._lock:
+                while self._pending_targets is None and not self._stop.is_set() and self._failure is None:
+                    self._targets_cv.wait(0.5)
+                if self._stop.is_set() or self._failure is not None:
+                    return
+                targets, self._pending_targets = self._pending_targets, None
+            try:
+                t0 = time.monotonic()
+                it = self.conn.post_targets(self.job_id, targets)["iteration"]
+                with self._lock:
+                    self.target_times.append((t0, it))
+            except DragD3DError as e:
+                if "has finished" in str(e):
+                    return
+                self._fail(self._why(str(e)))
+                return
+
+    # -- main thread ----------------------------------------------------------------------------
+    def post_targets(self, targets):
+        with self._lock:
+            self._pending_targets = [tuple(t) for t in targets]
+            self._targets_cv.notify_all()
+
+    def _apply(self, obj, positions, whole):
+        cur = self.current
+        if whole:
+            cur = array("f")
+            cur.frombytes(positions)
+            self.current = cur
+        else:
+            frame = array("f")
+            frame.frombytes(positions)
+            if self.roi_is_everything:
+                cur = frame
+                self.current = cur
+            else:
+                for k, v in enumerate(self.roi):
+                    cur[3 * v:3 * v + 3] = frame[3 * k:3 * k + 3]
+        key = mesh_data.ensure_shape_key(obj)
+        key.data.foreach_set("co", cur)
+        obj.data.update()
+        self.frames_applied += 1
+        self.frame_times.append(time.monotonic())
+
+    def _restore(self, obj):
+        """The mesh as before the run: the DragD3D key's earlier positions, or no key at all."""
+        if self._prior_key is not None:
+            keys = obj.data.shape_keys
+            key = keys.key_blocks.get(mesh_data.SHAPE_KEY) if keys else None
+            if key is None:
+                key = mesh_data.ensure_shape_key(obj)
+            key.data.foreach_set("co", self._prior_key)
+        else:
+            mesh_data.remove_shape_key(obj)
+        obj.data.update()
+
+    def tick(self):
+        """Advances the session; returns the seconds until the next call, or None when it ended."""
+        if self.finished:
+            return None
+        obj = bpy.data.objects.get(self.obj_name)
+        if obj is None:
+            self.stop()
+            return self._end("stopped", "")
+        # Moved empties: new targets.
+        if self.method == "edit" and self.empties:
+            targets = []
+            for name, (v, t) in zip(self.empties, self.handles):
+                empty = bpy.data.objects.get(name)
+                targets.append(mesh_data.local_target(obj, empty) if empty else tuple(t))
+            if self._posted is None or any(max(abs(a - b) for a, b in zip(p, q)) > 1e-9 for p, q in zip(targets, self._posted)):
+                self._posted = targets
+                self.post_targets(targets)
+        with self._lock:
+            frame, self._frame = self._frame, None
+            final, failure = self._final, self._failure
+        if failure:
+            self.stop()
+            self._restore(obj)
+            return self._end("failed", failure)
+        if final is not None:
+            self._apply(obj, final, whole=True)
+            return self._end(self.status, "")
+        if frame is not None and frame[0] > self.applied_iteration:
+            self.applied_iteration = frame[0]
+            self._apply(obj, frame[1], whole=False)
+        if self.status in ("starting", "loading"):
+            self.status = "running"
+        _redraw()
+        return 0.01
+
+    def _end(self, status, error):
+        self.finished = True
+        self.status = status
+        self.error = error
+        self._stop.set()
+        if error:
+            report("ERROR", error)
+        elif status in ("done", "stopped"):
+            # The result is one undo step, so that undoing Apply comes back to it.
+            obj = bpy.data.objects.get(self.obj_name)
+            if obj is not None and obj.mode == "OBJECT":
+                try:
+                    bpy.ops.ed.undo_push(message="DragD3D edit")
+                except RuntimeError:
+                    pass
+            pct = "" if self.handle_error_pct is None else f", handle error {self.handle_error_pct:.2f}% of the diagonal"
+            report("INFO", f"DragD3D: {self.obj_name} {status} after {self.iteration} iterations{pct}")
+        _redraw()
+        return None
+
+    def stop(self):
+        """Cancels the job (it ends as "stopped"; its last pose stays in the shape key)."""
+        if self.job_id and not self.finished:
+            try:
+                self.conn.cancel(self.job_id)
+            except DragD3DError:
+                pass
+
+    def wait(self, timeout=None):
+        """Runs tick() until the session ends (scripts only: this blocks)."""
+        end = None if timeout is None else time.monotonic() + timeout
+        while not self.finished:
+            if end is not None and time.monotonic() > end:
+                self.stop()
+                end = None
+                timeout = None
+            delay = self.tick()
+            if delay is None:
+                break
+            time.sleep(delay)
+        return self
+
+
+def _redraw():
+    wm = bpy.context.window_manager
+    if wm is None:
+        return
+    for window in wm.windows:
+        for area in window.screen.areas:
+            if area.type in ("VIEW_3D", "STATUSBAR"):
+                area.tag_redraw()
+
+
+def _timer(name):
+    def run():
+        s = sessions.get(name)
+        if s is None:
+            return None
+        try:
+            return s.tick()
+        except Exception as e:  # a timer must never raise: the user sees a report, not a traceback
+            s.stop()
+            return s._end("failed", f"DragD3D: {type(e).__name__}: {client.one_line(e)}")
+    return run
+
+
+def start(obj, handles, empties=None, live=False, method="edit", region_group=None, rigid_group=None,
+          timer=True, **settings):
+    """Starts a session for `obj` (replacing a running one), with a timer driving it when `timer`."""
+    old = sessions.get(obj.name)
+    if old is not None and not old.finished:
+        old.stop()
+        old._end("stopped", "")
+    s = Session(obj, handles, region_group, rigid_group, method=method, live=live, empties=empties, **settings)
+    s.start()
+    sessions[obj.name] = s
+    if timer:
+        bpy.app.timers.register(_timer(obj.name), first_interval=0.01)
+    return s

@@ -1,0 +1,488 @@
+"""The DragD3D add-on in headless Blender (run by run_blender_test.py, one case per process).
+
+Cases:
+  edit      the elephant (handles through the operators, a region vertex group), a quad mesh
+            (through the API) and an object with a non-identity transform: the shape key against
+            `dragd3d edit` of the spec that export_spec wrote, vertices outside the region bit-equal
+            to the basis, the basis unchanged, Apply then undo
+  live      Live: an empty moved while the job runs; the same job follows it
+  errors    no binary, a server that dies during a run, an empty vertex group, a handle outside the
+            region, a bad field: each a report with a one-line message, the mesh unchanged
+  bench     latency (empty moved -> the mesh shows it) and frames applied per second, 20k faces
+
+Background Blender runs no event loop, so timers never fire: the cases drive the session's
+tick() (the very function the add-on's timer calls) in a loop.
+"""
+
+import json
+import math
+import os
+import shutil
+import statistics
+import struct
+import subprocess
+import sys
+import time
+from array import array
+
+import bpy
+from mathutils import Matrix, Vector
+
+argv = sys.argv[sys.argv.index("--") + 1:]
+ARGS = dict(zip(argv[0::2], argv[1::2]))
+OUT = ARGS["--out"]
+DATA = ARGS["--data"]
+BINARY = ARGS["--binary"]
+
+
+def log(*a):
+    print("[addon_test]", *a, flush=True)
+
+
+def check(cond, message):
+    if not cond:
+        raise AssertionError(message)
+
+
+# -- set-up -------------------------------------------------------------------------------------
+def enable_addon():
+    bpy.ops.preferences.addon_install(filepath=ARGS["--zip"], overwrite=True)
+    bpy.ops.preferences.addon_enable(module="dragd3d_blender")
+    prefs = bpy.context.preferences.addons["dragd3d_blender"].preferences
+    prefs.binary = BINARY
+    # A window's undo stack starts with the loaded file's step; background Blender's starts empty.
+    bpy.ops.ed.undo_push(message="DragD3D test: start")
+    import dragd3d_blender
+    check(os.path.realpath(dragd3d_blender.__file__).startswith(os.path.realpath(os.environ["BLENDER_USER_SCRIPTS"])),
+          f"the add-on was not loaded from the installed zip: {dragd3d_blender.__file__}")
+    return prefs
+
+
+def read_off(path):
+    words = []
+    with open(path) as f:
+        for line in f:
+            line = line.split("#", 1)[0]
+            words.extend(line.split())
+    check(words[0].endswith("OFF"), f"{path}: not an OFF file")
+    nv, nf = int(words[1]), int(words[2])
+    pos = 4
+    verts = []
+    for _ in range(nv):
+        verts.append(tuple(float(w) for w in words[pos:pos + 3]))
+        pos += 3
+    faces = []
+    for _ in range(nf):
+        k = int(words[pos])
+        faces.append(tuple(int(w) for w in words[pos + 1:pos + 1 + k]))
+        pos += 1 + k
+        # OFF faces may carry a colour after the indices; CGAL's quad meshes do not.
+    return verts, faces
+
+
+def make_object(name, off, matrix=None):
+    verts, faces = read_off(os.path.join(DATA, off))
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(verts, [], faces)
+    mesh.update()
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    if matrix is not None:
+        obj.matrix_world = matrix
+    for o in bpy.context.view_layer.objects:
+        o.select_set(False)
+    obj.select_set(True)
+    bpy.context.view_layer.objects.active = obj
+    bpy.context.view_layer.update()
+    return obj
+
+
+def coords(seq):
+    a = array("f", [0.0]) * (3 * len(seq))
+    seq.foreach_get("co", a)
+    return a
+
+
+def key_coords(obj, name="DragD3D"):
+    keys = obj.data.shape_keys
+    check(keys is not None and name in keys.key_blocks, f"{obj.name}: no {name} shape key")
+    return coords(keys.key_blocks[name].data)
+
+
+def basis_coords(obj):
+    keys = obj.data.shape_keys
+    return coords(keys.reference_key.data) if keys else coords(obj.data.vertices)
+
+
+def diag(a):
+    lo = [min(a[c::3]) for c in range(3)]
+    hi = [max(a[c::3]) for c in range(3)]
+    return math.dist(lo, hi)
+
+
+def select_only(obj, verts):
+    bpy.ops.object.mode_set(mode="OBJECT")
+    for v in obj.data.vertices:
+        v.select = False
+    for e in obj.data.edges:
+        e.select = False
+    for p in obj.data.polygons:
+        p.select = False
+    for i in verts:
+        obj.data.vertices[i].select = True
+    bpy.ops.object.mode_set(mode="EDIT")
+
+
+def drive(s, until, timeout=120.0):
+    """Calls the session's tick() (the timer's function) until `until()` or the session ends."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if until():
+            return True
+        delay = s.tick()
+        if delay is None:
+            return until()
+        time.sleep(delay)
+    return False
+
+
+def read_obj_vertices(path):
+    out = []
+    with open(path) as f:
+        for line in f:
+            if line.startswith("v "):
+                out.extend(float(w) for w in line.split()[1:4])
+    return out
+
+
+def f32(x):
+    return struct.unpack("f", struct.pack("f", x))[0]
+
+
+def cli_edit(spec_path, name):
+    out = os.path.join(OUT, name + "-cli")
+    p = subprocess.run([BINARY, "edit", spec_path, "--out", out], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    check(p.returncode == 0, f"dragd3d edit {spec_path}: {p.stdout.decode(errors='replace')}")
+    mesh = os.path.join(out, os.path.basename(json.load(open(spec_path))["mesh"]))
+    return read_obj_vertices(mesh)
+
+
+def check_against_cli(obj, result_session, spec_path, name, basis_before):
+    """The shape key == `dragd3d edit` of the exported spec (float32 rounding); outside the region
+    bit-equal to the basis; the basis unchanged."""
+    key = key_coords(obj)
+    cli = cli_edit(spec_path, name)
+    check(len(cli) == len(key), f"{name}: the CLI wrote {len(cli) // 3} vertices, the key has {len(key) // 3}")
+    worst = 0.0
+    for k, c in zip(key, cli):
+        ulp = max(abs(f32(c)), 1e-30) * 2.0 ** -23
+        worst = max(worst, abs(k - f32(c)) / ulp)
+    check(worst <= 1.0, f"{name}: the shape key differs from dragd3d edit by {worst:.1f} float32 ulp")
+    roi = set(result_session.roi)
+    basis = basis_coords(obj)
+    check(bytes(basis) == bytes(basis_before), f"{name}: the basis changed")
+    outside = [i for i in range(len(obj.data.vertices)) if i not in roi]
+    for i in outside:
+        check(bytes(key[3 * i:3 * i + 3]) == bytes(basis[3 * i:3 * i + 3]),
+              f"{name}: vertex {i} is outside the region but moved")
+    moved = max(abs(a - b) for a, b in zip(key, basis))
+    check(moved > 1e-4 * diag(basis), f"{name}: nothing moved")
+    log(f"{name}: key == dragd3d edit within {worst:.2f} ulp; {len(outside)} vertices outside the region unmoved")
+    return key
+
+
+def apply_then_undo(obj, key):
+    name = obj.name
+    basis_before = basis_coords(obj)
+    # The finished run pushed its own undo step ("DragD3D edit"); Apply, run as a button runs it
+    # (Python's bpy.ops pushes no undo step unless asked: the third argument), is one step more.
+    bpy.ops.dragd3d.apply("EXEC_DEFAULT", True)
+    obj = bpy.data.objects[name]
+    check(obj.data.shape_keys is None or "DragD3D" not in obj.data.shape_keys.key_blocks, "Apply left the key")
+    check(bytes(coords(obj.data.vertices)) == bytes(key), "Apply: the mesh is not the shape key's")
+    bpy.ops.ed.undo()
+    obj = bpy.data.objects[name]
+    check(bytes(key_coords(obj)) == bytes(key), "undo of Apply: the DragD3D key is not back")
+    check(bytes(basis_coords(obj)) == bytes(basis_before), "undo of Apply: the basis is not back")
+    log(f"{name}: Apply then undo restores the key and the basis")
+    return obj
+
+
+# -- cases --------------------------------------------------------------------------------------
+def trunk_setup(obj):
+    """The elephant's trunk tip (lowest-y... the vertex farthest along +x) as a handle, and a region
+    group around it, through the operators."""
+    from dragd3d_blender import mesh_data
+    base = mesh_data.base_positions(obj.data)
+    n = len(obj.data.vertices)
+    tip = max(range(n), key=lambda i: base[3 * i])
+    p = Vector(base[3 * tip:3 * tip + 3])
+    d = diag(base)
+    region = [i for i in range(n) if (Vector(base[3 * i:3 * i + 3]) - p).length < 0.3 * d]
+    select_only(obj, region)
+    bpy.ops.dragd3d.group_from_selection(which="region")
+    select_only(obj, [tip])
+    bpy.ops.dragd3d.add_handles()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    check(len(obj.dragd3d.handles) == 1 and obj.dragd3d.handles[0].vertex == tip, "Add Handles did not add the tip")
+    empty = obj.dragd3d.handles[0].empty
+    check(empty is not None and empty.name == f"{obj.name}.v{tip}", "the handle's empty is missing or misnamed")
+    world = obj.matrix_world @ p
+    check((empty.matrix_world.translation - world).length < 1e-5 * d, "the empty is not at the vertex")
+    return tip, region, empty, d
+
+
+def case_edit():
+    enable_addon()
+    from dragd3d_blender import api, session
+
+    # 1. The elephant, through the operators.
+    obj = make_object("elephant", "elephant.off")
+    tip, region, empty, d = trunk_setup(obj)
+    st = obj.dragd3d
+    st.iterations, st.prior = 150, "none"
+    empty.location = empty.location + Vector((0.0, 0.08 * d, 0.05 * d))
+    bpy.context.view_layer.update()
+    basis_before = basis_coords(obj)
+    bpy.ops.dragd3d.run()
+    s = session.sessions[obj.name]
+    check(drive(s, lambda: s.finished), "the elephant's edit did not finish")
+    check(s.status == "done" and not s.error, f"elephant: {s.status} {s.error}")
+    check(s.frames_applied >= 1, "no frame applied")
+    spec_path = os.path.join(OUT, "elephant", "edit.json")
+    api.export_spec(obj, spec_path)
+    spec = json.load(open(spec_path))
+    check(spec["region"] == {"vertices": sorted(region)}, "the exported region is not the vertex group")
+    check(spec["handles"][0]["vertex"] == tip, "the exported handle is not the tip")
+    key = check_against_cli(obj, s, spec_path, "elephant", basis_before)
+    t = Vector(spec["handles"][0]["target"])
+    got = Vector(key[3 * tip:3 * tip + 3])
+    check((got - t).length < 0.01 * d, f"elephant: the handle ended {(got - t).length / d:.2%} of the diagonal from its target")
+    obj = apply_then_undo(obj, key)
+
+    # 2. A quad mesh, through the API: triangulated for the server, mapped back per vertex.
+    q = make_object("torus_quad", "torus_quad.off")
+    check(all(len(p.vertices) == 4 for p in q.data.polygons), "torus_quad is not all quads")
+    qb = basis_coords(q)
+    qd = diag(qb)
+    handles = [(0, tuple(Vector(qb[0:3]) + Vector((0.0, 0.0, 0.15 * qd))))]
+    settings = dict(iterations=120, prior="none")
+    r = api.edit_object(q, handles=handles, **settings)
+    check(r.status == "done" and r.summary is not None and r.shape_key is not None, f"torus_quad: {r.status} {r.error}")
+    check(len(r.shape_key.data) == len(q.data.vertices), "the key does not cover every vertex")
+    check(all(len(p.vertices) == 4 for p in q.data.polygons), "the quads were changed")
+    spec_path = os.path.join(OUT, "torus_quad", "edit.json")
+    api.export_spec(q, spec_path, handles=handles, **settings)
+    check_against_cli(q, r.session, spec_path, "torus_quad", qb)
+
+    # 3. An object with a non-identity transform: targets in object space, the mesh data's frame.
+    m = Matrix.Translation((2.0, -1.0, 0.5)) @ Matrix.Rotation(0.7, 4, Vector((0.3, 1.0, 0.2)).normalized()) @ Matrix.Diagonal((1.5, 0.8, 1.2, 1.0))
+    t_obj = make_object("elephant_moved", "elephant.off", m)
+    tip, region, empty, d = trunk_setup(t_obj)
+    t_obj.dragd3d.iterations, t_obj.dragd3d.prior = 150, "none"
+    world_target = empty.matrix_world.translation + Vector((0.0, 0.0, 0.1 * d))
+    empty.location = world_target
+    bpy.context.view_layer.update()
+    basis_before = basis_coords(t_obj)
+    bpy.ops.dragd3d.run()
+    s = session.sessions[t_obj.name]
+    check(drive(s, lambda: s.finished), "the moved elephant's edit did not finish")
+    check(s.status == "done", f"elephant_moved: {s.status} {s.error}")
+    spec_path = os.path.join(OUT, "elephant_moved", "edit.json")
+    spec = api.export_spec(t_obj, spec_path)
+    local = m.inverted() @ world_target
+    check((Vector(spec["handles"][0]["target"]) - local).length < 1e-6 * d, "the target is not the empty in object space")
+    key = check_against_cli(t_obj, s, spec_path, "elephant_moved", basis_before)
+    got = t_obj.matrix_world @ Vector(key[3 * tip:3 * tip + 3])
+    check((got - world_target).length < 0.01 * d * 1.5, "the moved elephant's handle missed the empty")
+    apply_then_undo(t_obj, key)
+
+
+def case_live():
+    enable_addon()
+    from dragd3d_blender import session
+    obj = make_object("elephant", "elephant.off")
+    tip, region, empty, d = trunk_setup(obj)
+    obj.dragd3d.prior = "none"
+    empty.location = empty.location + Vector((0.0, 0.05 * d, 0.0))
+    bpy.context.view_layer.update()
+    bpy.ops.dragd3d.run(live=True)
+    s = session.sessions[obj.name]
+    job = s.job_id
+    check(drive(s, lambda: s.iteration >= 30, 60), f"live: the job did not get going ({s.status} {s.error})")
+    it0 = s.iteration
+    frames0 = s.frames_applied
+    target_world = empty.matrix_world.translation + Vector((0.0, -0.1 * d, 0.08 * d))
+    empty.location = target_world
+    bpy.context.view_layer.update()
+    local = obj.matrix_world.inverted() @ target_world
+
+    def reached():
+        if s.frames_applied == frames0:
+            return False
+        key = key_coords(obj)
+        return (Vector(key[3 * tip:3 * tip + 3]) - local).length < 0.01 * d
+
+    check(drive(s, reached, 90), f"live: the handle did not reach the new target ({s.status} {s.error})")
+    check(not s.finished and s.job_id == job, "live: the job changed")
+    status = s.conn.status(job)
+    check(status["id"] == job and status["status"] == "running", f"live: the server's job is {status['status']}")
+    check(status["iteration"] > it0, "live: the iteration did not grow")
+    check((Vector(status["targets"][0]) - local).length < 1e-6 * d, "live: the server's target is not the empty's")
+    sched = status["target_schedule"]
+    check(sched and (Vector(sched[-1]["targets"][0]) - local).length < 1e-6 * d and sched[-1]["iteration"] >= it0,
+          f"live: the move is not in the job's target schedule: {sched}")
+    it1 = status["iteration"]
+    drive(s, lambda: s.iteration > it1 + 5, 30)
+    bpy.ops.dragd3d.stop()
+    check(drive(s, lambda: s.finished, 30), "live: Stop did not end the job")
+    check(s.status == "stopped", f"live: ended as {s.status} {s.error}")
+    log(f"live: job {job} followed the empty (iterations {it0} -> {s.iteration}, {s.frames_applied} frames applied)")
+
+
+def expect_report(op, needle, **kw):
+    """Runs an operator that must fail with a report (bpy.ops raises it as RuntimeError in the
+    background) naming `needle`, in one line, with no traceback."""
+    try:
+        op(**kw)
+    except RuntimeError as e:
+        text = str(e)
+        check("Traceback" not in text, f"a traceback instead of a report: {text}")
+        check(needle in text, f"the report {text!r} does not say {needle!r}")
+        check(len(text.strip().splitlines()) == 1, f"the report is not one line: {text!r}")
+        log(f"report: {text.strip()}")
+        return text
+    raise AssertionError(f"no report for {needle!r}")
+
+
+def case_errors():
+    prefs = enable_addon()
+    from dragd3d_blender import api, session
+    from dragd3d_blender.client import DragD3DError
+    obj = make_object("elephant", "elephant.off")
+    tip, region, empty, d = trunk_setup(obj)
+    obj.dragd3d.prior = "none"
+    basis = basis_coords(obj)
+
+    def unchanged():
+        keys = obj.data.shape_keys
+        check(keys is None or "DragD3D" not in keys.key_blocks, "a DragD3D key was left behind")
+        check(bytes(coords(obj.data.vertices)) == bytes(basis), "the mesh changed")
+
+    # No binary: nothing in the preferences, none on PATH.
+    session.stop_local_server()
+    prefs.binary = ""
+    path = os.environ["PATH"]
+    os.environ["PATH"] = os.pathsep.join(p for p in path.split(os.pathsep) if not os.path.exists(os.path.join(p, "dragd3d")))
+    expect_report(bpy.ops.dragd3d.run, "no dragd3d binary")
+    prefs.binary = os.path.join(OUT, "missing", "dragd3d")
+    expect_report(bpy.ops.dragd3d.run, "not an executable file")
+    os.environ["PATH"] = path
+    prefs.binary = BINARY
+    unchanged()
+
+    # An empty vertex group, and a handle outside the region.
+    obj.vertex_groups.new(name="nothing")
+    obj.dragd3d.region_group = "nothing"
+    expect_report(bpy.ops.dragd3d.run, "is empty")
+    obj.dragd3d.region_group = "DragD3D region"
+    obj.dragd3d.rigid_group = "nothing"
+    expect_report(bpy.ops.dragd3d.run, "is empty")
+    obj.dragd3d.rigid_group = ""
+    far = [i for i in range(len(obj.data.vertices)) if i not in set(region)][0]
+    obj.dragd3d.handles[0].vertex = far
+    expect_report(bpy.ops.dragd3d.run, "outside the region")
+    obj.dragd3d.handles[0].vertex = tip
+    unchanged()
+
+    # The server's own one-line message for what only it checks.
+    obj.dragd3d.mode = "rotation"
+    try:
+        api.edit_object(obj, handles=[(tip, (0.0, 0.0, 0.0))], iterations=10, prior="none", weights={"user": -1})
+        raise AssertionError("a negative weight was accepted")
+    except DragD3DError as e:
+        check("weights" in str(e) and "\n" not in str(e), f"not the server's message: {e}")
+        log(f"server message: {e}")
+    unchanged()
+
+    # The server dies during a run: a report that names it, the mesh as it was.
+    obj.dragd3d.iterations = 1_000_000
+    bpy.ops.dragd3d.run()
+    s = session.sessions[obj.name]
+    check(drive(s, lambda: s.frames_applied >= 2, 60), f"no frames before the kill ({s.status} {s.error})")
+    pid = s.server.process.pid
+    s.server.process.kill()
+    check(drive(s, lambda: s.finished, 30), "the session did not notice the server's death")
+    check(s.status == "failed", f"after the kill: {s.status}")
+    check(f"the dragd3d server (pid {pid}) exited during the run (killed by signal 9)" in s.error, f"the report: {s.error!r}")
+    check(session.report_log and session.report_log[-1] == ("ERROR", s.error), "the death was not reported")
+    log(f"report: {s.error}")
+    unchanged()
+    # The next run starts a fresh server.
+    obj.dragd3d.iterations = 20
+    bpy.ops.dragd3d.run()
+    s = session.sessions[obj.name]
+    check(drive(s, lambda: s.finished), "the run after the kill did not finish")
+    check(s.status == "done" and s.server.process.pid != pid, f"no fresh server: {s.status} {s.error}")
+
+
+def case_bench():
+    """Latency (an empty moved -> the mesh in Blender shows that target's effect) and frames applied
+    per second while live, on a 20k-face mesh (the elephant subdivided once: 22k faces)."""
+    enable_addon()
+    from dragd3d_blender import session
+    obj = make_object("elephant", "elephant.off")
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="SELECT")
+    bpy.ops.mesh.subdivide(number_cuts=1)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    faces = len(obj.data.polygons)
+    check(faces >= 20000, f"{faces} faces")
+    tip, region, empty, d = trunk_setup(obj)
+    obj.dragd3d.prior = "none"
+    bpy.ops.dragd3d.run(live=True)
+    s = session.sessions[obj.name]
+    check(drive(s, lambda: s.iteration >= 10, 60), f"bench: no start ({s.error})")
+    base = empty.matrix_world.translation.copy()
+    lat = []
+    t_start = time.monotonic()
+    f_start = s.frames_applied
+    for k in range(30):
+        empty.location = base + Vector((0.0, 0.02 * d * math.sin(k), 0.02 * d * math.cos(k)))
+        bpy.context.view_layer.update()
+        t0 = time.monotonic()
+        applied = s.applied_iteration
+        s.tick()  # posts the move (on the poster thread) and applies what arrived
+        # The mesh shows the move once a frame from an iteration after the target's is applied.
+        def shown():
+            with s._lock:
+                posted = [it for (t, it) in s.target_times if t >= t0]
+            return bool(posted) and s.applied_iteration > posted[0]
+        check(drive(s, shown, 10), "bench: the move never showed")
+        lat.append((time.monotonic() - t0) * 1000.0)
+        del applied
+    secs = time.monotonic() - t_start
+    fps = (s.frames_applied - f_start) / secs
+    bpy.ops.dragd3d.stop()
+    drive(s, lambda: s.finished, 30)
+    med = statistics.median(lat)
+    result = {"faces": faces, "vertices": len(obj.data.vertices), "moves": len(lat), "latency_ms_median": round(med, 1),
+              "latency_ms_p90": round(sorted(lat)[int(0.9 * len(lat)) - 1], 1), "frames_applied_per_s": round(fps, 1)}
+    with open(os.path.join(OUT, "bench.json"), "w") as f:
+        json.dump(result, f)
+    log("bench:", json.dumps(result))
+    check(med <= 100.0, f"median latency {med:.0f} ms > 100 ms")
+    check(fps >= 20.0, f"{fps:.1f} frames applied per second < 20")
+
+
+CASES = {"edit": case_edit, "live": case_live, "errors": case_errors, "bench": case_bench}
+
+try:
+    CASES[ARGS["--case"]]()
+finally:
+    try:
+        from dragd3d_blender import session as _s
+        _s.stop_local_server()
+    except ImportError:
+        pass
+print(f"BLENDER TEST PASSED: {ARGS['--case']}", flush=True)

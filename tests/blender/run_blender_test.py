@@ -1,0 +1,68 @@
+#!/usr/bin/env python3
+"""Runs one case of addon_test.py in Debian's Blender, headless, and fails when Blender does, when
+the case does not say it passed, or when any Python traceback appears in Blender's output (the
+add-on must report errors, never raise them).
+
+    run_blender_test.py --blender B --zip ZIP --binary DRAGD3D --data MESHES --out DIR CASE
+
+Exit 77 (CTest's skip) without Blender. Blender's user folders point into DIR, so installing the
+add-on never touches the user's own Blender setup.
+"""
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--blender", default="blender")
+    ap.add_argument("--zip", required=True)
+    ap.add_argument("--binary", required=True)
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--timeout", type=float, default=600)
+    ap.add_argument("--script", default=os.path.join(HERE, "addon_test.py"))
+    ap.add_argument("case")
+    a = ap.parse_args()
+    blender = shutil.which(a.blender)
+    if not blender:
+        print(f"skipped: no Blender ({a.blender}); scripts/setup.sh installs Debian's blender")
+        return 77
+    if not os.path.isdir(a.data):
+        print(f"skipped: CGAL meshes not found at {a.data} (scripts/setup.sh extracts them)")
+        return 77
+    out = os.path.join(a.out, a.case)
+    shutil.rmtree(out, ignore_errors=True)
+    os.makedirs(out)
+    env = dict(os.environ)
+    env["BLENDER_USER_SCRIPTS"] = os.path.join(out, "user_scripts")
+    env["BLENDER_USER_CONFIG"] = os.path.join(out, "user_config")
+    cmd = [blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python", a.script, "--",
+           "--zip", a.zip, "--binary", a.binary, "--data", a.data, "--out", out, "--case", a.case]
+    try:
+        p = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=a.timeout)
+    except subprocess.TimeoutExpired as e:
+        sys.stdout.write((e.stdout or b"").decode("utf-8", "replace"))
+        print(f"FAIL: Blender ran past {a.timeout:.0f} s")
+        return 1
+    text = p.stdout.decode("utf-8", "replace")
+    sys.stdout.write(text)
+    if p.returncode != 0:
+        print(f"FAIL: Blender exited with {p.returncode}")
+        return 1
+    if "Traceback" in text:
+        print("FAIL: a Python traceback in Blender's output")
+        return 1
+    if f"BLENDER TEST PASSED: {a.case}" not in text:
+        print("FAIL: the case did not finish")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
