@@ -84,8 +84,9 @@ class Connection:
         _, _, answer = self.request("POST", path, data, "application/octet-stream", timeout=120.0)
         return json.loads(answer.decode("utf-8"))
 
-    def start_job(self, spec, method="edit", overrides=None, resume=None):
-        body = {"spec": spec, "method": method, "name": "Blender"}
+    def start_job(self, spec, method="edit", overrides=None, resume=None, name="Blender"):
+        """`name` prefixes the server's messages about the spec ("elephant: iterations = 0 ...")."""
+        body = {"spec": spec, "method": method, "name": name}
         if overrides:
             body["overrides"] = overrides
         if resume:

@@ -166,6 +166,8 @@ class DRAGD3D_OT_apply(bpy.types.Operator):
         running = session.sessions.get(obj.name)
         if running is not None and not running.finished:
             raise DragD3DError(f"{obj.name}: stop the running job first")
+        if obj.mode != "OBJECT":
+            bpy.ops.object.mode_set(mode="OBJECT")
         mesh_data.apply_shape_key(obj)
         return {"FINISHED"}
 

@@ -100,8 +100,9 @@ class Session:
         self.handle_error_pct = None
         self.summary = None
         self.frames_applied = 0
-        self.frame_times = []       # time.monotonic() of each applied frame
+        self.frame_times = []       # (time applied, iteration) of each frame put into the shape key
         self.target_times = []      # (time posted, iteration returned) of each target change
+        self.frame_arrivals = []    # (time received, iteration) of each streamed frame
         self.applied_iteration = -1
         self.finished = False
         self._lock = threading.Lock()
@@ -145,7 +146,7 @@ class Session:
             _uploads[key] = up["path"]
         spec["mesh"] = _uploads[key]
         self.spec = spec
-        answer = self.conn.start_job(spec, method=self.method)
+        answer = self.conn.start_job(spec, method=self.method, name=obj.name)
         self.job_id = answer["id"]
         self.status = answer.get("status", "running")
         self.iterations = answer.get("iterations", self.iterations)
@@ -172,6 +173,7 @@ class Session:
                         self.handle_error_pct = data.get("max_handle_error_pct", self.handle_error_pct)
                 elif event == "frame" and "positions" in data:
                     with self._lock:
+                        self.frame_arrivals.append((time.monotonic(), data["iteration"]))
                         self._frame = (data["iteration"], data["positions"])
                 elif event == "done":
                     if data.get("status") == "failed":
@@ -249,7 +251,7 @@ class Session:
         key.data.foreach_set("co", cur)
         obj.data.update()
         self.frames_applied += 1
-        self.frame_times.append(time.monotonic())
+        self.frame_times.append((time.monotonic(), self.applied_iteration))
 
     def _restore(self, obj):
         """The mesh as before the run: the DragD3D key's earlier positions, or no key at all."""
@@ -287,9 +289,16 @@ class Session:
             self.stop()
             self._restore(obj)
             return self._end("failed", failure)
-        if final is not None:
+        if final is not None and obj.mode != "EDIT":
             self._apply(obj, final, whole=True)
             return self._end(self.status, "")
+        if obj.mode == "EDIT":
+            # Shape key data is rewritten from the edit mesh on leaving Edit Mode: hold the frames.
+            if frame is not None:
+                with self._lock:
+                    self._frame = self._frame or frame
+            _redraw()
+            return 0.05
         if frame is not None and frame[0] > self.applied_iteration:
             self.applied_iteration = frame[0]
             self._apply(obj, frame[1], whole=False)

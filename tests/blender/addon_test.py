@@ -209,7 +209,7 @@ def apply_then_undo(obj, key):
 
 
 # -- cases --------------------------------------------------------------------------------------
-def trunk_setup(obj):
+def trunk_setup(obj, radius=0.3):
     """The elephant's trunk tip (lowest-y... the vertex farthest along +x) as a handle, and a region
     group around it, through the operators."""
     from dragd3d_blender import mesh_data
@@ -218,7 +218,7 @@ def trunk_setup(obj):
     tip = max(range(n), key=lambda i: base[3 * i])
     p = Vector(base[3 * tip:3 * tip + 3])
     d = diag(base)
-    region = [i for i in range(n) if (Vector(base[3 * i:3 * i + 3]) - p).length < 0.3 * d]
+    region = [i for i in range(n) if (Vector(base[3 * i:3 * i + 3]) - p).length < radius * d]
     select_only(obj, region)
     bpy.ops.dragd3d.group_from_selection(which="region")
     select_only(obj, [tip])
@@ -275,9 +275,39 @@ def case_edit():
     api.export_spec(q, spec_path, handles=handles, **settings)
     check_against_cli(q, r.session, spec_path, "torus_quad", qb)
 
-    # 3. An object with a non-identity transform: targets in object space, the mesh data's frame.
+    # 2b. N-gons (hexagons and quads), through the API.
+    pm = make_object("corner_poly", "corner_poly.off")
+    check(max(len(p.vertices) for p in pm.data.polygons) == 6, "corner_poly.off has no hexagons")
+    pb = basis_coords(pm)
+    pd = diag(pb)
+    handles = [(0, tuple(Vector(pb[0:3]) + Vector((0.05 * pd, 0.0, 0.1 * pd))))]
+    r = api.edit_object(pm, handles=handles, **settings)
+    check(r.status == "done", f"corner_poly: {r.status} {r.error}")
+    spec_path = os.path.join(OUT, "corner_poly", "edit.json")
+    api.export_spec(pm, spec_path, handles=handles, **settings)
+    check_against_cli(pm, r.session, spec_path, "corner_poly", pb)
+
+    # 2c. ARAP beside it: the same handle and region on the elephant, through the API.
+    a = make_object("elephant_arap", "elephant.off")
+    ab = basis_coords(a)
+    ad = diag(ab)
+    tip_a = max(range(len(a.data.vertices)), key=lambda i: ab[3 * i])
+    g = a.vertex_groups.new(name="trunk")
+    pa = Vector(ab[3 * tip_a:3 * tip_a + 3])
+    g.add([i for i in range(len(a.data.vertices)) if (Vector(ab[3 * i:3 * i + 3]) - pa).length < 0.3 * ad], 1.0, "REPLACE")
+    target = tuple(pa + Vector((0.0, 0.08 * ad, 0.05 * ad)))
+    r = api.edit_object(a, handles=[(tip_a, target)], region_group="trunk", method="arap")
+    check(r.status == "done" and r.shape_key is not None, f"ARAP: {r.status} {r.error}")
+    got = Vector(key_coords(a)[3 * tip_a:3 * tip_a + 3])
+    check((got - Vector(target)).length < 0.01 * ad, f"ARAP: the handle ended {(got - Vector(target)).length / ad:.2%} of the diagonal away")
+    check(bytes(basis_coords(a)) == bytes(ab), "ARAP: the basis changed")
+    log("ARAP: done, the handle on its target")
+
+    # 3. An object with a non-identity transform and a modifier: targets in object space, the
+    # base mesh (not the evaluated one) edited.
     m = Matrix.Translation((2.0, -1.0, 0.5)) @ Matrix.Rotation(0.7, 4, Vector((0.3, 1.0, 0.2)).normalized()) @ Matrix.Diagonal((1.5, 0.8, 1.2, 1.0))
     t_obj = make_object("elephant_moved", "elephant.off", m)
+    t_obj.modifiers.new("subdivision", "SUBSURF").levels = 1
     tip, region, empty, d = trunk_setup(t_obj)
     t_obj.dragd3d.iterations, t_obj.dragd3d.prior = 150, "none"
     world_target = empty.matrix_world.translation + Vector((0.0, 0.0, 0.1 * d))
@@ -290,6 +320,8 @@ def case_edit():
     check(s.status == "done", f"elephant_moved: {s.status} {s.error}")
     spec_path = os.path.join(OUT, "elephant_moved", "edit.json")
     spec = api.export_spec(t_obj, spec_path)
+    check(len(read_obj_vertices(os.path.join(OUT, "elephant_moved", "edit.obj"))) == 3 * len(t_obj.data.vertices),
+          "the exported mesh is not the base mesh")
     local = m.inverted() @ world_target
     check((Vector(spec["handles"][0]["target"]) - local).length < 1e-6 * d, "the target is not the empty in object space")
     key = check_against_cli(t_obj, s, spec_path, "elephant_moved", basis_before)
@@ -401,9 +433,44 @@ def case_errors():
         api.edit_object(obj, handles=[(tip, (0.0, 0.0, 0.0))], iterations=10, prior="none", weights={"user": -1})
         raise AssertionError("a negative weight was accepted")
     except DragD3DError as e:
-        check("weights" in str(e) and "\n" not in str(e), f"not the server's message: {e}")
+        check(str(e) == "elephant: weights.user = -1 must be >= 0", f"not the server's message: {e}")
         log(f"server message: {e}")
     unchanged()
+
+    # A "remote" server (the URL in the preferences) with a token: the right one works, a wrong one
+    # is the server's 401 message as a report.
+    token_file = os.path.join(OUT, "token")
+    with open(token_file, "w") as f:
+        f.write("remote-test-token-0123456789\n")
+    root = os.path.join(OUT, "remote_root")
+    os.makedirs(root, exist_ok=True)
+    remote = subprocess.Popen([BINARY, "serve", "--root", root, "--port", "0", "--token-file", token_file],
+                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    try:
+        line = remote.stdout.readline().decode()
+        url = line.split()[2].rstrip("/")
+        check(url.startswith("http://127.0.0.1:"), f"the remote server printed {line!r}")
+        prefs.server_url = url
+        prefs.token = "wrong-token-wrong-token"
+        expect_report(bpy.ops.dragd3d.run, "wrong token")
+        prefs.token = ""
+        prefs.token_file = token_file
+        obj.dragd3d.iterations = 30
+        bpy.ops.dragd3d.run()
+        s = session.sessions[obj.name]
+        check(s.server is None and s.conn.url == url, "the run did not go to the configured server")
+        check(drive(s, lambda: s.finished), "the remote run did not finish")
+        check(s.status == "done", f"remote: {s.status} {s.error}")
+        uploaded = os.listdir(os.path.join(root, "uploads"))
+        check(uploaded == ["elephant.obj"] or sorted(uploaded) == [".incoming", "elephant.obj"], f"uploads: {uploaded}")
+        log(f"remote server {url} with a token: job {s.job_id} done")
+        bpy.ops.dragd3d.revert("EXEC_DEFAULT", True)
+        unchanged()
+    finally:
+        remote.terminate()
+        remote.wait()
+        prefs.server_url = ""
+        prefs.token_file = ""
 
     # The server dies during a run: a report that names it, the mesh as it was.
     obj.dragd3d.iterations = 1_000_000
@@ -428,46 +495,50 @@ def case_errors():
 
 def case_bench():
     """Latency (an empty moved -> the mesh in Blender shows that target's effect) and frames applied
-    per second while live, on a 20k-face mesh (the elephant subdivided once: 22k faces)."""
+    per second while live, on the 20k-face mesh of the browser editor's benchmark
+    (ChineseDragon-10kv.off); beside it, in the same run, the stream's own latency (the move -> the
+    first frame with it received by the add-on's thread), which the editor's figure also measures."""
     enable_addon()
     from dragd3d_blender import session
-    obj = make_object("elephant", "elephant.off")
-    bpy.ops.object.mode_set(mode="EDIT")
-    bpy.ops.mesh.select_all(action="SELECT")
-    bpy.ops.mesh.subdivide(number_cuts=1)
-    bpy.ops.object.mode_set(mode="OBJECT")
+    obj = make_object("dragon", "ChineseDragon-10kv.off")
     faces = len(obj.data.polygons)
-    check(faces >= 20000, f"{faces} faces")
-    tip, region, empty, d = trunk_setup(obj)
+    check(faces >= 19000, f"{faces} faces")
+    tip, region, empty, d = trunk_setup(obj, 0.4)
     obj.dragd3d.prior = "none"
     bpy.ops.dragd3d.run(live=True)
     s = session.sessions[obj.name]
     check(drive(s, lambda: s.iteration >= 10, 60), f"bench: no start ({s.error})")
     base = empty.matrix_world.translation.copy()
-    lat = []
+    lat, stream = [], []
     t_start = time.monotonic()
     f_start = s.frames_applied
-    for k in range(30):
-        empty.location = base + Vector((0.0, 0.02 * d * math.sin(k), 0.02 * d * math.cos(k)))
+    for k in range(40):
+        empty.location = base + Vector((0.0, 0.03 * d * math.sin(0.5 * k), 0.03 * d * math.cos(0.5 * k)))
         bpy.context.view_layer.update()
         t0 = time.monotonic()
-        applied = s.applied_iteration
-        s.tick()  # posts the move (on the poster thread) and applies what arrived
-        # The mesh shows the move once a frame from an iteration after the target's is applied.
-        def shown():
+
+        def posted():
             with s._lock:
-                posted = [it for (t, it) in s.target_times if t >= t0]
-            return bool(posted) and s.applied_iteration > posted[0]
-        check(drive(s, shown, 10), "bench: the move never showed")
-        lat.append((time.monotonic() - t0) * 1000.0)
-        del applied
+                return [it for (t, it) in s.target_times if t >= t0]
+
+        # The mesh shows the move once a frame from an iteration after the target's is applied.
+        check(drive(s, lambda: bool(posted()) and s.applied_iteration > posted()[0], 10), "bench: the move never showed")
+        it = posted()[0]
+        lat.append((min(t for (t, i) in s.frame_times if t >= t0 and i > it) - t0) * 1000.0)
+        with s._lock:
+            arrived = [t for (t, i) in s.frame_arrivals if t >= t0 and i > it]
+        stream.append((arrived[0] - t0) * 1000.0)
     secs = time.monotonic() - t_start
     fps = (s.frames_applied - f_start) / secs
     bpy.ops.dragd3d.stop()
     drive(s, lambda: s.finished, 30)
     med = statistics.median(lat)
-    result = {"faces": faces, "vertices": len(obj.data.vertices), "moves": len(lat), "latency_ms_median": round(med, 1),
-              "latency_ms_p90": round(sorted(lat)[int(0.9 * len(lat)) - 1], 1), "frames_applied_per_s": round(fps, 1)}
+    roi_faces = sum(1 for p in obj.data.polygons if all(v in set(s.roi) for v in p.vertices))
+    result = {"mesh": "ChineseDragon-10kv.off", "faces": faces, "roi_vertices": len(s.roi), "roi_faces": roi_faces,
+              "moves": len(lat), "latency_ms_median": round(med, 1),
+              "latency_ms_p90": round(sorted(lat)[int(0.9 * len(lat)) - 1], 1), "latency_ms_max": round(max(lat), 1),
+              "stream_latency_ms_median": round(statistics.median(stream), 1),
+              "frames_applied_per_s": round(fps, 1), "iterations": s.iteration}
     with open(os.path.join(OUT, "bench.json"), "w") as f:
         json.dump(result, f)
     log("bench:", json.dumps(result))

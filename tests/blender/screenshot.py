@@ -1,0 +1,151 @@
+"""The README's picture of the add-on: Blender with a window (under Xvfb here), the elephant with a
+handle dragged live by its empty, the DragD3D tab of the sidebar showing the running job. Every
+step is the add-on's own code on Blender's own event loop (its timers, not a test's loop).
+
+    xvfb-run -s "-screen 0 1500x900x24" blender --factory-startup -p 0 0 1500 900 \\
+        --enable-event-simulate --python tests/blender/screenshot.py -- \\
+        --zip build/blender/dragd3d_blender.zip --binary build/app/dragd3d \\
+        --data data/cgal/meshes --out docs/images/blender.png
+
+(BLENDER_USER_SCRIPTS and BLENDER_USER_CONFIG pointed at a temporary folder keep the install out of
+the user's own Blender.)
+"""
+
+import math
+import os
+import sys
+import time
+
+import bpy
+from mathutils import Euler, Vector
+
+argv = sys.argv[sys.argv.index("--") + 1:]
+ARGS = dict(zip(argv[0::2], argv[1::2]))
+
+
+def read_off(path):
+    words = []
+    with open(path) as f:
+        for line in f:
+            words.extend(line.split("#", 1)[0].split())
+    nv, nf = int(words[1]), int(words[2])
+    verts = [tuple(float(w) for w in words[4 + 3 * i:7 + 3 * i]) for i in range(nv)]
+    pos, faces = 4 + 3 * nv, []
+    for _ in range(nf):
+        k = int(words[pos])
+        faces.append(tuple(int(w) for w in words[pos + 1:pos + 1 + k]))
+        pos += 1 + k
+    return verts, faces
+
+
+def view3d():
+    for window in bpy.context.window_manager.windows:
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                region = next(r for r in area.regions if r.type == "WINDOW")
+                ui = next(r for r in area.regions if r.type == "UI")
+                return window, area, region, ui
+    raise RuntimeError("no 3D view")
+
+
+state = {"step": 0, "t0": 0.0}
+
+
+def setup():
+    bpy.ops.preferences.addon_install(filepath=ARGS["--zip"], overwrite=True)
+    bpy.ops.preferences.addon_enable(module="dragd3d_blender")
+    bpy.context.preferences.addons["dragd3d_blender"].preferences.binary = ARGS["--binary"]
+    for o in list(bpy.data.objects):
+        bpy.data.objects.remove(o)
+    verts, faces = read_off(os.path.join(ARGS["--data"], "elephant.off"))
+    mesh = bpy.data.meshes.new("elephant")
+    mesh.from_pydata(verts, [], faces)
+    obj = bpy.data.objects.new("elephant", mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    obj.rotation_euler = (math.radians(90), 0, 0)  # the OFF file's y up -> Blender's z up
+    bpy.context.view_layer.objects.active = obj
+    obj.select_set(True)
+    bpy.context.view_layer.update()
+    n = len(mesh.vertices)
+    tip = max(range(n), key=lambda i: mesh.vertices[i].co.x)
+    p = mesh.vertices[tip].co.copy()
+    d = max(obj.dimensions)
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.mesh.select_all(action="DESELECT")
+    bpy.ops.object.mode_set(mode="OBJECT")
+    for v in mesh.vertices:
+        v.select = (v.co - p).length < 0.3 * d
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.dragd3d.group_from_selection(which="region")
+    bpy.ops.mesh.select_all(action="DESELECT")
+    bpy.ops.object.mode_set(mode="OBJECT")
+    mesh.vertices[tip].select = True
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.dragd3d.add_handles()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    obj.dragd3d.prior = "none"
+    # The mesh as it was, as a wireframe beside the edit.
+    ghost = bpy.data.objects.new("elephant (before)", mesh.copy())
+    ghost.matrix_world = obj.matrix_world
+    ghost.display_type = "WIRE"
+    ghost.hide_select = True
+    bpy.context.scene.collection.objects.link(ghost)
+    state.update(obj=obj, d=d, empty=obj.dragd3d.handles[0].empty)
+    state["start"] = state["empty"].location.copy()
+    window, area, region, ui = view3d()
+    space = area.spaces.active
+    space.show_region_ui = True
+    space.overlay.show_floor = True
+    space.shading.color_type = "OBJECT"
+    obj.color = (0.75, 0.72, 0.68, 1.0)
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o == obj)
+    r3d = space.region_3d
+    r3d.view_perspective = "PERSP"
+    r3d.view_rotation = Euler((math.radians(75), 0.0, math.radians(35))).to_quaternion()
+    with bpy.context.temp_override(window=window, area=area, region=region):
+        bpy.ops.view3d.view_selected()
+    r3d.view_distance *= 1.15
+
+
+def tick():
+    step = state["step"]
+    window, area, region, ui = view3d()
+    if step == 0:
+        window.event_simulate(type="ESC", value="PRESS", x=window.width // 2, y=window.height // 2)  # the splash
+        window.event_simulate(type="ESC", value="RELEASE", x=window.width // 2, y=window.height // 2)
+        setup()
+    elif step == 1:
+        # A click on the sidebar's fourth tab (Item, Tool, View, DragD3D): the tab strip is the
+        # region's right edge, each tab about 60 pixels tall from the region's top.
+        x = ui.x + ui.width - 10
+        y = ui.y + ui.height - 170
+        window.event_simulate(type="MOUSEMOVE", value="NOTHING", x=x, y=y)
+        window.event_simulate(type="LEFTMOUSE", value="PRESS", x=x, y=y)
+        window.event_simulate(type="LEFTMOUSE", value="RELEASE", x=x, y=y)
+        window.event_simulate(type="MOUSEMOVE", value="NOTHING", x=region.x + 50, y=region.y + 50)
+    elif step in (2, 3):
+        pass
+    elif step == 4:
+        bpy.ops.dragd3d.run(live=True)
+        state["t0"] = time.monotonic()
+    elif step < 200:
+        t = time.monotonic() - state["t0"]
+        d = state["d"]
+        state["empty"].location = state["start"] + Vector((0.0, -0.10 * d, 0.25 * d)) * min(t / 2.0, 1.0)
+        if t > 3.5:
+            with bpy.context.temp_override(window=window, area=area):
+                bpy.ops.screen.screenshot_area(filepath=ARGS["--out"])
+            print("SCREENSHOT", ARGS["--out"], flush=True)
+            state["step"] = 200
+            return 0.05
+    elif step == 200:
+        bpy.ops.dragd3d.stop()
+    elif step > 210:
+        bpy.ops.wm.quit_blender()
+        return None
+    state["step"] += 1
+    return 0.05
+
+
+bpy.app.timers.register(tick, first_interval=1.0)
