@@ -138,15 +138,24 @@ class Session:
         self.conn, self.server = connection()
         data = mesh_data.obj_bytes(self.basis, tris)
         key = (self.conn.url, mesh_data.mesh_digest(data))
-        if key not in _uploads:
-            stem = "".join(c if c.isalnum() or c in "_-" else "_" for c in obj.name)[:60] or "mesh"
-            up = self.conn.upload(stem + ".obj", data)
-            if up.get("vertex_count") != self.n:
-                raise DragD3DError(f"{obj.name}: the server read {up.get('vertex_count')} vertices, Blender has {self.n}")
-            _uploads[key] = up["path"]
-        spec["mesh"] = _uploads[key]
+        for attempt in (0, 1):
+            cached = key in _uploads
+            if not cached:
+                stem = "".join(c if c.isalnum() or c in "_-" else "_" for c in obj.name)[:60] or "mesh"
+                up = self.conn.upload(stem + ".obj", data)
+                if up.get("vertex_count") != self.n:
+                    raise DragD3DError(f"{obj.name}: the server read {up.get('vertex_count')} vertices, Blender has {self.n}")
+                _uploads[key] = up["path"]
+            spec["mesh"] = _uploads[key]
+            try:
+                answer = self.conn.start_job(spec, method=self.method, name=obj.name)
+                break
+            except DragD3DError as e:
+                # A server restarted on an emptied root no longer holds the upload: send it again.
+                if not (cached and attempt == 0 and "not found" in str(e)):
+                    raise
+                del _uploads[key]
         self.spec = spec
-        answer = self.conn.start_job(spec, method=self.method, name=obj.name)
         self.job_id = answer["id"]
         self.status = answer.get("status", "running")
         self.iterations = answer.get("iterations", self.iterations)
@@ -360,10 +369,11 @@ def _redraw():
                 area.tag_redraw()
 
 
-def _timer(name):
+def _timer(s):
+    # One timer per session, holding the session itself: a new Run on the same object replaces
+    # the session, and the old timer then ends with the old session.
     def run():
-        s = sessions.get(name)
-        if s is None:
+        if sessions.get(s.obj_name) is not s:
             return None
         try:
             return s.tick()
@@ -384,5 +394,5 @@ def start(obj, handles, empties=None, live=False, method="edit", region_group=No
     s.start()
     sessions[obj.name] = s
     if timer:
-        bpy.app.timers.register(_timer(obj.name), first_interval=0.01)
+        bpy.app.timers.register(_timer(s), first_interval=0.01)
     return s

@@ -308,6 +308,10 @@ def case_edit():
     m = Matrix.Translation((2.0, -1.0, 0.5)) @ Matrix.Rotation(0.7, 4, Vector((0.3, 1.0, 0.2)).normalized()) @ Matrix.Diagonal((1.5, 0.8, 1.2, 1.0))
     t_obj = make_object("elephant_moved", "elephant.off", m)
     t_obj.modifiers.new("subdivision", "SUBSURF").levels = 1
+    # Coordinates with every float32 digit in use (CGAL's files have six), so that "unmoved
+    # vertices bit-equal to the basis" also checks that the mesh reaches the server exactly.
+    t_obj.data.transform(Matrix.Rotation(0.3, 4, "Z"))
+    t_obj.data.update()
     tip, region, empty, d = trunk_setup(t_obj)
     t_obj.dragd3d.iterations, t_obj.dragd3d.prior = 150, "none"
     world_target = empty.matrix_world.translation + Vector((0.0, 0.0, 0.1 * d))
@@ -464,6 +468,12 @@ def case_errors():
         uploaded = os.listdir(os.path.join(root, "uploads"))
         check(uploaded == ["elephant.obj"] or sorted(uploaded) == [".incoming", "elephant.obj"], f"uploads: {uploaded}")
         log(f"remote server {url} with a token: job {s.job_id} done")
+        # The mesh went once; a server that lost it gets it again.
+        os.remove(os.path.join(root, "uploads", "elephant.obj"))
+        bpy.ops.dragd3d.run()
+        s = session.sessions[obj.name]
+        check(drive(s, lambda: s.finished) and s.status == "done", f"remote rerun: {s.status} {s.error}")
+        check(os.path.isfile(os.path.join(root, s.spec["mesh"])), f"remote rerun: {s.spec['mesh']} was not sent again")
         bpy.ops.dragd3d.revert("EXEC_DEFAULT", True)
         unchanged()
     finally:
