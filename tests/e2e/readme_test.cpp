@@ -2,7 +2,7 @@
 // is checked against what it names: `dragd3d SUB --opt` (the subcommand's --help lists each
 // option), scripts (exist, executable), CMake presets (configure and build presets exist; a
 // build preset's targets exist in a tree configured from it), build folders (a preset's
-// binaryDir), --target names (targets of this build), test labels (test modules), the package file name (the project's version), example files and the CGAL data archive
+// binaryDir), --target names (targets of this build), test labels (test modules), the package file name (the project's version), example files and the CGAL data archive, the Blender add-on's zip and package
 // (holds data/meshes); the ```cmake block's dragd3d::<module> names are modules. A command this
 // test does not know fails it, so a new kind of line needs a check here.
 #include <gtest/gtest.h>
@@ -265,6 +265,17 @@ TEST_F(Readme, EveryCommandOfItsCodeBlocksNamesWhatExists) {
       } else if (c == "cd" || c == "mkdir") {
         // cd build: a preset's folder; mkdir: nothing to check.
         if (c == "cd") { EXPECT_TRUE(binary_dirs_.count(cmd.at(1))) << where; }
+      } else if (c == "blender") {
+        // Installs and enables the add-on: the zip the build makes (under a build folder), the
+        // package in blender/ it holds.
+        std::smatch m;
+        ASSERT_TRUE(std::regex_search(cl.text, m, std::regex("filepath='([^']+)'"))) << where << ": no filepath='...'";
+        const fs::path zip = m[1].str();
+        EXPECT_TRUE(binary_dirs_.count(zip.begin()->string())) << where << ": " << zip << " is not under a build folder";
+        EXPECT_EQ(zip.lexically_relative(*zip.begin()).generic_string(), "blender/dragd3d_blender.zip") << where;
+        EXPECT_TRUE(build_targets().count("dragd3d_blender_zip")) << where << ": no target dragd3d_blender_zip";
+        ASSERT_TRUE(std::regex_search(cl.text, m, std::regex("module='([^']+)'"))) << where << ": no module='...'";
+        EXPECT_TRUE(fs::is_regular_file(src_ / "blender" / m[1].str() / "__init__.py")) << where << ": no add-on " << m[1];
       } else if (c == "cpack") {
         EXPECT_EQ(value_after(cmd, "-G"), "DEB") << where;
       } else if (c == "sudo" || c == "apt") {
