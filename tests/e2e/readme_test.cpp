@@ -196,11 +196,14 @@ class Readme : public ::testing::Test {
   // each test labelled NAME), the labels given there to single tests, and "package".
   void check_labels(const std::string& where, const std::vector<std::string>& labels) {
     std::set<std::string> known{"package"};
-    const std::string cm = read_text(src_ / "tests/CMakeLists.txt");
+    std::string cm = read_text(src_ / "tests/CMakeLists.txt");
+    for (const fs::directory_entry& e : fs::directory_iterator(src_ / "tests"))  // tests/blender/CMakeLists.txt, ...
+      if (fs::is_regular_file(e.path() / "CMakeLists.txt")) cm += "\n" + read_text(e.path() / "CMakeLists.txt");
     const std::regex re("\\ndragd3d_test_module\\(([a-z0-9_]+)");
     for (auto it = std::sregex_iterator(cm.begin(), cm.end(), re); it != std::sregex_iterator(); ++it)
       if (fs::is_directory(src_ / "tests" / (*it)[1].str())) known.insert((*it)[1].str());
-    // ... and the labels tests/CMakeLists.txt gives single tests (e.g. web: the browser test).
+    // ... and the labels tests/CMakeLists.txt (and its subfolders') give single tests (e.g. web:
+    // the browser test).
     const std::regex single("LABELS \"?([a-z0-9_;]+)");  // one label, or a "a;b" list
     for (auto it = std::sregex_iterator(cm.begin(), cm.end(), single); it != std::sregex_iterator(); ++it) {
       std::stringstream list((*it)[1].str());
