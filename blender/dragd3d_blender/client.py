@@ -20,7 +20,12 @@ import urllib.parse
 
 
 class DragD3DError(Exception):
-    """A one-line message for the user: the server's own ``{"error"}`` where it sent one."""
+    """A one-line message for the user: the server's own ``{"error"}`` where it sent one
+    (``status``: the HTTP status then)."""
+
+    def __init__(self, message, status=None):
+        super().__init__(message)
+        self.status = status
 
 
 def one_line(text):
@@ -70,7 +75,7 @@ class Connection:
                 message = json.loads(data.decode("utf-8", "replace"))["error"]
             except (ValueError, KeyError, TypeError):
                 message = f"HTTP {res.status} from {self.url}{path.split('?')[0]}"
-            raise DragD3DError(one_line(message))
+            raise DragD3DError(one_line(message), res.status)
         return res.status, res, data
 
     def json(self, method, path, obj=None, timeout=30.0):

@@ -24,6 +24,7 @@ report_log = []
 
 # The local server, started on first use and shared by every session.
 _local = {"server": None}
+_local_lock = threading.Lock()
 # (server URL, mesh digest) -> the path the upload got, so a mesh is uploaded once per server.
 _uploads = {}
 
@@ -35,8 +36,9 @@ def preferences():
     return addon.preferences if addon else None
 
 
-def connection():
-    """(Connection, LocalServer or None): the configured remote server, else the local one."""
+def server_choice():
+    """Main thread: which server the preferences name, as ("remote", Connection) or ("local",
+    binary path). The checks that need no waiting happen here, so they are reports at once."""
     prefs = preferences()
     url = prefs.server_url.strip() if prefs else ""
     if url:
@@ -51,13 +53,24 @@ def connection():
                     token = f.readline().strip()
             except OSError as e:
                 raise DragD3DError(f"token file {prefs.token_file!r}: {client.one_line(e)}")
-        return client.Connection(url, token), None
-    server = _local["server"]
-    if server is None or not server.alive():
-        binary = client.find_binary(prefs.binary if prefs else "")
-        server = client.LocalServer(binary)
-        _local["server"] = server
-    return server.connection(), server
+        return "remote", client.Connection(url, token)
+    return "local", client.find_binary(prefs.binary if prefs else "")
+
+
+def open_connection(choice):
+    """Any thread: (Connection, LocalServer or None) for a server_choice(); starts the local server
+    when none runs (waiting for its address)."""
+    kind, what = choice
+    if kind == "remote":
+        return what, None
+    with _local_lock:
+        server = _local["server"]
+        if server is None or not server.alive() or server.binary != what:
+            if server is not None:
+                server.stop()
+            server = client.LocalServer(what)
+            _local["server"] = server
+        return server.connection(), server
 
 
 def stop_local_server():
@@ -114,6 +127,7 @@ class Session:
         self._posted = None
         self._failure = None
         self._prior_key = None      # the DragD3D key's positions before this run, or None: no key
+        self._cancel_requested = False
 
     # -- start (main thread) --------------------------------------------------------------------
     def start(self):
@@ -135,33 +149,10 @@ class Session:
         # The spec is checked here first (an empty group, a handle outside the region) so that the
         # common mistakes never reach the server.
         spec = mesh_data.build_spec(obj, "", self.handles, self.region_group, self.rigid_group, **spec_settings)
-        self.conn, self.server = connection()
-        data = mesh_data.obj_bytes(self.basis, tris)
-        key = (self.conn.url, mesh_data.mesh_digest(data))
-        for attempt in (0, 1):
-            cached = key in _uploads
-            if not cached:
-                stem = "".join(c if c.isalnum() or c in "_-" else "_" for c in obj.name)[:60] or "mesh"
-                up = self.conn.upload(stem + ".obj", data)
-                if up.get("vertex_count") != self.n:
-                    raise DragD3DError(f"{obj.name}: the server read {up.get('vertex_count')} vertices, Blender has {self.n}")
-                _uploads[key] = up["path"]
-            spec["mesh"] = _uploads[key]
-            try:
-                answer = self.conn.start_job(spec, method=self.method, name=obj.name)
-                break
-            except DragD3DError as e:
-                # A server restarted on an emptied root no longer holds the upload: send it again.
-                if not (cached and attempt == 0 and "not found" in str(e)):
-                    raise
-                del _uploads[key]
         self.spec = spec
-        self.job_id = answer["id"]
-        self.status = answer.get("status", "running")
-        self.iterations = answer.get("iterations", self.iterations)
-        self.roi = array("I")
-        self.roi.frombytes(base64.b64decode(answer["roi_vertices"]))
-        self.roi_is_everything = len(self.roi) == self.n and all(v == i for i, v in enumerate(self.roi))
+        choice = server_choice()
+        self._data = mesh_data.obj_bytes(self.basis, tris)
+        self._stem = "".join(c if c.isalnum() or c in "_-" else "_" for c in obj.name)[:60] or "mesh"
         self._posted = [tuple(t) for _, t in self.handles]
         keys = mesh.shape_keys
         old = keys.key_blocks.get(mesh_data.SHAPE_KEY) if keys else None
@@ -169,8 +160,55 @@ class Session:
             self._prior_key = array("f", [0.0]) * (3 * self.n)
             old.data.foreach_get("co", self._prior_key)
         self.current = array("f", self.basis)
-        threading.Thread(target=self._watch, daemon=True, name=f"dragd3d events {self.job_id}").start()
-        threading.Thread(target=self._post_loop, daemon=True, name=f"dragd3d targets {self.job_id}").start()
+        # Starting the server, uploading the mesh and starting the job all wait on the network:
+        # a thread does them, and tick() reports how it went.
+        self.conn, self.server = None, None
+        threading.Thread(target=self._launch, args=(choice,), daemon=True, name="dragd3d launch").start()
+
+    def _launch(self, choice):
+        try:
+            self.conn, self.server = open_connection(choice)
+            answer = self._start_job()
+            with self._lock:
+                self.job_id = answer["id"]
+                self.iterations = answer.get("iterations", self.iterations)
+                roi = array("I")
+                roi.frombytes(base64.b64decode(answer["roi_vertices"]))
+                self.roi = roi
+                self.roi_is_everything = len(roi) == self.n and all(v == i for i, v in enumerate(roi))
+                if self.status == "starting":
+                    self.status = answer.get("status", "running")
+            if self._cancel_requested:  # Stop pressed while it was starting
+                self.conn.cancel(self.job_id)
+            threading.Thread(target=self._post_loop, daemon=True, name=f"dragd3d targets {self.job_id}").start()
+            self._watch()
+        except DragD3DError as e:
+            self._fail(self._why(str(e)))
+        except Exception as e:  # anything unexpected is still one line for the user
+            self._fail(self._why(f"{type(e).__name__}: {client.one_line(e)}"))
+
+    def _start_job(self):
+        spec = self.spec
+        key = (self.conn.url, mesh_data.mesh_digest(self._data))
+        end = time.monotonic() + 10.0
+        while True:
+            cached = key in _uploads
+            if not cached:
+                up = self.conn.upload(self._stem + ".obj", self._data)
+                if up.get("vertex_count") != self.n:
+                    raise DragD3DError(f"{self.obj_name}: the server read {up.get('vertex_count')} vertices, Blender has {self.n}")
+                _uploads[key] = up["path"]
+            spec["mesh"] = _uploads[key]
+            try:
+                return self.conn.start_job(spec, method=self.method, name=self.obj_name)
+            except DragD3DError as e:
+                if cached and "not found" in str(e):
+                    # A server restarted on an emptied root no longer holds the upload: send it again.
+                    del _uploads[key]
+                elif e.status == 409 and time.monotonic() < end and not self._cancel_requested:
+                    time.sleep(0.05)  # the previous run on this mesh is still stopping
+                else:
+                    raise
 
     # -- worker threads -------------------------------------------------------------------------
     def _watch(self):
@@ -282,6 +320,14 @@ class Session:
         if obj is None:
             self.stop()
             return self._end("stopped", "")
+        if self.job_id is None:  # still starting (the launch thread)
+            with self._lock:
+                failure = self._failure
+            if failure:
+                self._restore(obj)
+                return self._end("failed", failure)
+            _redraw()
+            return 0.02
         # Moved empties: new targets.
         if self.method == "edit" and self.empties:
             targets = []
@@ -338,6 +384,7 @@ class Session:
 
     def stop(self):
         """Cancels the job (it ends as "stopped"; its last pose stays in the shape key)."""
+        self._cancel_requested = True
         if self.job_id and not self.finished:
             try:
                 self.conn.cancel(self.job_id)

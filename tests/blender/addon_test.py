@@ -344,8 +344,8 @@ def case_live():
     bpy.context.view_layer.update()
     bpy.ops.dragd3d.run(live=True)
     s = session.sessions[obj.name]
-    job = s.job_id
     check(drive(s, lambda: s.iteration >= 30, 60), f"live: the job did not get going ({s.status} {s.error})")
+    job = s.job_id
     it0 = s.iteration
     frames0 = s.frames_applied
     target_world = empty.matrix_world.translation + Vector((0.0, -0.1 * d, 0.08 * d))
@@ -456,14 +456,21 @@ def case_errors():
         check(url.startswith("http://127.0.0.1:"), f"the remote server printed {line!r}")
         prefs.server_url = url
         prefs.token = "wrong-token-wrong-token"
-        expect_report(bpy.ops.dragd3d.run, "wrong token")
+        # The network part of a start runs on a thread: its failure is reported by the timer.
+        bpy.ops.dragd3d.run()
+        s = session.sessions[obj.name]
+        check(drive(s, lambda: s.finished), "the run with a wrong token did not end")
+        check(s.status == "failed" and s.error.startswith("wrong token: "), f"wrong token: {s.status} {s.error!r}")
+        check(session.report_log[-1] == ("ERROR", s.error), "the wrong token was not reported")
+        log(f"report: {s.error}")
+        unchanged()
         prefs.token = ""
         prefs.token_file = token_file
         obj.dragd3d.iterations = 30
         bpy.ops.dragd3d.run()
         s = session.sessions[obj.name]
-        check(s.server is None and s.conn.url == url, "the run did not go to the configured server")
         check(drive(s, lambda: s.finished), "the remote run did not finish")
+        check(s.server is None and s.conn.url == url, "the run did not go to the configured server")
         check(s.status == "done", f"remote: {s.status} {s.error}")
         uploaded = os.listdir(os.path.join(root, "uploads"))
         check(uploaded == ["elephant.obj"] or sorted(uploaded) == [".incoming", "elephant.obj"], f"uploads: {uploaded}")
