@@ -132,8 +132,19 @@ def tick():
     elif step < 200:
         t = time.monotonic() - state["t0"]
         d = state["d"]
+        if t >= 2.0 and "final_t" not in state:
+            state["final_t"] = time.monotonic()  # before any tick of the add-on sees the last move
         state["empty"].location = state["start"] + Vector((0.0, -0.10 * d, 0.25 * d)) * min(t / 2.0, 1.0)
-        if t > 3.5:
+        # Once the empty is at its last position, wait for the mesh to show it: the last target
+        # posted and a frame from after it in the shape key (software GL under load can make the
+        # event loop slow, so this waits on the add-on's state, not on a clock).
+        from dragd3d_blender import session
+        s = session.sessions.get(state["obj"].name)
+        done = False
+        if s is not None and "final_t" in state:
+            posted = [it for (tp, it) in s.target_times if tp >= state["final_t"]]
+            done = bool(posted) and s.applied_iteration > posted[0] + 50
+        if done or t > 60:
             with bpy.context.temp_override(window=window, area=area):
                 bpy.ops.screen.screenshot_area(filepath=ARGS["--out"])
             print("SCREENSHOT", ARGS["--out"], flush=True)
