@@ -197,6 +197,13 @@ TEST_F(UploadServer, WithATokenEveryAPIRequestMustCarryIt) {
       EXPECT_NE(error_of(r).find("wrong token"), std::string::npos) << r->body;
     }
   }
+  // Spellings of an API path that must not slip past the check.
+  for (const char* path : {"/%61pi/files", "/api/../api/files", "//api/files", "/api/files/", "/api/files?x=1"}) {
+    auto r = client_->Get(path);
+    ASSERT_TRUE(r) << path;
+    EXPECT_NE(r->status, 200) << path;
+    EXPECT_EQ(r->body.find("\"meshes\""), std::string::npos) << path;
+  }
   auto r = upload("grid.obj", obj_);
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 401);
