@@ -10,7 +10,6 @@ vertices in the same order, so the result maps back one to one.
 import hashlib
 from array import array
 
-import bpy
 from mathutils import Vector
 
 from .client import DragD3DError

@@ -17,7 +17,6 @@ tick() (the very function the add-on's timer calls) in a loop.
 import json
 import math
 import os
-import shutil
 import statistics
 import struct
 import subprocess

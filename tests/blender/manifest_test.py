@@ -8,6 +8,8 @@ schema/1.0.0/ and the manual's "How to Create Extensions"). Blender >= 4.2, whos
     manifest_test.py MANIFEST [ZIP]    (ZIP: also check that the zip carries the manifest)
 """
 
+import ast
+import os
 import re
 import sys
 import tomllib
@@ -92,6 +94,17 @@ def main():
     for b in broken:
         if not validate(b):
             errors.append(f"the validator accepted a broken manifest: {b}")
+    # Blender 3.x reads bl_info instead: the two must describe the same add-on.
+    init = os.path.join(os.path.dirname(os.path.abspath(path)), "__init__.py")
+    tree = ast.parse(open(init).read())
+    bl_info = next(ast.literal_eval(n.value) for n in tree.body
+                   if isinstance(n, ast.Assign) and any(getattr(t, "id", "") == "bl_info" for t in n.targets))
+    if ".".join(str(v) for v in bl_info["version"]) != m["version"]:
+        errors.append(f"bl_info version {bl_info['version']} is not the manifest's {m['version']}")
+    if bl_info["name"] != m["name"]:
+        errors.append(f"bl_info name {bl_info['name']!r} is not the manifest's {m['name']!r}")
+    if os.path.basename(os.path.dirname(os.path.abspath(path))) != m["id"]:
+        errors.append(f"id {m['id']!r} is not the package folder's name")
     if len(sys.argv) > 2:
         with zipfile.ZipFile(sys.argv[2]) as z:
             names = set(z.namelist())
