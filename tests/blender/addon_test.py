@@ -412,6 +412,16 @@ def case_errors():
     expect_report(bpy.ops.dragd3d.run, "no dragd3d binary")
     prefs.binary = os.path.join(OUT, "missing", "dragd3d")
     expect_report(bpy.ops.dragd3d.run, "not an executable file")
+    # No preference, dragd3d on PATH: that one.
+    prefs.binary = ""
+    os.environ["PATH"] = os.path.dirname(BINARY) + os.pathsep + os.environ["PATH"]
+    obj.dragd3d.iterations = 10
+    bpy.ops.dragd3d.run()
+    s = session.sessions[obj.name]
+    check(drive(s, lambda: s.finished) and s.status == "done", f"dragd3d from PATH: {s.status} {s.error}")
+    check(os.path.samefile(s.server.binary, BINARY), f"the server ran {s.server.binary}")
+    bpy.ops.dragd3d.revert("EXEC_DEFAULT", True)
+    session.stop_local_server()
     os.environ["PATH"] = path
     prefs.binary = BINARY
     unchanged()
