@@ -85,12 +85,38 @@ atexit.register(stop_local_server)  # never leave a server behind when Blender q
 
 
 def report(level, message):
-    """A Blender report (Info editor and status bar), also kept in report_log."""
+    """A report from a timer: the Info editor's log (and the console), and for an error a popup at
+    the window and the status bar for a while — a report made by an operator that a timer calls
+    gets no banner of its own. Also kept in report_log."""
     report_log.append((level, message))
     try:
         bpy.ops.dragd3d.report(level=level, message=message)
-    except Exception:  # no window (background) or a context without operators: report_log has it
+    except Exception:  # an ERROR report comes back as an exception; background Blender prints it
         print(f"DragD3D {level.lower()}: {message}")
+    if level == "ERROR":
+        last_error["message"], last_error["time"] = message, time.monotonic()
+        _popup(message)
+
+
+# The newest error from a job, which the status bar shows for ERROR_SHOWN_S seconds.
+last_error = {"message": "", "time": 0.0}
+ERROR_SHOWN_S = 30.0
+
+
+def _popup(message):
+    wm = bpy.context.window_manager
+    if bpy.app.background or wm is None or not wm.windows:
+        return
+
+    def draw(menu, context):
+        menu.layout.label(text=message)
+
+    window = wm.windows[0]
+    try:
+        with bpy.context.temp_override(window=window, screen=window.screen):
+            wm.popup_menu(draw, title="DragD3D", icon="ERROR")
+    except Exception:  # no window to show it in: the log and the status bar have it
+        pass
 
 
 class Session:

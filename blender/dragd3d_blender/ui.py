@@ -1,5 +1,7 @@
 """The "DragD3D" tab in the 3D view's sidebar, and the running job in the status bar."""
 
+import time
+
 import bpy
 
 from . import session
@@ -92,6 +94,10 @@ def draw_status(self, context):
     if running:
         s = running[0]
         self.layout.label(text=f"DragD3D {s.obj_name}: {_progress(s)}", icon="MOD_MESHDEFORM")
+    elif session.last_error["message"] and time.monotonic() - session.last_error["time"] < session.ERROR_SHOWN_S:
+        row = self.layout.row()
+        row.alert = True
+        row.label(text=f"DragD3D: {session.last_error['message']}", icon="ERROR")
 
 
 classes = (DRAGD3D_PT_panel,)
