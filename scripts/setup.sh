@@ -32,7 +32,7 @@ packages=(
   ccache dpkg-dev                             # compiler cache; dpkg-shlibdeps for the .deb
   chromium                                    # the editor's browser test (Playwright drives it)
   slurm-wlm munge                             # dragd3d batch --slurm: the single-node cluster test
-  blender                                     # the Blender add-on's headless tests (ctest -L blender)
+  blender xvfb xauth                          # the Blender add-on's tests (ctest -L blender; Xvfb: its window test)
 )
 # The editor's npm packages need Node.js and npm: Debian's, unless the machine already has both
 # (a NodeSource nodejs bundles npm and conflicts with Debian's npm package).

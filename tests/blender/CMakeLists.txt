@@ -11,6 +11,9 @@ foreach(_case edit live errors)
   add_test(NAME blender.${_case} COMMAND ${_run} ${_case})
   set_tests_properties(blender.${_case} PROPERTIES LABELS blender SKIP_RETURN_CODE 77 TIMEOUT 600)
 endforeach()
+# Blender with a window under Xvfb: the add-on's own timers on Blender's event loop (ui_test.py).
+add_test(NAME blender.ui COMMAND ${_run} --window --timeout 300 --script ${CMAKE_CURRENT_SOURCE_DIR}/ui_test.py ui)
+set_tests_properties(blender.ui PROPERTIES LABELS blender SKIP_RETURN_CODE 77 TIMEOUT 360)
 # The latency benchmark (BENCHMARKS.md): timed, so alone.
 add_test(NAME blender.bench COMMAND ${_run} bench)
 set_tests_properties(blender.bench PROPERTIES LABELS "blender;bench" SKIP_RETURN_CODE 77 TIMEOUT 600 RUN_SERIAL TRUE)

@@ -4,6 +4,7 @@ the case does not say it passed, or when any Python traceback appears in Blender
 add-on must report errors, never raise them).
 
     run_blender_test.py --blender B --zip ZIP --binary DRAGD3D --data MESHES --out DIR CASE
+    run_blender_test.py ... --window --script ui_test.py ui     (a window under Xvfb)
 
 Exit 77 (CTest's skip) without Blender. Blender's user folders point into DIR, so installing the
 add-on never touches the user's own Blender setup.
@@ -27,6 +28,8 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--timeout", type=float, default=600)
     ap.add_argument("--script", default=os.path.join(HERE, "addon_test.py"))
+    ap.add_argument("--window", action="store_true",
+                    help="Blender with a window under Xvfb (xvfb-run), running SCRIPT on its event loop")
     ap.add_argument("case")
     a = ap.parse_args()
     blender = shutil.which(a.blender)
@@ -44,6 +47,15 @@ def main():
     env["BLENDER_USER_CONFIG"] = os.path.join(out, "user_config")
     cmd = [blender, "-b", "--factory-startup", "--python-exit-code", "1", "--python", a.script, "--",
            "--zip", a.zip, "--binary", a.binary, "--data", a.data, "--out", out, "--case", a.case]
+    if a.window:
+        xvfb = shutil.which("xvfb-run")
+        if not xvfb:
+            print("skipped: no xvfb-run (Debian's xvfb); scripts/setup.sh installs it")
+            return 77
+        # A small window: Xvfb draws with the CPU, on the cores the job runs on.
+        cmd = [xvfb, "-a", "-s", "-screen 0 960x640x24", blender, "--factory-startup", "-p", "0", "0", "960", "640",
+               "--enable-event-simulate", "--python", a.script, "--", "--zip", a.zip, "--binary", a.binary,
+               "--data", a.data, "--screenshot", os.path.join(out, "ui.png"), "--limit", str(max(30, a.timeout - 30))]
     try:
         p = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=a.timeout)
     except subprocess.TimeoutExpired as e:
