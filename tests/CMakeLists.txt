@@ -50,6 +50,9 @@ dragd3d_test_module(baseline dragd3d_baseline)
 dragd3d_test_module(metrics dragd3d_metrics)
 dragd3d_test_module(job dragd3d_job)
 dragd3d_test_module(serve dragd3d_serve dragd3d_httplib nlohmann_json::nlohmann_json)
+if(TARGET serve_tests)
+  add_dependencies(serve_tests dragd3d)  # upload_token_test.cpp starts `dragd3d serve`
+endif()
 dragd3d_test_module(e2e dragd3d_mesh dragd3d_render dragd3d_diffusion nlohmann_json::nlohmann_json dragd3d_job)
 if(TARGET e2e_tests)
   add_dependencies(e2e_tests dragd3d)
@@ -96,3 +99,6 @@ get_property(_script_tests DIRECTORY PROPERTY TESTS)
 if(_script_tests)
   set_tests_properties(${_script_tests} PROPERTIES ENVIRONMENT DRAGD3D_THREADS=${DRAGD3D_TEST_THREADS})
 endif()
+
+# The Blender add-on in Debian's Blender, headless (tests/blender/README in run_blender_test.py).
+add_subdirectory(blender)
