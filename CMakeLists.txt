@@ -51,6 +51,7 @@ set(DRAGD3D_DATA_DIR "${CMAKE_CURRENT_SOURCE_DIR}/data" CACHE PATH "Meshes the s
 
 add_subdirectory(src/dragd3d)
 add_subdirectory(app)
+add_subdirectory(python)
 if(DRAGD3D_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

@@ -117,6 +117,20 @@ std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mes
   return std::make_unique<DiffusionPrior>(mesh, n, ps);
 }
 
+// log.jsonl's final line: the losses at the final parameters (`final_terms`) and the run's counts.
+json summary_line(const Edit& edit, const LossTerms& final_terms, int flipped_faces, bool partial) {
+  json summary = edit_log_line(final_terms);
+  summary.erase("ms");
+  summary.erase("threads");
+  summary.erase("stages");
+  summary["final"] = true;
+  summary["partial"] = partial;
+  summary["iterations_done"] = edit.iteration();
+  summary["flipped_faces"] = flipped_faces;
+  summary["roi_faces"] = edit.roi().F.rows();
+  return summary;
+}
+
 }  // namespace
 
 json merge_overrides(json target, const json& patch) {
@@ -221,29 +235,9 @@ EditJobResult EditJob::run(const EditJobHooks& hooks) {
 
   const auto start = std::chrono::steady_clock::now();
   EditJobResult result;
-  size_t next_change = 0;  // the spec's target_schedule, replayed
-  while (next_change < spec_.target_schedule.size() && spec_.target_schedule[next_change].iteration < edit.iteration())
-    ++next_change;
   for (int64_t it = edit.iteration(); it < spec_.iterations; ++it) {
-    if (next_change < spec_.target_schedule.size() && spec_.target_schedule[next_change].iteration == it)
-      edit.set_targets(spec_.target_schedule[next_change++].targets);
-    if (hooks.new_targets)
-      if (std::optional<std::vector<Eigen::Vector3d>> targets = hooks.new_targets()) edit.set_targets(*targets);
-    LossTerms t;
-    try {
-      t = edit.step();
-    } catch (const c10::Error& e) {
-      const std::string what = e.what_without_backtrace();
-      if (is_out_of_memory(what))
-        throw Error(fmt::format(
-            "iteration {}: out of memory on {} ({} views at {}²); try --vae-checkpointing, fewer --views, a smaller "
-            "--res, or --dtype float16 / bfloat16 on CUDA",
-            it, spec_.device, spec_.views, spec_.resolution));
-      throw Error(fmt::format("iteration {}: {}", it, what.substr(0, what.find('\n'))));
-    }
-    DRAGD3D_CHECK_AS(SolverError, std::isfinite(t.total),
-                     "iteration {}: the loss is not finite (try a smaller learning_rate)", it);
-    const json line = edit_log_line(t, prior_.get());
+    json line;
+    const LossTerms t = step(hooks, line);
     if (write) {
       log << line.dump() << '\n';
       outputs->on_iteration(edit, line);
@@ -258,15 +252,7 @@ EditJobResult EditJob::run(const EditJobHooks& hooks) {
   result.final_terms = edit.evaluate();
   result.flipped_faces = edit.flipped_faces();
   result.iterations_done = edit.iteration();
-  json summary = edit_log_line(result.final_terms);
-  summary.erase("ms");
-  summary.erase("threads");
-  summary.erase("stages");
-  summary["final"] = true;
-  summary["partial"] = result.partial;
-  summary["iterations_done"] = edit.iteration();
-  summary["flipped_faces"] = result.flipped_faces;
-  summary["roi_faces"] = edit.roi().F.rows();
+  const json summary = summary_line(edit, result.final_terms, result.flipped_faces, result.partial);
   result.summary = summary;
   result.vertices = edit.vertices();
   if (!write) return result;
@@ -283,6 +269,35 @@ EditJobResult EditJob::run(const EditJobHooks& hooks) {
   commit_temporary(log_tmp, log_path);
   cleanup.armed = false;
   return result;
+}
+
+LossTerms EditJob::step(const EditJobHooks& hooks, json& log_line) {
+  Edit& edit = *edit_;
+  const int64_t it = edit.iteration();
+  for (const TargetChange& change : spec_.target_schedule)  // strictly increasing iterations
+    if (change.iteration == it) edit.set_targets(change.targets);
+  if (hooks.new_targets)
+    if (std::optional<std::vector<Eigen::Vector3d>> targets = hooks.new_targets()) edit.set_targets(*targets);
+  LossTerms t;
+  try {
+    t = edit.step();
+  } catch (const c10::Error& e) {
+    const std::string what = e.what_without_backtrace();
+    if (is_out_of_memory(what))
+      throw Error(fmt::format(
+          "iteration {}: out of memory on {} ({} views at {}²); try --vae-checkpointing, fewer --views, a smaller "
+          "--res, or --dtype float16 / bfloat16 on CUDA",
+          it, spec_.device, spec_.views, spec_.resolution));
+    throw Error(fmt::format("iteration {}: {}", it, what.substr(0, what.find('\n'))));
+  }
+  DRAGD3D_CHECK_AS(SolverError, std::isfinite(t.total),
+                   "iteration {}: the loss is not finite (try a smaller learning_rate)", it);
+  log_line = edit_log_line(t, prior_.get());
+  return t;
+}
+
+json EditJob::summary(bool partial) {
+  return summary_line(*edit_, edit_->evaluate(), edit_->flipped_faces(), partial);
 }
 
 }  // namespace dragd3d

@@ -90,6 +90,16 @@ class EditJob {
   /// \throw Error (out of memory with advice, a non-finite loss, an unwritable output folder).
   EditJobResult run(const EditJobHooks& hooks = {});
 
+  /// One iteration of run()'s loop, for front ends that step an edit themselves (the Python
+  /// module): the target_schedule's change for this iteration, `hooks.new_targets`, Edit::step
+  /// with run()'s error messages and the finiteness check. Writes nothing. Returns the
+  /// iteration's terms and sets `log_line` to its log.jsonl line.
+  /// \throw Error as run().
+  LossTerms step(const EditJobHooks& hooks, nlohmann::json& log_line);
+
+  /// log.jsonl's final line at the current parameters (evaluates the losses once).
+  nlohmann::json summary(bool partial);
+
   const EditSpec& spec() const { return spec_; }
   const Mesh& mesh() const { return mesh_; }
   const ResolvedEdit& resolved() const { return resolved_; }
