@@ -9,6 +9,7 @@
 // <torch/extension.h>.
 #include <pybind11/functional.h>
 #include <pybind11/stl.h>
+#include <pybind11/stl/filesystem.h>
 
 #include <ATen/Parallel.h>
 #include <c10/util/Exception.h>
@@ -379,10 +380,10 @@ class PyEdit {
   // (the input's format and name), log.jsonl (the lines so far and the final one),
   // spec.resolved.json, before/after pictures and report.html. Previews and frames are made
   // while the CLI's loop runs, so there are none.
-  void save(const std::string& folder, bool renders, bool report) {
+  void save(const fs::path& folder, bool renders, bool report) {
     py::gil_scoped_release release;
     std::lock_guard lock(mutex_);
-    const fs::path out = folder;
+    const fs::path& out = folder;
     check_output_folder(out);
     std::error_code ec;
     fs::create_directories(out, ec);
@@ -626,12 +627,12 @@ replaces them; write_mesh writes everything back.)doc")
                            s.has_uvs() ? ", UVs" : "", s.materials.empty() ? "" : fmt::format(", {} materials", s.materials.size()));
       });
 
-  m.def("read_mesh", [](const std::string& path) {
+  m.def("read_mesh", [](const fs::path& path) {
         py::gil_scoped_release release;
         return read_mesh(path);
       }, py::arg("path"),
       "read_mesh(path) -> Mesh: reads .obj (+ .mtl), .ply, .off, .gltf or .glb.\n\nRaises IoError naming the file.");
-  m.def("write_mesh", [](const std::string& path, const Mesh& mesh, py::handle V) {
+  m.def("write_mesh", [](const fs::path& path, const Mesh& mesh, py::handle V) {
         Mesh out = mesh;
         if (!V.is_none()) {
           out.V = real_matrix(V, "V", 3);
@@ -683,6 +684,11 @@ distances in the normalised frame, up (0, -1, 0), image row 0 at the top.)doc")
   py::class_<PyEdit>(m, "_Edit", "The native edit (use dragd3d.Edit).")
       .def(py::init<py::handle, const py::dict&, py::handle, py::handle>(), py::arg("spec"), py::arg("overrides"),
            py::arg("V") = py::none(), py::arg("F") = py::none())
+      .def("_constructed", [](py::handle self) {
+        // False for an object whose __init__ raised (its methods must not be called).
+        auto* inst = reinterpret_cast<py::detail::instance*>(self.ptr());
+        return inst->get_value_and_holder().holder_constructed();
+      })
       .def("step", &PyEdit::step, py::arg("n") = 1)
       .def("run", &PyEdit::run, py::arg("iterations") = py::none(), py::arg("callback") = py::none())
       .def("set_targets", &PyEdit::set_targets, py::arg("T"))

@@ -91,6 +91,9 @@ add_test(NAME batch.slurm_harness COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slur
 add_test(NAME batch.slurm COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slurm_batch_test.sh $<TARGET_FILE:dragd3d> ${DRAGD3D_DATA_DIR})
 set_tests_properties(batch.slurm_harness batch.slurm PROPERTIES LABELS "batch;slurm" SKIP_RETURN_CODE 77 TIMEOUT 600)
 
+# The Python module's pytest files (label python; skipped at configure time without the module).
+add_subdirectory(python)
+
 # The script tests run the CLI at the same fixed thread count as the GoogleTest modules.
 get_property(_script_tests DIRECTORY PROPERTY TESTS)
 if(_script_tests)

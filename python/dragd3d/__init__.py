@@ -157,9 +157,11 @@ class Edit(_dragd3d._Edit):
         state reached -- the mesh (the input's format and name), log.jsonl (the lines so far and
         the final summary), spec.resolved.json, before/after pictures and report.html (no
         previews or frames: those are made during the CLI's loop). Files are written atomically."""
-        super().save(str(folder), renders, report)
+        super().save(folder, renders, report)
 
     def __repr__(self):
+        if not self._constructed():
+            return "<dragd3d.Edit (construction failed)>"
         return f"<dragd3d.Edit iteration {self.iteration} of {self.iterations}>"
 
 
