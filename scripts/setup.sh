@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One command for a fresh Debian 12 machine: installs every dependency from Debian's archive,
-# extracts the CGAL demo meshes to data/, installs the editor's npm packages (web/), builds the dragd3d binary (Release; only what it needs:
+# extracts the CGAL demo meshes to data/, installs the editor's npm packages (web/), builds the dragd3d binary and the
+# Python module build/python/dragd3d/ (Release; only what they need:
 # scripts/test.sh builds the tests and benchmarks) and runs an example edit. Prints each phase's
 # wall time at the end. Compiles through ccache (installed here), so a rebuild is quick.
 #   scripts/setup.sh                everything
@@ -32,6 +33,7 @@ packages=(
   ccache dpkg-dev                             # compiler cache; dpkg-shlibdeps for the .deb
   chromium                                    # the editor's browser test (Playwright drives it)
   slurm-wlm munge                             # dragd3d batch --slurm: the single-node cluster test
+  python3-dev pybind11-dev python3-numpy python3-torch python3-pytest   # import dragd3d (python3-torch: libtorch-dev's LibTorch)
 )
 # The editor's npm packages need Node.js and npm: Debian's, unless the machine already has both
 # (a NodeSource nodejs bundles npm and conflicts with Debian's npm package).
@@ -67,8 +69,8 @@ fi
 if [ "$build" = 1 ]; then
   phase "configure (Release, build/)"
   cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
-  phase "build the dragd3d binary"
-  cmake --build build --target dragd3d
+  phase "build the dragd3d binary and Python module"
+  cmake --build build --target dragd3d dragd3d_python
 fi
 
 if [ "$run_example" = 1 ]; then
