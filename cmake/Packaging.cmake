@@ -4,11 +4,12 @@
 #   PREFIX/share/doc/dragd3d/                        README, BENCHMARKS, docs/
 #   PREFIX/include/dragd3d/<module>/*.h              the library's headers (component dev)
 #   PREFIX/lib/libdragd3d_<module>.a                 one static library per module
+#   PREFIX/lib/python3.X/dist-packages/dragd3d/      the Python module           (component python)
 #   PREFIX/lib/cmake/dragd3d/                        find_package(dragd3d CONFIG): dragd3d::core,
 #                                                    ::mesh, ::geometry, ::render, ::diffusion,
 #                                                    ::deform, ::job, ::baseline, ::metrics
 # The .deb packages are `dragd3d` (runtime: Depends computed by dpkg-shlibdeps from what the
-# binary links) and `dragd3d-dev` (headers, libraries, the CMake package; Depends: the -dev
+# binary links), `python3-dragd3d` (the module) and `dragd3d-dev` (headers, libraries, the CMake package; Depends: the -dev
 # packages whose CMake modules dragd3dConfig.cmake finds, which no tool can read off a header).
 include(CMakePackageConfigHelpers)
 
@@ -52,4 +53,14 @@ set(CPACK_DEBIAN_DEV_PACKAGE_NAME dragd3d-dev)
 set(CPACK_DEBIAN_DEV_PACKAGE_DEPENDS
   "libtorch-dev, libeigen3-dev, libsuitesparse-dev, libcgal-dev, libtinyobjloader-dev, nlohmann-json3-dev, libspdlog-dev, libstb-dev")
 set(CPACK_DEBIAN_DEV_PACKAGE_SECTION libdevel)
+# python3-dragd3d: the Python module (python/CMakeLists.txt), when it is built. Depends: what the
+# extension links (dpkg-shlibdeps), the CLI's package of the same version and python3-torch,
+# whose torch must be the LibTorch the extension links.
+if(DRAGD3D_PYTHON_BUILT)
+  list(APPEND CPACK_COMPONENTS_ALL python)
+  set(CPACK_DEBIAN_PYTHON_PACKAGE_NAME python3-dragd3d)
+  set(CPACK_DEBIAN_PYTHON_PACKAGE_SHLIBDEPS ON)
+  set(CPACK_DEBIAN_PYTHON_PACKAGE_DEPENDS "dragd3d (= ${PROJECT_VERSION}), python3-torch, python3-numpy")
+  set(CPACK_DEBIAN_PYTHON_PACKAGE_SECTION python)
+endif()
 include(CPack)

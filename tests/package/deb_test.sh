@@ -33,3 +33,20 @@ ln -s "$data" "$work/edit/data"
 "$bin" edit "$work/edit/examples/elephant_trunk.json" --iterations 100 --out "$work/edit/out" --quiet
 test -f "$work/edit/out/elephant.off" || { ls "$work/edit/out"; exit 1; }
 echo "deb_test: example edit from the unpacked package OK"
+
+# python3-dragd3d (when the module is built): its Depends, and `import dragd3d` from the unpacked
+# package reporting the binary's version.
+pydeb="$work/packages/python3-dragd3d_${version}_amd64.deb"
+if grep -q 'CPACK_COMPONENTS_ALL.*python' "$build/CPackConfig.cmake"; then
+  test -f "$pydeb" || { echo "deb_test: no $pydeb; cpack made: $(ls "$work/packages")"; exit 1; }
+  pydepends=$(dpkg-deb -f "$pydeb" Depends)
+  echo "python3-dragd3d Depends: $pydepends"
+  for dep in "dragd3d (= $version)" python3-torch libtorch; do
+    grep -qF "$dep" <<<"$pydepends" || { echo "deb_test: python3-dragd3d's Depends lacks $dep"; exit 1; }
+  done
+  dpkg -x "$pydeb" "$work/pyroot"
+  site=$(cd "$work/pyroot" && ls -d usr/lib/python3*/dist-packages)
+  pyversion=$(cd "$work" && PYTHONPATH="$work/pyroot/$site" /usr/bin/python3 -c "import dragd3d; print(dragd3d.__version__)")
+  test "dragd3d $pyversion" = "$(head -1 "$work/version.txt")" || { echo "deb_test: module $pyversion != binary"; exit 1; }
+  echo "deb_test: import dragd3d from the unpacked python3-dragd3d OK ($pyversion)"
+fi
