@@ -41,6 +41,8 @@ string(REGEX MATCH "^[0-9]+\\.[0-9]+\\.[0-9]+" _torch_version "${Torch_VERSION}"
 if(NOT _torch_version)
   set(_torch_version "${Torch_VERSION}")
 endif()
+file(STRINGS ${PROJECT_SOURCE_DIR}/src/dragd3d/core/threads.h _spin REGEX "kOpenmpSpinCount = \"[0-9]+\"")
+string(REGEX REPLACE ".*\"([0-9]+)\".*" "\\1" _openmp_spin_count "${_spin}")
 configure_file(_build_info.py.in ${_pkg}/_build_info.py @ONLY)
 # The package's pure-Python files, copied into the build tree's package (re-copied when they change).
 file(GLOB _py_files CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/dragd3d/*)

@@ -32,6 +32,7 @@
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/error.h"
 #include "dragd3d/core/log.h"
+#include "dragd3d/core/threads.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/geometry/parallel.h"
 #include "dragd3d/job/arap_job.h"
@@ -581,6 +582,7 @@ PYBIND11_MODULE(_dragd3d, m) {
   m.def("_set_verbosity", &log::set_verbosity, py::arg("level"),
         "Library log level: 0 warnings only (the module's default), 1 info, 2 debug.");
   m.def("_threads", [] { return at::get_num_threads(); }, "LibTorch's CPU thread count.");
+  m.attr("_openmp_spin_count") = detail::kOpenmpSpinCount;
 
   py::class_<Mesh>(m, "Mesh", R"doc(A triangle mesh with what its file carries, in the file's vertex order.
 

@@ -12,9 +12,40 @@ over the same library as the ``dragd3d`` CLI, so an edit gives the CLI's vertice
 Errors are ``InvalidInput`` (a ValueError), ``IoError`` (an OSError), ``TopologyError``,
 ``SolverError`` and ``ModelLoadError``, all ``dragd3d.Error``, with the CLI's one-line messages.
 """
+import os as _os
 import re as _re
 
 from . import _build_info
+
+
+def _bounded_spin():
+    """The CLI's OpenMP wait policy (core/threads.h, DRAGD3D_OPENMP_BOUNDED_SPIN): at a fixed
+    thread count (DRAGD3D_ADAPTIVE_THREADS=0, or DRAGD3D_THREADS >= 2 without
+    DRAGD3D_ADAPTIVE_THREADS=1), unless the user set OMP_WAIT_POLICY or GOMP_SPINCOUNT, libgomp's
+    threads spin a bounded GOMP_SPINCOUNT before they block; a spinning pool on a core that
+    another process keeps busy stalls every parallel region (the 20k-face edit ran 7x slower).
+    libgomp reads it once, when it is loaded, so this works only when dragd3d is imported before
+    anything that loads libgomp (numpy with Debian's OpenMP OpenBLAS, torch): docs/python.md."""
+    env = _os.environ
+    if "OMP_WAIT_POLICY" in env or "GOMP_SPINCOUNT" in env:
+        return
+    adaptive = env.get("DRAGD3D_ADAPTIVE_THREADS")
+    try:
+        threads = int(env.get("DRAGD3D_THREADS", "0"))
+    except ValueError:
+        return  # the library reports the bad value
+    if not (adaptive == "0" or (threads >= 2 and adaptive != "1")):
+        return
+    try:
+        with open("/proc/self/maps") as maps:
+            if any("libgomp" in line for line in maps):
+                return  # too late: loaded with its own policy
+    except OSError:
+        return
+    env["GOMP_SPINCOUNT"] = _build_info.openmp_spin_count
+
+
+_bounded_spin()
 
 # The extension links the LibTorch it was built against; torch must be that one (its Python
 # types are what tensors cross as), and must be imported first.

@@ -1,6 +1,7 @@
 """The package: __version__ == `dragd3d --version`, the LibTorch check, docstrings, type stubs."""
 import ast
 import inspect
+import os
 import pathlib
 import subprocess
 import sys
@@ -55,3 +56,21 @@ def test_type_stubs_ship_and_cover_the_api():
         names = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
         missing = [n for n in module.__all__ if n != "__version__" and n not in names]
         assert not missing, (stub, missing)
+
+
+def spin_count_after(imports, **env):
+    base = {k: v for k, v in os.environ.items() if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY", "DRAGD3D_THREADS",
+                                                             "DRAGD3D_ADAPTIVE_THREADS")}
+    r = subprocess.run([sys.executable, "-c", f"{imports}; import os; print(os.environ.get('GOMP_SPINCOUNT'))"],
+                       capture_output=True, text=True, env={**base, **env}, check=True)
+    return r.stdout.strip()
+
+
+def test_the_clis_openmp_wait_policy_at_a_fixed_thread_count():
+    spin = dragd3d._dragd3d._openmp_spin_count
+    assert spin == "1000"
+    assert spin_count_after("import dragd3d", DRAGD3D_THREADS="2") == spin
+    assert spin_count_after("import dragd3d", DRAGD3D_ADAPTIVE_THREADS="0") == spin
+    assert spin_count_after("import dragd3d") == "None"  # adaptive threads keep libgomp's default
+    assert spin_count_after("import dragd3d", DRAGD3D_THREADS="2", GOMP_SPINCOUNT="7") == "7"
+    assert spin_count_after("import numpy, dragd3d", DRAGD3D_THREADS="2") == "None"  # libgomp already loaded
