@@ -47,12 +47,16 @@ def cli_seconds(binary, spec, iterations, out):
 
 
 def python_its(spec, iterations):
+    """Iterations per second of a loop of step() calls, and the share of its wall time that the
+    library's Edit::step took (its own "ms"; the rest is what the binding adds)."""
     e = dragd3d.Edit.from_spec(spec, iterations=iterations + 1)
     e.step()  # the first iteration allocates; the CLI's difference cancels it too
     t = time.perf_counter()
+    step_ms = 0.0
     for _ in range(iterations):
-        e.step()
-    return iterations / (time.perf_counter() - t)
+        step_ms += e.step()["ms"]
+    wall = time.perf_counter() - t
+    return iterations / wall, step_ms / 1e3 / wall
 
 
 def main():
@@ -78,16 +82,19 @@ def main():
           f"GOMP_SPINCOUNT={os.environ.get('GOMP_SPINCOUNT', '(unset)')}")
     del e
 
-    ratios, cli_rates, py_rates = [], [], []
+    ratios, cli_rates, py_rates, shares = [], [], [], []
     for rep in range(args.reps):
         t0 = cli_seconds(args.binary, spec_path, args.n0, str(work / "out0"))
         t1 = cli_seconds(args.binary, spec_path, args.n1, str(work / "out1"))
         cli_rate = (args.n1 - args.n0) / (t1 - t0)
-        py_rate = python_its(spec_path, args.n1 - args.n0)
+        py_rate, share = python_its(spec_path, args.n1 - args.n0)
         ratios.append(py_rate / cli_rate)
         cli_rates.append(cli_rate)
         py_rates.append(py_rate)
-        print(f"rep {rep}: CLI {cli_rate:.1f} it/s, Python Edit.step {py_rate:.1f} it/s, ratio {py_rate / cli_rate:.3f}")
+        shares.append(share)
+        print(f"rep {rep}: CLI {cli_rate:.1f} it/s, Python Edit.step {py_rate:.1f} it/s, ratio {py_rate / cli_rate:.3f}; "
+              f"Edit::step's share of the Python loop {share:.4f}")
+    print(f"Edit::step's share of the Python loop's wall time: median {statistics.median(shares):.4f}")
     print(f"Edit.step / CLI loop: median of the ratios {statistics.median(ratios):.3f}, ratio of the medians "
           f"{statistics.median(py_rates) / statistics.median(cli_rates):.3f} (CLI median {statistics.median(cli_rates):.1f} "
           f"it/s, Python median {statistics.median(py_rates):.1f} it/s)")

@@ -299,14 +299,17 @@ class PyEdit {
   // given, gets each log line and stops the loop by returning False. Returns the last line.
   py::object iterate(int64_t n, const py::object& callback) {
     py::object last = py::none();
-    for (int64_t i = 0; i < n && job_->edit().iteration() < job_->spec().iterations; ++i) {
+    for (int64_t i = 0; i < n; ++i) {
       json line;
       {
         py::gil_scoped_release release;
         std::lock_guard lock(mutex_);
-        job_->step({}, line);
-        lines_.push_back(line);
+        if (job_->edit().iteration() < job_->spec().iterations) {
+          job_->step({}, line);
+          lines_.push_back(line);
+        }
       }
+      if (line.is_null()) break;  // all iterations done
       last = terms_dict(line);
       if (!callback.is_none()) {
         const py::object r = callback(last);
@@ -319,13 +322,13 @@ class PyEdit {
 
   py::object step(int64_t n) {
     DRAGD3D_CHECK(n >= 1, "step: n = {} must be >= 1", n);
-    const int64_t left = job_->spec().iterations - job_->edit().iteration();
+    const int64_t left = job_->spec().iterations - iteration();
     DRAGD3D_CHECK(left > 0, "step: the edit has done all its {} iterations (raise `iterations`)", job_->spec().iterations);
     return iterate(n, py::none());
   }
 
   py::object run(const std::optional<int64_t>& iterations, const py::object& callback) {
-    const int64_t left = job_->spec().iterations - job_->edit().iteration();
+    const int64_t left = job_->spec().iterations - iteration();
     if (iterations) DRAGD3D_CHECK(*iterations >= 0, "run: iterations = {} must be >= 0", *iterations);
     return iterate(iterations ? std::min(*iterations, left) : left, callback);
   }
@@ -411,12 +414,22 @@ class PyEdit {
     write_text_atomic(out / "log.jsonl", log);
   }
 
-  int64_t iteration() const { return job_->edit().iteration(); }
+  int64_t iteration() {
+    py::gil_scoped_release release;
+    std::lock_guard lock(mutex_);
+    return job_->edit().iteration();
+  }
   int64_t iterations() const { return job_->spec().iterations; }
   py::object resolved_spec() const { return to_python(job_->resolved_json()); }
-  py::list log() const {
+  py::list log() {
+    std::vector<json> lines;
+    {
+      py::gil_scoped_release release;
+      std::lock_guard lock(mutex_);
+      lines = lines_;
+    }
     py::list l;
-    for (const json& line : lines_) l.append(to_python(line));
+    for (const json& line : lines) l.append(to_python(line));
     return l;
   }
   py::array_t<int64_t> roi_faces() const {
