@@ -122,3 +122,17 @@ def test_shapes_and_dtypes_name_the_argument():
         s.solve(torch.zeros(8, 3, dtype=torch.float64))
     with pytest.raises(dragd3d.InvalidInput, match=r"^V: expected a float32 or float64 tensor of shape \(9, 3\), got Long$"):
         s.jacobians(torch.zeros(9, 3, dtype=torch.int64))
+
+
+def test_unwritable_output_folder_is_the_clis_io_error(folder):
+    spec = folder / "spec.json"
+    spec.write_text(spec_with(GOOD, ', "iterations": 3'))
+    (folder / "file").write_text("x")
+    out = folder / "file" / "out"
+    message = cli_error("edit", spec, "--prior", "none", "--out", out)
+    assert message.startswith("output = ")
+    e = dragd3d.Edit.from_spec(spec, prior="none")
+    e.run()
+    with pytest.raises(dragd3d.IoError) as err:
+        e.save(out)
+    assert str(err.value) == message and isinstance(err.value, OSError)
