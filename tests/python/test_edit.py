@@ -147,6 +147,36 @@ def test_sigint_stops_after_one_iteration_and_the_edit_continues():
     assert elapsed < 20  # one iteration of a 3k-face edit, not the 100000
 
 
+SELF_SIGNAL = textwrap.dedent("""
+    import os, signal, sys, threading, dragd3d, numpy as np
+    sys.path.insert(0, {tests!r})
+    from conftest import grid
+    V, F = grid(40, 40)
+    e = dragd3d.Edit(V, F, handles=np.array([820]), targets=(V[820] + [0, 0, 0.2])[None, :], prior="none",
+                     iterations=100000)
+    sent = []
+    def interrupt():
+        while e.iteration < 20:  # reads wait for the current iteration: between two iterations
+            pass
+        sent.append(e.iteration)
+        os.kill(os.getpid(), signal.SIGINT)
+    threading.Thread(target=interrupt).start()
+    try:
+        e.run()
+    except KeyboardInterrupt:
+        print(sent[0], e.iteration, flush=True)
+""")
+
+
+def test_sigint_ends_the_run_after_the_current_iteration():
+    r = subprocess.run([sys.executable, "-c", SELF_SIGNAL.format(tests=str(pathlib.Path(__file__).parent))],
+                       capture_output=True, text=True, timeout=120)
+    sent, stopped = map(int, r.stdout.split())
+    # The signal came after `sent` iterations: the run ends there (it landed between two) or after
+    # the one iteration that was in progress.
+    assert sent >= 20 and sent <= stopped <= sent + 1, r.stdout
+
+
 def test_other_threads_run_while_it_iterates():
     V, F = grid(40, 40)
     e = dragd3d.Edit(V, F, handles=np.array([820]), targets=(V[820] + [0, 0, 0.2])[None, :], prior="none",
