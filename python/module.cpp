@@ -635,8 +635,8 @@ replaces them; write_mesh writes everything back.)doc")
                              "The file it was read from ('' if built in memory)")
       .def_property_readonly("format", [](const Mesh& s) { return std::string(mesh_format_name(s.source_format)); },
                              "The file's format: obj, ply, off, gltf, glb")
-      .def_property_readonly("num_vertices", &Mesh::num_vertices)
-      .def_property_readonly("num_faces", &Mesh::num_faces)
+      .def_property_readonly("num_vertices", &Mesh::num_vertices, "n")
+      .def_property_readonly("num_faces", &Mesh::num_faces, "m")
       .def("__repr__", [](const Mesh& s) {
         return fmt::format("<dragd3d.Mesh {} vertices, {} faces{}{}>", s.num_vertices(), s.num_faces(),
                            s.has_uvs() ? ", UVs" : "", s.materials.empty() ? "" : fmt::format(", {} materials", s.materials.size()));
@@ -679,12 +679,12 @@ distances in the normalised frame, up (0, -1, 0), image row 0 at the top.)doc")
            py::arg("elevation_deg") = 15.0, py::arg("azimuth_deg") = 0.0, py::arg("distance") = 3.0,
            py::arg("fov_deg") = 60.0, py::arg("resolution") = 512, py::arg("width") = py::none(),
            py::arg("height") = py::none())
-      .def_readwrite("elevation_deg", &Camera::elevation_deg)
-      .def_readwrite("azimuth_deg", &Camera::azimuth_deg)
-      .def_readwrite("distance", &Camera::distance)
-      .def_readwrite("fov_deg", &Camera::fov_deg)
-      .def_readwrite("width", &Camera::width)
-      .def_readwrite("height", &Camera::height)
+      .def_readwrite("elevation_deg", &Camera::elevation_deg, "degrees above the equator")
+      .def_readwrite("azimuth_deg", &Camera::azimuth_deg, "degrees about the up axis, 0 = the +z side")
+      .def_readwrite("distance", &Camera::distance, "eye distance from the origin, normalised frame")
+      .def_readwrite("fov_deg", &Camera::fov_deg, "vertical field of view, degrees")
+      .def_readwrite("width", &Camera::width, "image width, pixels")
+      .def_readwrite("height", &Camera::height, "image height, pixels")
       .def("view_projection", [](const Camera& c) {
         const Eigen::Matrix4d M = c.view_projection();
         return to_numpy(Eigen::MatrixXd(M));
@@ -707,17 +707,26 @@ distances in the normalised frame, up (0, -1, 0), image row 0 at the top.)doc")
       .def("step", &PyEdit::step, py::arg("n") = 1)
       .def("run", &PyEdit::run, py::arg("iterations") = py::none(), py::arg("callback") = py::none())
       .def("set_targets", &PyEdit::set_targets, py::arg("T"))
-      .def_property_readonly("vertices", &PyEdit::vertices)
-      .def_property_readonly("handle_positions", &PyEdit::handle_positions)
-      .def_property_readonly("iteration", &PyEdit::iteration)
-      .def_property_readonly("iterations", &PyEdit::iterations)
-      .def_property_readonly("resolved_spec", &PyEdit::resolved_spec)
-      .def_property_readonly("log", &PyEdit::log)
-      .def_property_readonly("region_faces", &PyEdit::roi_faces)
-      .def_property_readonly("mesh", &PyEdit::mesh)
-      .def("flipped_faces", &PyEdit::flipped_faces)
-      .def("evaluate", &PyEdit::evaluate)
-      .def("summary", &PyEdit::summary)
+      .def_property_readonly("vertices", &PyEdit::vertices,
+                             "(n, 3) float64: the whole mesh at the current parameters, the input's frame and units "
+                             "(vertices outside the region are the input's, bit for bit)")
+      .def_property_readonly("handle_positions", &PyEdit::handle_positions,
+                             "(k, 3) float64: the tracked handle points now, the input's frame")
+      .def_property_readonly("iteration", &PyEdit::iteration, "Iterations done")
+      .def_property_readonly("iterations", &PyEdit::iterations, "The spec's iteration count (where run() stops)")
+      .def_property_readonly("resolved_spec", &PyEdit::resolved_spec,
+                             "spec.resolved.json's content as a dict: every default filled in, handles as face + "
+                             "barycentric + target; Edit.from_spec of it repeats the run")
+      .def_property_readonly("log", &PyEdit::log, "The log.jsonl lines of the iterations done (list of dicts)")
+      .def_property_readonly("region_faces", &PyEdit::roi_faces,
+                             "(r,) int64: the region's face indices (empty: the whole mesh)")
+      .def_property_readonly("mesh", &PyEdit::mesh, "The input Mesh (what the spec's mesh file holds)")
+      .def("flipped_faces", &PyEdit::flipped_faces, "flipped_faces() -> int: region faces whose normal now points "
+           "against its rest normal")
+      .def("evaluate", &PyEdit::evaluate, "evaluate() -> dict: the loss terms at the current parameters, no step "
+           "(a log.jsonl line)")
+      .def("summary", &PyEdit::summary, "summary() -> dict: log.jsonl's final line for the state reached (losses, "
+           "handle error, flipped and region faces, partial)")
       .def("save", &PyEdit::save, py::arg("folder"), py::arg("renders") = true, py::arg("report") = true);
 
   m.def("_arap", &arap, py::arg("spec"), py::arg("overrides"), py::arg("V"), py::arg("F"), py::arg("method"),

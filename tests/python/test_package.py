@@ -41,8 +41,8 @@ def test_every_function_and_class_has_a_docstring():
     for obj in public(dragd3d) + public(dragd3d.torch):
         assert inspect.getdoc(obj), obj
         if inspect.isclass(obj) and not issubclass(obj, BaseException):
-            for name, member in vars(obj).items():
-                if not name.startswith("_") and callable(member):
+            for name, member in inspect.getmembers(obj):  # methods and properties, inherited ones too
+                if not name.startswith("_"):
                     assert inspect.getdoc(member), f"{obj.__name__}.{name}"
     for name in ("read_mesh", "write_mesh", "metrics", "arap"):
         assert "(n, 3)" in inspect.getdoc(getattr(dragd3d, name)) or "path" in inspect.getdoc(getattr(dragd3d, name))
