@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # One command for a fresh Debian 12 machine: installs every dependency from Debian's archive,
-# extracts the CGAL demo meshes to data/, installs the editor's npm packages (web/), builds the dragd3d binary and the
-# Python module build/python/dragd3d/ (Release; only what they need:
-# scripts/test.sh builds the tests and benchmarks) and runs an example edit. Prints each phase's
+# extracts the CGAL demo meshes to data/, installs the editor's npm packages (web/), builds the dragd3d binary, the
+# Python module build/python/dragd3d/ and the Blender add-on build/blender/dragd3d_blender.zip (Release; only
+# what they need: scripts/test.sh builds the tests and benchmarks) and runs an example edit. Prints each phase's
 # wall time at the end. Compiles through ccache (installed here), so a rebuild is quick.
 #   scripts/setup.sh                everything
 #   scripts/setup.sh --no-example   skip the example edit
