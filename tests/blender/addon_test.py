@@ -27,6 +27,9 @@ from array import array
 import bpy
 from mathutils import Matrix, Vector
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from blender_scene import add_mesh_object, install_addon  # noqa: E402
+
 argv = sys.argv[sys.argv.index("--") + 1:]
 ARGS = dict(zip(argv[0::2], argv[1::2]))
 OUT = ARGS["--out"]
@@ -45,10 +48,8 @@ def check(cond, message):
 
 # -- set-up -------------------------------------------------------------------------------------
 def enable_addon():
-    bpy.ops.preferences.addon_install(filepath=ARGS["--zip"], overwrite=True)
-    bpy.ops.preferences.addon_enable(module="dragd3d_blender")
+    install_addon(ARGS["--zip"], BINARY)
     prefs = bpy.context.preferences.addons["dragd3d_blender"].preferences
-    prefs.binary = BINARY
     # A window's undo stack starts with the loaded file's step; background Blender's starts empty.
     bpy.ops.ed.undo_push(message="DragD3D test: start")
     import dragd3d_blender
@@ -57,43 +58,8 @@ def enable_addon():
     return prefs
 
 
-def read_off(path):
-    words = []
-    with open(path) as f:
-        for line in f:
-            line = line.split("#", 1)[0]
-            words.extend(line.split())
-    check(words[0].endswith("OFF"), f"{path}: not an OFF file")
-    nv, nf = int(words[1]), int(words[2])
-    pos = 4
-    verts = []
-    for _ in range(nv):
-        verts.append(tuple(float(w) for w in words[pos:pos + 3]))
-        pos += 3
-    faces = []
-    for _ in range(nf):
-        k = int(words[pos])
-        faces.append(tuple(int(w) for w in words[pos + 1:pos + 1 + k]))
-        pos += 1 + k
-        # OFF faces may carry a colour after the indices; CGAL's quad meshes do not.
-    return verts, faces
-
-
 def make_object(name, off, matrix=None):
-    verts, faces = read_off(os.path.join(DATA, off))
-    mesh = bpy.data.meshes.new(name)
-    mesh.from_pydata(verts, [], faces)
-    mesh.update()
-    obj = bpy.data.objects.new(name, mesh)
-    bpy.context.scene.collection.objects.link(obj)
-    if matrix is not None:
-        obj.matrix_world = matrix
-    for o in bpy.context.view_layer.objects:
-        o.select_set(False)
-    obj.select_set(True)
-    bpy.context.view_layer.objects.active = obj
-    bpy.context.view_layer.update()
-    return obj
+    return add_mesh_object(name, os.path.join(DATA, off), matrix)
 
 
 def coords(seq):

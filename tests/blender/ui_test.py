@@ -12,24 +12,12 @@ import time
 import bpy
 from mathutils import Vector
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from blender_scene import add_mesh_object, clear_objects, install_addon  # noqa: E402
+
 argv = sys.argv[sys.argv.index("--") + 1:]
 ARGS = dict(zip(argv[0::2], argv[1::2]))
 DEADLINE = time.monotonic() + float(ARGS.get("--limit", "240"))
-
-
-def read_off(path):
-    words = []
-    with open(path) as f:
-        for line in f:
-            words.extend(line.split("#", 1)[0].split())
-    nv, nf = int(words[1]), int(words[2])
-    verts = [tuple(float(w) for w in words[4 + 3 * i:7 + 3 * i]) for i in range(nv)]
-    pos, faces = 4 + 3 * nv, []
-    for _ in range(nf):
-        k = int(words[pos])
-        faces.append(tuple(int(w) for w in words[pos + 1:pos + 1 + k]))
-        pos += 1 + k
-    return verts, faces
 
 
 def fail(message):
@@ -44,18 +32,10 @@ def setup():
     w = bpy.context.window_manager.windows[0]
     w.event_simulate(type="ESC", value="PRESS", x=w.width // 2, y=w.height // 2)  # the splash
     w.event_simulate(type="ESC", value="RELEASE", x=w.width // 2, y=w.height // 2)
-    bpy.ops.preferences.addon_install(filepath=ARGS["--zip"], overwrite=True)
-    bpy.ops.preferences.addon_enable(module="dragd3d_blender")
-    bpy.context.preferences.addons["dragd3d_blender"].preferences.binary = ARGS["--binary"]
-    for o in list(bpy.data.objects):
-        bpy.data.objects.remove(o)
-    verts, faces = read_off(os.path.join(ARGS["--data"], "elephant.off"))
-    mesh = bpy.data.meshes.new("elephant")
-    mesh.from_pydata(verts, [], faces)
-    obj = bpy.data.objects.new("elephant", mesh)
-    bpy.context.scene.collection.objects.link(obj)
-    bpy.context.view_layer.objects.active = obj
-    obj.select_set(True)
+    install_addon(ARGS["--zip"], ARGS["--binary"])
+    clear_objects()
+    obj = add_mesh_object("elephant", os.path.join(ARGS["--data"], "elephant.off"))
+    mesh = obj.data
     n = len(mesh.vertices)
     tip = max(range(n), key=lambda i: mesh.vertices[i].co.x)
     p = mesh.vertices[tip].co.copy()
