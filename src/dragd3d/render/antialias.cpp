@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "dragd3d/render/op_checks.h"
+#include "dragd3d/render/tensor_backend.h"
 
 namespace dragd3d {
 
@@ -437,7 +438,7 @@ at::Tensor edge_records(const at::Tensor& tri, const at::Tensor& neighbors) {
 namespace {
 
 at::Tensor antialias_impl(const at::Tensor& color, const at::Tensor& rast, const at::Tensor& clip, const at::Tensor& tri,
-                          const at::Tensor& neighbors, const at::Tensor& edges, bool cull) {
+                          const at::Tensor& neighbors, const at::Tensor& edges, bool cull, RenderBackend backend) {
   detail::check_shape("antialias", "rast", rast, {-1, -1, -1, 4}, "[B, H, W, 4]");
   detail::check_floating("antialias", "rast", rast);
   detail::check_shape("antialias", "color", color, {rast.size(0), rast.size(1), rast.size(2), -1}, "[B, H, W, C]");
@@ -446,7 +447,19 @@ at::Tensor antialias_impl(const at::Tensor& color, const at::Tensor& rast, const
   detail::check_shape("antialias", "neighbors", neighbors, {tri.size(0), 3}, "[F, 3]");
   detail::check_same("antialias", "color", color, rast, "rast");
   detail::check_same("antialias", "clip", clip, rast, "rast");
-  DRAGD3D_CHECK(rast.device().is_cpu(), "antialias: only the CPU implementation exists, got {}", rast.device().str());
+  if (detail::use_tensor_backend(backend, rast.device().is_cpu(), "antialias", rast.device().str())) {
+    const at::Tensor tri64 = tri.to(rast.device(), at::kLong).contiguous();
+    const at::Tensor nb64 = neighbors.to(rast.device(), at::kLong).contiguous();
+    if (tri64.numel() > 0) {  // the walk indexes screen positions and faces by these
+      const int64_t lo = tri64.min().item<int64_t>(), hi = tri64.max().item<int64_t>();
+      DRAGD3D_CHECK(lo >= 0 && hi < clip.size(1), "antialias: tri indexes vertex {} but clip has {} vertices",
+                    lo < 0 ? lo : hi, clip.size(1));
+      const int64_t nlo = nb64.min().item<int64_t>(), nhi = nb64.max().item<int64_t>();
+      DRAGD3D_CHECK(nlo >= -1 && nhi < tri.size(0), "antialias: neighbors holds {}, not a face index or -1",
+                    nlo < -1 ? nlo : nhi);
+    }
+    return detail::antialias_tensor(color.contiguous(), rast.detach().contiguous(), clip.contiguous(), tri64, nb64);
+  }
   detail::check_shape("antialias", "edges", edges, {-1, 4}, "[E, 4]");
   if (edges.numel() > 0) {  // the culling indexes screen positions by these
     const at::Tensor e = edges.to(at::kLong);
@@ -464,15 +477,19 @@ at::Tensor antialias_impl(const at::Tensor& color, const at::Tensor& rast, const
 }  // namespace
 
 at::Tensor antialias(const at::Tensor& color, const at::Tensor& rast, const at::Tensor& clip, const at::Tensor& tri,
-                     const at::Tensor& neighbors, const at::Tensor& edges) {
-  return antialias_impl(color, rast, clip, tri, neighbors, edges.defined() ? edges : edge_records(tri, neighbors), true);
+                     const at::Tensor& neighbors, const at::Tensor& edges, RenderBackend backend) {
+  if (detail::use_tensor_backend(backend, rast.defined() && rast.device().is_cpu(), "antialias",
+                                 rast.defined() ? rast.device().str() : "undefined"))
+    return antialias_impl(color, rast, clip, tri, neighbors, at::Tensor(), true, RenderBackend::Tensor);
+  return antialias_impl(color, rast, clip, tri, neighbors, edges.defined() ? edges : edge_records(tri, neighbors), true,
+                        RenderBackend::Cpu);
 }
 
 namespace detail {
 
 at::Tensor antialias_every_pair(const at::Tensor& color, const at::Tensor& rast, const at::Tensor& clip,
                                 const at::Tensor& tri, const at::Tensor& neighbors) {
-  return antialias_impl(color, rast, clip, tri, neighbors, at::empty({0, 4}, at::kLong), false);
+  return antialias_impl(color, rast, clip, tri, neighbors, at::empty({0, 4}, at::kLong), false, RenderBackend::Cpu);
 }
 
 }  // namespace detail

@@ -22,6 +22,8 @@
 
 #include <ATen/core/Tensor.h>
 
+#include "dragd3d/render/render_backend.h"
+
 namespace dragd3d {
 
 /// For each face and each edge k (the edge opposite corner k, from corner k+1 to corner k+2),
@@ -37,10 +39,12 @@ at::Tensor edge_records(const at::Tensor& tri, const at::Tensor& neighbors);
 /// Antialiases `color` [B, H, W, C] (already composited over the background) given `rast`
 /// [B, H, W, 4] from rasterize(), `clip` [B, V, 4], `tri` [F, 3], `neighbors` [F, 3] from
 /// edge_neighbors() and `edges` from edge_records() (computed here when undefined; pass them to
-/// render a mesh often). Returns [B, H, W, C]. Differentiable w.r.t. color and clip.
+/// render a mesh often; the tensor backend does not cull and needs none). Returns [B, H, W, C].
+/// Differentiable w.r.t. color and clip. `backend`: render_backend.h (antialias_tensor.cpp).
 /// \throw InvalidInput on wrong shapes, dtypes or devices.
 at::Tensor antialias(const at::Tensor& color, const at::Tensor& rast, const at::Tensor& clip, const at::Tensor& tri,
-                     const at::Tensor& neighbors, const at::Tensor& edges = {});
+                     const at::Tensor& neighbors, const at::Tensor& edges = {},
+                     RenderBackend backend = RenderBackend::Auto);
 
 namespace detail {
 

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "dragd3d/render/op_checks.h"
+#include "dragd3d/render/tensor_backend.h"
 
 namespace dragd3d {
 
@@ -126,7 +127,7 @@ class InterpolateFunction : public torch::autograd::Function<InterpolateFunction
 
 }  // namespace
 
-at::Tensor interpolate(const at::Tensor& attr, const at::Tensor& rast, const at::Tensor& tri) {
+at::Tensor interpolate(const at::Tensor& attr, const at::Tensor& rast, const at::Tensor& tri, RenderBackend backend) {
   detail::check_shape("interpolate", "rast", rast, {-1, -1, -1, 4}, "[B, H, W, 4]");
   detail::check_floating("interpolate", "rast", rast);
   DRAGD3D_CHECK(attr.defined() && (attr.dim() == 2 || attr.dim() == 3),
@@ -134,17 +135,17 @@ at::Tensor interpolate(const at::Tensor& attr, const at::Tensor& rast, const at:
                 attr.defined() ? detail::shape_str(attr) : std::string("undefined"));
   detail::check_same("interpolate", "attr", attr, rast, "rast");
   detail::check_shape("interpolate", "tri", tri, {-1, 3}, "[F, 3]");
-  DRAGD3D_CHECK(rast.device().is_cpu(), "interpolate: only the CPU implementation exists, got {}",
-                rast.device().str());
+  const bool tensor = detail::use_tensor_backend(backend, rast.device().is_cpu(), "interpolate", rast.device().str());
   at::Tensor a = attr.dim() == 2 ? attr.unsqueeze(0) : attr;
   DRAGD3D_CHECK(a.size(0) == 1 || a.size(0) == rast.size(0), "interpolate: attr has {} views but rast has {}",
                 a.size(0), rast.size(0));
-  at::Tensor tri64 = tri.to(at::kLong).contiguous();
+  at::Tensor tri64 = tri.to(rast.device(), at::kLong).contiguous();
   if (tri64.numel() > 0) {
     const int64_t lo = tri64.min().item<int64_t>(), hi = tri64.max().item<int64_t>();
     DRAGD3D_CHECK(lo >= 0 && hi < a.size(1), "interpolate: tri indexes attribute {} but attr has {} rows",
                   lo < 0 ? lo : hi, a.size(1));
   }
+  if (tensor) return detail::interpolate_tensor(a.contiguous(), rast.contiguous(), tri64);
   return InterpolateFunction::apply(a.contiguous(), rast.contiguous(), tri64);
 }
 

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "dragd3d/render/op_checks.h"
+#include "dragd3d/render/tensor_backend.h"
 
 namespace dragd3d {
 
@@ -118,17 +119,18 @@ class VertexNormalsFunction : public torch::autograd::Function<VertexNormalsFunc
 
 }  // namespace
 
-at::Tensor vertex_normals(const at::Tensor& V, const at::Tensor& F) {
+at::Tensor vertex_normals(const at::Tensor& V, const at::Tensor& F, RenderBackend backend) {
   detail::check_shape("vertex_normals", "V", V, {-1, 3}, "[n, 3]");
   detail::check_floating("vertex_normals", "V", V);
   detail::check_shape("vertex_normals", "F", F, {-1, 3}, "[m, 3]");
-  DRAGD3D_CHECK(V.device().is_cpu(), "vertex_normals: only the CPU implementation exists, got {}", V.device().str());
-  const at::Tensor F64 = F.to(at::kCPU, at::kLong).contiguous();
+  const bool tensor = detail::use_tensor_backend(backend, V.device().is_cpu(), "vertex_normals", V.device().str());
+  const at::Tensor F64 = F.to(V.device(), at::kLong).contiguous();
   if (F64.numel() > 0) {
     const int64_t lo = F64.min().item<int64_t>(), hi = F64.max().item<int64_t>();
     DRAGD3D_CHECK(lo >= 0 && hi < V.size(0), "vertex_normals: F indexes vertex {} but V has {} rows",
                   lo < 0 ? lo : hi, V.size(0));
   }
+  if (tensor) return detail::vertex_normals_tensor(V.contiguous(), F64);
   return VertexNormalsFunction::apply(V.contiguous(), F64);
 }
 

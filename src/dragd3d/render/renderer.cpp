@@ -194,14 +194,27 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
   const at::Tensor& V = mesh.V;
   const at::Tensor F = mesh.F.to(at::kLong);
 
+  const auto dev = V.device();
+  const RenderBackend be = options.backend;
+
   RenderResult r;
-  r.clip = transform_to_clip(V, camera_matrices(cameras, dtype));
-  r.rast = rasterize(r.clip, F, H, W);
+  r.clip = transform_to_clip(V, camera_matrices(cameras, dtype).to(dev));
+  const bool on_host = dev.is_cpu() || options.rasterizer == Rasterizer::Cpu ||
+                       (options.rasterizer == Rasterizer::Auto && !(dev.is_cuda() && rasterize_has_cuda()));
+  if (options.rasterizer == Rasterizer::Cuda)
+    DRAGD3D_CHECK(dev.is_cuda() && rasterize_has_cuda(),
+                  "render: rasterizer cuda needs CUDA tensors and a build with DRAGD3D_CUDA (got {}{}); use rasterizer "
+                  "cpu or auto",
+                  dev.str(), rasterize_has_cuda() ? "" : ", built without it");
+  // The host rasteriser next to a device: clip comes to the host, the buffer goes back; both
+  // copies are differentiable, so the barycentrics' gradient returns the same way.
+  r.rast = on_host && !dev.is_cpu() ? rasterize(r.clip.to(at::kCPU), F.to(at::kCPU), H, W).to(dev)
+                                    : rasterize(r.clip, F.to(dev), H, W);
 
   SurfaceAttributes surface;
   surface.positions = V;
   if (options.smooth_normals) {
-    surface.normals = vertex_normals(V, F);
+    surface.normals = vertex_normals(V, F, be);
   } else {
     const at::Tensor v0 = V.index_select(0, F.select(1, 0)), v1 = V.index_select(0, F.select(1, 1)),
                      v2 = V.index_select(0, F.select(1, 2));
@@ -223,7 +236,7 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
     } else {
       const at::Tensor face_id = (r.rast.select(3, 3).detach().to(at::kLong) - 1).clamp_min(0).reshape({-1});
       surface.albedo = fa.index_select(0, face_id).reshape({B, H, W, 3}) *
-                       interpolate(mesh.vertex_colors.to(dtype), r.rast, F);
+                       interpolate(mesh.vertex_colors.to(dtype), r.rast, F, be);
       surface.albedo_source = AlbedoSource::Pixel;
     }
   } else {
@@ -246,13 +259,13 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
       face_layer = mesh.face_textured.scalar_type() == at::kBool ? mesh.face_textured.to(at::kLong) - 1  // true: 0
                                                                   : mesh.face_textured.to(at::kLong);
     }
-    face_layer = face_layer.to(at::kCPU);
+    face_layer = face_layer.to(dev);
     const at::Tensor covered = r.rast.select(3, 3).detach() != 0;
     const at::Tensor face_id = (r.rast.select(3, 3).detach().to(at::kLong) - 1).clamp_min(0);
     const at::Tensor pixel_layer = at::where(covered, face_layer.index_select(0, face_id.reshape({-1})).reshape(face_id.sizes()),
                                              at::full({}, -1, at::kLong));
-    const at::Tensor uv = interpolate(mesh.UV.to(dtype), r.rast, mesh.FUV.to(at::kLong));
-    at::Tensor albedo = texture_sample(textures, pixel_layer, uv, options.wrap);
+    const at::Tensor uv = interpolate(mesh.UV.to(dtype), r.rast, mesh.FUV.to(at::kLong), be);
+    at::Tensor albedo = texture_sample(textures, pixel_layer, uv, options.wrap, be);
     const at::Tensor flat_id = face_id.reshape({-1});
     if (mesh.texture_factor.defined()) {
       detail::check_shape("render", "mesh.texture_factor", mesh.texture_factor, {m, 3}, "[m, 3]");
@@ -262,7 +275,7 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
       const at::Tensor other = mesh.face_albedo.to(dtype).index_select(0, flat_id).reshape({B, H, W, 3});
       albedo = at::where((pixel_layer >= 0).unsqueeze(3), albedo, other);
     }
-    if (use_vertex_colors) albedo = albedo * interpolate(mesh.vertex_colors.to(dtype), r.rast, F);
+    if (use_vertex_colors) albedo = albedo * interpolate(mesh.vertex_colors.to(dtype), r.rast, F, be);
     surface.albedo = albedo;
     surface.albedo_source = AlbedoSource::Pixel;
   }
@@ -278,12 +291,12 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
   sp.two_sided = options.two_sided_lighting;
   for (int c = 0; c < 3; ++c)
     sp.background[static_cast<size_t>(c)] = srgb_to_linear(options.background[static_cast<size_t>(c)]);
-  at::Tensor color = shade(surface, F, r.rast, light, sp);
+  at::Tensor color = shade(surface, F, r.rast, light, sp, be);
   if (options.antialias) {
     const at::Tensor nb = mesh.neighbors.defined() ? mesh.neighbors : edge_neighbors(F);
-    color = antialias(color, r.rast, r.clip, F, nb, mesh.neighbors.defined() ? mesh.edges : at::Tensor());
+    color = antialias(color, r.rast, r.clip, F, nb, mesh.neighbors.defined() ? mesh.edges : at::Tensor(), be);
   }
-  r.image = options.srgb ? linear_to_srgb(color) : color;
+  r.image = options.srgb ? linear_to_srgb(color, be) : color;
   return r;
 }
 

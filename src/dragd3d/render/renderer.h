@@ -12,13 +12,15 @@
 #include <vector>
 
 #include "dragd3d/render/camera.h"
+#include "dragd3d/render/render_backend.h"
 #include "dragd3d/render/texture.h"
 
 namespace dragd3d {
 
 struct Mesh;
 
-/// What the renderer needs of a mesh, as tensors (CPU; float32 or float64 = V's dtype).
+/// What the renderer needs of a mesh, as tensors (on one device, e.g. the prior's GPU; float32 or
+/// float64 = V's dtype; texture_layout may stay on the CPU).
 ///
 /// The albedo of a face (linear RGB) is
 ///   textured face:   texture_k(uv) · texture_factor[f]    (k = the face's layer)
@@ -70,6 +72,12 @@ struct RenderOptions {
   bool srgb = true;           ///< encode the output to sRGB (else linear, unclamped)
   bool smooth_normals = true; ///< area-weighted vertex normals (else per-face normals)
   TextureWrap wrap = TextureWrap::Repeat;
+  /// The implementation of the operators after the rasteriser (render_backend.h): Auto = the CPU
+  /// kernels for CPU tensors, the tensor backend on any other device.
+  RenderBackend backend = RenderBackend::Auto;
+  /// Auto: the CUDA kernel for CUDA tensors where built (DRAGD3D_CUDA), else the host's; Cpu: on
+  /// the host, only the [B, H, W, 4] buffer (and its gradient) crossing to the device.
+  Rasterizer rasterizer = Rasterizer::Auto;
 };
 
 /// Everything one render produces, for overlays and tests.
@@ -81,8 +89,9 @@ struct RenderResult {
 
 /// Renders `mesh` from every camera (all cameras must share width and height).
 /// Differentiable w.r.t. mesh.V (through barycentrics, normals, lighting and silhouettes) and
-/// mesh.texture (every layer of a texture array). \throw InvalidInput on an empty camera list, differing image sizes or bad mesh
-/// tensors.
+/// mesh.texture (every layer of a texture array). Runs on mesh.V's device (the cameras' matrices
+/// and lights go there). \throw InvalidInput on an empty camera list, differing image sizes, bad
+/// mesh tensors, or options.rasterizer Cuda where the tensors or the build have no CUDA.
 RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& cameras, const RenderOptions& options = {});
 
 /// render_full(...).image: [B, H, W, 3].

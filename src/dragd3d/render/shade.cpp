@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "dragd3d/render/op_checks.h"
+#include "dragd3d/render/tensor_backend.h"
 
 namespace dragd3d {
 
@@ -356,7 +357,7 @@ class SrgbFunction : public torch::autograd::Function<SrgbFunction> {
 }  // namespace
 
 at::Tensor shade(const SurfaceAttributes& surface, const at::Tensor& tri, const at::Tensor& rast,
-                 const at::Tensor& light, const ShadeParams& params) {
+                 const at::Tensor& light, const ShadeParams& params, RenderBackend backend) {
   detail::check_shape("shade", "rast", rast, {-1, -1, -1, 4}, "[B, H, W, 4]");
   detail::check_floating("shade", "rast", rast);
   const int64_t B = rast.size(0), H = rast.size(1), W = rast.size(2);
@@ -378,13 +379,20 @@ at::Tensor shade(const SurfaceAttributes& surface, const at::Tensor& tri, const 
   detail::check_same("shade", "positions", surface.positions, rast, "rast");
   detail::check_same("shade", "normals", surface.normals, rast, "rast");
   detail::check_same("shade", "albedo", surface.albedo, rast, "rast");
-  DRAGD3D_CHECK(rast.device().is_cpu(), "shade: only the CPU implementation exists, got {}", rast.device().str());
+  const bool tensor = detail::use_tensor_backend(backend, rast.device().is_cpu(), "shade", rast.device().str());
   DRAGD3D_CHECK(tri.scalar_type() == at::kInt || tri.scalar_type() == at::kLong,
                 "shade: tri must be int32 or int64, got {}", std::string(c10::toString(tri.scalar_type())));
-  const at::Tensor tri64 = tri.to(at::kLong).contiguous();
+  const at::Tensor tri64 = tri.to(rast.device(), at::kLong).contiguous();
   if (m > 0) {
     const int64_t lo = tri64.min().item<int64_t>(), hi = tri64.max().item<int64_t>();
     DRAGD3D_CHECK(lo >= 0 && hi < n, "shade: tri indexes vertex {} but positions has {} rows", lo < 0 ? lo : hi, n);
+  }
+  if (tensor) {
+    SurfaceAttributes s = surface;
+    s.positions = s.positions.contiguous();
+    s.normals = s.normals.contiguous();
+    s.albedo = s.albedo.contiguous();
+    return detail::shade_tensor(s, tri64, rast.contiguous(), light.detach(), params);
   }
   return ShadeFunction::apply(surface.positions.contiguous(), surface.normals.contiguous(),
                               surface.albedo.contiguous(), rast.contiguous(), tri64,
@@ -392,10 +400,11 @@ at::Tensor shade(const SurfaceAttributes& surface, const at::Tensor& tri, const 
                               surface.normals_per_face ? 1 : 0, static_cast<int64_t>(surface.albedo_source));
 }
 
-at::Tensor linear_to_srgb(const at::Tensor& linear) {
+at::Tensor linear_to_srgb(const at::Tensor& linear, RenderBackend backend) {
   DRAGD3D_CHECK(linear.defined(), "linear_to_srgb: input is undefined");
   detail::check_floating("linear_to_srgb", "input", linear);
-  DRAGD3D_CHECK(linear.device().is_cpu(), "linear_to_srgb: only the CPU implementation exists");
+  if (detail::use_tensor_backend(backend, linear.device().is_cpu(), "linear_to_srgb", linear.device().str()))
+    return detail::linear_to_srgb_tensor(linear);
   return SrgbFunction::apply(linear.contiguous());
 }
 

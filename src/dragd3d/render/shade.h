@@ -14,6 +14,8 @@
 #include <array>
 #include <vector>
 
+#include "dragd3d/render/render_backend.h"
+
 namespace dragd3d {
 
 struct ShadeParams {
@@ -41,14 +43,15 @@ struct SurfaceAttributes {
 /// `rast` shows there, at its barycentrics. `tri` [m, 3] int64 vertex indices; `rast`
 /// [B, H, W, 4] from rasterize(); `light` [B, 3] the light (eye) position per view, no gradient.
 /// Returns linear RGB [B, H, W, 3]; background pixels get params.background. Differentiable
-/// w.r.t. the positions, normals and albedo and w.r.t. rast's barycentrics (u, v).
+/// w.r.t. the positions, normals and albedo and w.r.t. rast's barycentrics (u, v). `backend`:
+/// render_backend.h (`light` may stay on the CPU for either).
 /// \throw InvalidInput on wrong shapes, dtypes or devices, or a face index out of range.
 at::Tensor shade(const SurfaceAttributes& surface, const at::Tensor& tri, const at::Tensor& rast,
-                 const at::Tensor& light, const ShadeParams& params);
+                 const at::Tensor& light, const ShadeParams& params, RenderBackend backend = RenderBackend::Auto);
 
 /// sRGB encoding (IEC 61966-2-1) of linear values clamped to [0, 1]; any shape. The gradient is 0
-/// where the input is clamped.
-at::Tensor linear_to_srgb(const at::Tensor& linear);
+/// where the input is clamped. `backend`: render_backend.h.
+at::Tensor linear_to_srgb(const at::Tensor& linear, RenderBackend backend = RenderBackend::Auto);
 
 /// sRGB decoding to linear (not differentiable; for textures and colours on load); any shape.
 at::Tensor srgb_to_linear(const at::Tensor& srgb);

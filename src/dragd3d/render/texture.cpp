@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "dragd3d/render/op_checks.h"
+#include "dragd3d/render/tensor_backend.h"
 
 namespace dragd3d {
 
@@ -222,12 +223,12 @@ TextureArray pack_textures(const std::vector<at::Tensor>& textures) {
 }
 
 at::Tensor texture_sample(const TextureArray& textures, const at::Tensor& layer, const at::Tensor& uv,
-                          TextureWrap wrap) {
+                          TextureWrap wrap, RenderBackend backend) {
   const at::Tensor& texels = textures.texels;
   detail::check_shape("texture_sample", "texels", texels, {-1, -1}, "[T, C]");
   detail::check_floating("texture_sample", "texels", texels);
-  DRAGD3D_CHECK(texels.device().is_cpu(), "texture_sample: only the CPU implementation exists, got {}",
-                texels.device().str());
+  const bool tensor =
+      detail::use_tensor_backend(backend, texels.device().is_cpu(), "texture_sample", texels.device().str());
   detail::check_shape("texture_sample", "layout", textures.layout, {-1, 3}, "[K, 3] (height, width, offset)");
   DRAGD3D_CHECK(textures.layout.scalar_type() == at::kLong, "texture_sample: layout must be int64");
   const std::vector<Layer> layers = read_layout(textures.layout);
@@ -240,34 +241,36 @@ at::Tensor texture_sample(const TextureArray& textures, const at::Tensor& layer,
   detail::check_shape("texture_sample", "uv", uv, {-1, -1, -1, 2}, "[B, H, W, 2]");
   detail::check_same("texture_sample", "uv", uv, texels, "texels");
   detail::check_shape("texture_sample", "layer", layer, {uv.size(0), uv.size(1), uv.size(2)}, "[B, H, W]");
-  const at::Tensor l = layer.to(at::kCPU).to(at::kLong).contiguous();
+  const at::Tensor l = layer.to(tensor ? texels.device() : at::Device(at::kCPU), at::kLong).contiguous();
   if (l.numel() > 0) {
     const int64_t lo = l.min().item<int64_t>(), hi = l.max().item<int64_t>();
     DRAGD3D_CHECK(lo >= -1 && hi < static_cast<int64_t>(layers.size()),
                   "texture_sample: layer index {} is outside -1..{}", lo < -1 ? lo : hi, layers.size() - 1);
   }
+  if (tensor)
+    return detail::texture_sample_tensor(texels.contiguous(), textures.layout.to(at::kCPU), l, uv.contiguous(),
+                                         wrap == TextureWrap::Repeat);
   return TextureFunction::apply(texels.contiguous(), uv.contiguous(), textures.layout.to(at::kCPU), l,
                                 wrap == TextureWrap::Repeat);
 }
 
-at::Tensor texture_sample(const at::Tensor& texture, const at::Tensor& uv, const at::Tensor& rast, TextureWrap wrap) {
+at::Tensor texture_sample(const at::Tensor& texture, const at::Tensor& uv, const at::Tensor& rast, TextureWrap wrap,
+                          RenderBackend backend) {
   detail::check_shape("texture_sample", "texture", texture, {-1, -1, -1}, "[Ht, Wt, C]");
   detail::check_floating("texture_sample", "texture", texture);
   DRAGD3D_CHECK(texture.size(0) > 0 && texture.size(1) > 0 && texture.size(2) > 0,
                 "texture_sample: texture must be non-empty, got {}", detail::shape_str(texture));
   detail::check_shape("texture_sample", "uv", uv, {-1, -1, -1, 2}, "[B, H, W, 2]");
   detail::check_same("texture_sample", "uv", uv, texture, "texture");
-  DRAGD3D_CHECK(texture.device().is_cpu(), "texture_sample: only the CPU implementation exists, got {}",
-                texture.device().str());
   at::Tensor layer;
   if (rast.defined()) {
     detail::check_shape("texture_sample", "rast", rast, {uv.size(0), uv.size(1), uv.size(2), 4}, "[B, H, W, 4]");
     detail::check_same("texture_sample", "rast", rast, texture, "texture");
     layer = (rast.detach().select(3, 3) != 0).to(at::kLong) - 1;  // 0 on the mesh, −1 on the background
   } else {
-    layer = at::zeros({uv.size(0), uv.size(1), uv.size(2)}, at::kLong);
+    layer = at::zeros({uv.size(0), uv.size(1), uv.size(2)}, at::TensorOptions().dtype(at::kLong).device(uv.device()));
   }
-  return texture_sample(pack_textures({texture}), layer, uv, wrap);
+  return texture_sample(pack_textures({texture}), layer, uv, wrap, backend);
 }
 
 }  // namespace dragd3d

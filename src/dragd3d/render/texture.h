@@ -9,6 +9,8 @@
 
 #include <vector>
 
+#include "dragd3d/render/render_backend.h"
+
 namespace dragd3d {
 
 /// What happens outside [0, 1]²: Repeat (OpenGL GL_REPEAT, the OBJ/MTL default) or Clamp
@@ -19,10 +21,10 @@ enum class TextureWrap { Repeat, Clamp };
 /// (background) get 0. `rast` [B, H, W, 4] from rasterize() (only its face id is read), or an
 /// undefined tensor to sample every pixel. Returns [B, H, W, C] of texture's dtype.
 /// Differentiable w.r.t. texture and uv (the uv gradient is the bilinear patch's slope; it is
-/// zero across a clamped border).
+/// zero across a clamped border). `backend`: render_backend.h.
 /// \throw InvalidInput on wrong shapes, dtypes or devices.
 at::Tensor texture_sample(const at::Tensor& texture, const at::Tensor& uv, const at::Tensor& rast,
-                          TextureWrap wrap = TextureWrap::Repeat);
+                          TextureWrap wrap = TextureWrap::Repeat, RenderBackend backend = RenderBackend::Auto);
 
 /// A texture array: K textures of their own sizes, their texels packed one after another (each
 /// row-major, top row first), so one tensor holds them all and a multi-material mesh samples
@@ -40,9 +42,9 @@ TextureArray pack_textures(const std::vector<at::Tensor>& textures);
 
 /// Samples layer `layer[b, y, x]` of `textures` at `uv` [B, H, W, 2] bilinearly, as
 /// texture_sample() does one texture; pixels whose layer is −1 get 0. `layer` [B, H, W] int64.
-/// Returns [B, H, W, C]. Differentiable w.r.t. textures.texels and uv.
+/// Returns [B, H, W, C]. Differentiable w.r.t. textures.texels and uv. `backend`: render_backend.h.
 /// \throw InvalidInput on wrong shapes, dtypes or devices, or a layer index outside −1..K−1.
 at::Tensor texture_sample(const TextureArray& textures, const at::Tensor& layer, const at::Tensor& uv,
-                          TextureWrap wrap = TextureWrap::Repeat);
+                          TextureWrap wrap = TextureWrap::Repeat, RenderBackend backend = RenderBackend::Auto);
 
 }  // namespace dragd3d
