@@ -1,5 +1,5 @@
 // `dragd3d render MESH [--spec SPEC] [--views front,side,back,top | --turntable N] [--res 512]
-// [--out PATH]`: renders a mesh from the canonical views (or a turntable) with the differentiable
+// [--out PATH] [--render-backend auto|cpu|tensor]`: renders a mesh from the canonical views (or a turntable) with the differentiable
 // renderer and writes a contact sheet (PATH) and one PNG per view (PATH's stem + _<view>.png).
 // With an edit specification, the views carry its overlays in the paper's colours: region of
 // influence light green, rigidity mask blue (tints), handles red, targets blue (discs, with a
@@ -28,7 +28,7 @@ namespace {
 namespace fs = std::filesystem;
 
 struct RenderArgs {
-  std::string mesh, spec, views = "front,side,back,top", out, background = "white";
+  std::string mesh, spec, views = "front,side,back,top", out, background = "white", render_backend = "auto";
   int turntable = 0, res = 512;
   double ambient = 0.15;
   bool paper_distance = false;
@@ -94,6 +94,7 @@ int run_render(const RenderArgs& a) {
   RenderOptions opt = preview_options();
   opt.ambient = a.ambient;
   if (a.background == "black") opt.background = {0, 0, 0};
+  opt.backend = parse_render_backend(a.render_backend, "--render-backend");
   std::vector<Image> tiles;
   {
     c10::AutoGradMode no_grad(false);
@@ -155,6 +156,10 @@ Registrar reg(40, [](CLI::App& parent) {
                 "Cameras at the reference's distance 3 (the training views) instead of framing the object so it "
                 "fills each tile");
   sub->add_option("--ambient", args->ambient, "Ambient light added to the point light at the camera")
+      ->capture_default_str();
+  sub->add_option("--render-backend", args->render_backend,
+                  "Render operators after the rasteriser: cpu (the CPU kernels), tensor (the device-generic ATen "
+                  "backend a GPU runs) or auto (cpu on the CPU)")
       ->capture_default_str();
   return std::make_pair(sub, Action([args]() { return run_render(*args); }));
 });

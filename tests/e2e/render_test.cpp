@@ -1,5 +1,7 @@
 // `dragd3d render` on the chair case: the contact sheet's size, that it is not blank, the red
-// handle overlay at the first handle's projected pixel, the per-view PNGs, and bad input.
+// handle overlay at the first handle's projected pixel, the per-view PNGs, and bad input; and
+// `--render-backend tensor` (the device-generic backend a GPU runs) against `cpu` on the
+// project's example meshes.
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
@@ -121,6 +123,42 @@ TEST(RenderCli, TurntableAndErrors) {
   EXPECT_EQ(bad.exit_code, 1);
   EXPECT_NE(bad.out.find("left"), std::string::npos) << bad.out;
   EXPECT_FALSE(std::filesystem::exists(tmp / "x.png"));
+}
+
+// The tensor backend's contact sheet equals the CPU kernels' within one 8-bit level on every
+// pixel, for the chair case (textured) and the meshes of examples/*.json.
+TEST(RenderCli, TensorBackendMatchesTheCpuKernelsWithinOneLevel) {
+  std::vector<std::filesystem::path> meshes = {test::shared_dir() / "cases" / "chair" / "mesh.obj"};
+  for (const char* name : {"elephant.off", "femur.off", "armadillo.off"}) meshes.push_back(test::cgal_mesh_dir() / name);
+  for (const auto& m : meshes) DRAGD3D_REQUIRE_DATA(m, m.filename().string());
+  const auto tmp = test::temp_dir("render_cli_backends");
+  for (const auto& m : meshes) {
+    Png img[2];
+    for (int i = 0; i < 2; ++i) {
+      const std::string backend = i == 0 ? "cpu" : "tensor";
+      const auto out = tmp / (m.stem().string() + "_" + backend + ".png");
+      const auto r = test::run_command(test::dragd3d_binary().string() + " render " + m.string() +
+                                       " --res 256 --render-backend " + backend + " --out " + out.string());
+      ASSERT_EQ(r.exit_code, 0) << r.out;
+      img[i] = load_png(out);
+      ASSERT_GT(img[i].w, 0) << out;
+    }
+    ASSERT_EQ(img[0].px.size(), img[1].px.size());
+    int worst = 0;
+    size_t differing = 0, object = 0;
+    for (size_t k = 0; k < img[0].px.size(); ++k) {
+      const int d = std::abs(int(img[0].px[k]) - int(img[1].px[k]));
+      worst = std::max(worst, d);
+      differing += d > 0;
+      object += img[0].px[k] < 250;  // not the white background
+    }
+    EXPECT_LE(worst, 1) << m.filename() << ": " << differing << " channel values differ";
+    EXPECT_GT(object, img[0].px.size() / 20) << m.filename() << ": the object is missing";
+  }
+  const auto bad = test::run_command(test::dragd3d_binary().string() + " render " + meshes[1].string() +
+                                     " --render-backend gpu --out " + (tmp / "bad.png").string());
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.out.find("--render-backend = \"gpu\""), std::string::npos) << bad.out;
 }
 
 }  // namespace
