@@ -25,6 +25,7 @@
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/job/edit_job.h"
+#include "dragd3d/render/render_backend.h"
 
 namespace dragd3d::app {
 namespace {
@@ -37,7 +38,7 @@ extern "C" void on_sigint(int) { g_interrupted.store(true); }
 struct EditArgs {
   std::string spec;
   std::string prior, out, boundary, mode, device, reg_norm, parameterisation, view_sampling, optimiser;
-  std::string model, negative, dtype;
+  std::string model, negative, dtype, render_backend, rasterizer;
   int iterations = 0, preview_every = 0, frame_every = 0, views = 0, res = 0;
   double guidance_scale = 0, grad_scale = 0, prior_weight = 0;
   std::vector<double> t_range;
@@ -51,7 +52,7 @@ struct EditArgs {
   CLI::Option *o_model = nullptr, *o_negative = nullptr, *o_dtype = nullptr, *o_views = nullptr, *o_res = nullptr,
               *o_guidance_scale = nullptr, *o_grad_scale = nullptr, *o_prior_weight = nullptr, *o_t_range = nullptr,
               *o_vae_checkpointing = nullptr;
-  CLI::Option* o_optimiser = nullptr;
+  CLI::Option *o_optimiser = nullptr, *o_render_backend = nullptr, *o_rasterizer = nullptr;
   CLI::Option *o_parameterisation = nullptr, *o_view_sampling = nullptr, *o_no_texture = nullptr,
               *o_no_regulariser = nullptr;
 };
@@ -91,6 +92,14 @@ json flag_overrides(const EditArgs& a) {
   if (a.o_prior_weight->count()) o["weights"]["prior"] = a.prior_weight;
   if (a.o_t_range->count()) o["t_range"] = a.t_range;
   if (a.o_vae_checkpointing->count()) o["vae_checkpointing"] = a.vae_checkpointing;
+  if (a.o_render_backend->count()) {
+    parse_render_backend(a.render_backend, "--render-backend");
+    o["render_backend"] = a.render_backend;
+  }
+  if (a.o_rasterizer->count()) {
+    parse_rasterizer(a.rasterizer, "--rasterizer");
+    o["rasterizer"] = a.rasterizer;
+  }
   if (a.o_parameterisation->count()) {
     parse_parameterisation(a.parameterisation);
     o["parameterisation"] = a.parameterisation;
@@ -221,6 +230,13 @@ const Registrar registrar(10, [](CLI::App& parent) {
   args->o_vae_checkpointing = sub->add_flag("--vae-checkpointing", args->vae_checkpointing,
                                             "Save memory on small GPUs: recompute the VAE encoder during backward, "
                                             "one view at a time (slower)");
+  args->o_render_backend = sub->add_option("--render-backend", args->render_backend,
+                                           "auto | cpu | tensor: the prior's render operators after the rasteriser; "
+                                           "tensor is the device-generic backend a GPU runs (default: the spec's, "
+                                           "else auto: cpu on the CPU, tensor on a GPU)");
+  args->o_rasterizer = sub->add_option("--rasterizer", args->rasterizer,
+                                       "auto | cpu | cuda: the prior's rasteriser; cpu rasterises on the host next "
+                                       "to a GPU (default: the spec's, else auto: the device's)");
   args->o_iterations =
       sub->add_option("--iterations", args->iterations, "Optimisation iterations (default: the spec's, else 2000)");
   args->o_out = sub->add_option("--out", args->out,

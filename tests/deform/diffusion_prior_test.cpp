@@ -146,6 +146,68 @@ TEST(DiffusionPrior, VaeCheckpointingGivesTheSameLatentsAndGradient) {
   EXPECT_LE((grads[0] - grads[1]).abs().max().item<double>(), 1e-5 * grads[0].abs().max().item<double>());
 }
 
+// The prior renders on its network's device: given PriorInput::roi_to_full it scatters the ROI's
+// vertices into the reference mesh it holds there. That gives the loss and gradient of the
+// full-mesh closure bit for bit; and the tensor render backend (what a GPU runs) agrees with the
+// CPU kernels to 1e-5.
+TEST(DiffusionPrior, RoiScatterAndTensorRenderBackendGiveTheSameLossAndGradient) {
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const Mesh mesh = sphere(2);
+  const Normalisation n = bounding_box_normalisation(mesh.V);
+  const at::Tensor rest = torch::from_blob(const_cast<double*>(apply_normalisation(mesh.V, n).eval().data()),
+                                           {3, mesh.V.rows()}, torch::kFloat64)
+                              .t()
+                              .contiguous();
+  // The ROI: every other vertex, moved a little (so the deformed and the reference renders differ).
+  const at::Tensor index = torch::arange(0, mesh.V.rows(), 2, torch::kLong);
+  const at::Tensor roi0 = rest.index_select(0, index) * 1.1 + 0.02;
+  double loss[3];
+  at::Tensor grad[3];
+  for (int run = 0; run < 3; ++run) {
+    DiffusionPriorSettings ps = tiny_prior(32, 2);
+    ps.render.backend = run == 2 ? RenderBackend::Tensor : RenderBackend::Cpu;
+    DiffusionPrior prior(mesh, n, ps);
+    const at::Tensor roi = roi0.clone().requires_grad_(true);
+    PriorInput in;
+    in.roi_vertices = roi;
+    in.full_vertices = [&](const at::Tensor& r) { return rest.index_copy(0, index, r); };
+    if (run > 0) in.roi_to_full = index;
+    const at::Tensor l = prior(in);
+    l.backward();
+    loss[run] = l.item<double>();
+    grad[run] = roi.grad();
+    ASSERT_TRUE(grad[run].defined());
+    ASSERT_GT(prior.last().grad_norm, 0);
+  }
+  EXPECT_EQ(loss[1], loss[0]);
+  EXPECT_TRUE(torch::equal(grad[1], grad[0]));
+  ASSERT_GT(grad[0].abs().max().item<double>(), 0);
+  EXPECT_LE(std::abs(loss[2] - loss[0]), 1e-5 * std::abs(loss[0]));
+  // DDS scores the difference of two nearly equal UNet predictions (deformed vs reference), which
+  // magnifies the renders' float32 rounding (~1e-7) in g and so in the gradient.
+  EXPECT_LE((grad[2] - grad[0]).abs().max().item<double>(), 1e-4 * grad[0].abs().max().item<double>());
+
+  // Without the UNet (a fixed g injected into the latents), the chain render → VAE agrees to 1e-5.
+  const std::vector<Camera> cameras = {canonical_view("front", 32), canonical_view("top", 32)};
+  at::Tensor zs[2], gs[2];
+  for (int i = 0; i < 2; ++i) {
+    DiffusionPriorSettings ps = tiny_prior(32, 2);
+    ps.render.backend = i == 1 ? RenderBackend::Tensor : RenderBackend::Cpu;
+    DiffusionPrior prior(mesh, n, ps);
+    const at::Tensor eps = torch::ones(prior.latent_shape(2));
+    const at::Tensor g = torch::linspace(-1, 1, eps.numel()).reshape(eps.sizes());
+    const at::Tensor V = rest.index_copy(0, index, roi0).requires_grad_(true);
+    zs[i] = prior.latents(V, cameras, eps);
+    inject_gradient(zs[i], g).backward();
+    gs[i] = V.grad();
+  }
+  std::printf("latents %.2e, gradient %.2e (relative, max)\n",
+              (zs[1] - zs[0]).abs().max().item<double>() / zs[0].abs().max().item<double>(),
+              (gs[1] - gs[0]).abs().max().item<double>() / gs[0].abs().max().item<double>());
+  EXPECT_LE((zs[1] - zs[0]).abs().max().item<double>(), 1e-5 * zs[0].abs().max().item<double>());
+  EXPECT_LE((gs[1] - gs[0]).abs().max().item<double>(), 1e-5 * gs[0].abs().max().item<double>());
+}
+
 TEST(DiffusionPrior, NetworksBuiltByTheCallerGiveTheSameLossAndGradient) {
   // The constructor the benchmarks use (random SD 2.1-base weights) must be the same prior as the
   // one that loads a folder: here both get tiny-sd2, and every output is bit-equal.

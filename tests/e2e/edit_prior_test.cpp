@@ -71,6 +71,37 @@ TEST(EditPrior, ChairDdsTwentyIterationsWritesEverythingAndLogsThePrior) {
   EXPECT_NE(report.find("<svg"), std::string::npos);
 }
 
+// The prior's renders through the tensor backend (the code a GPU runs) give the CPU kernels'
+// losses to 1e-5 over a 20-iteration DDS edit; the resolved spec records the choice.
+TEST(EditPrior, TensorRenderBackendMatchesTheCpuKernelsOverTwentyIterations) {
+  DRAGD3D_REQUIRE_DATA(chair_spec(), "chair case");
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const fs::path dir = test::temp_dir("edit-prior-backends");
+  std::vector<json> logs[2];
+  for (int i = 0; i < 2; ++i) {
+    const std::string backend = i == 0 ? "cpu" : "tensor";
+    const auto r = edit(quote(chair_spec()) + " --prior dds --model " + quote(tiny_sd2()) +
+                        " --res 64 --iterations 20 --quiet --no-renders --no-report --render-backend " + backend +
+                        " --out " + quote(dir / backend));
+    ASSERT_EQ(r.exit_code, 0) << r.out;
+    logs[i] = read_log(dir / backend / "log.jsonl");
+    ASSERT_EQ(logs[i].size(), 21u);
+    EXPECT_EQ(json::parse(read_text(dir / backend / "spec.resolved.json"))["render_backend"], backend);
+  }
+  for (size_t k = 0; k < logs[0].size(); ++k) {
+    for (const char* key : {"loss", "max_handle_error"}) {
+      const double a = logs[0][k][key].get<double>(), b = logs[1][k][key].get<double>();
+      EXPECT_LE(std::abs(a - b), 1e-5 * std::abs(a)) << key << " at line " << k;
+    }
+    // The prior's term ½‖g‖² (~1e-12 here) scores the difference of two nearly equal UNet
+    // predictions, deformed against reference (at iteration 0 they are the same mesh and g is
+    // rounding): it agrees on the loss's scale, not to 1e-5 of itself.
+    const double a = logs[0][k]["prior"].get<double>(), b = logs[1][k]["prior"].get<double>();
+    EXPECT_LE(std::abs(a - b), 1e-5 * std::abs(logs[0][k]["loss"].get<double>())) << "prior at line " << k;
+  }
+  EXPECT_GT(std::abs(logs[0][5]["prior"].get<double>()), 0);
+}
+
 TEST(EditPrior, ZeroPriorWeightWritesTheGeometryOnlyMeshByteForByte) {
   DRAGD3D_REQUIRE_DATA(chair_spec(), "chair case");
   DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");

@@ -30,9 +30,10 @@ c10::ScalarType parse_dtype(const std::string& name) {
   throw InvalidInput(fmt::format("dtype = \"{}\": expected float32, float16 or bfloat16", name));
 }
 
+// The mesh's tensors on `device` (texture_layout, read on the host, stays there).
 RenderMesh to_device(RenderMesh m, const torch::Device& device) {
-  for (at::Tensor* t : {&m.V, &m.F, &m.UV, &m.FUV, &m.texture, &m.face_textured, &m.face_albedo, &m.vertex_colors,
-                        &m.neighbors, &m.edges})
+  for (at::Tensor* t : {&m.V, &m.F, &m.UV, &m.FUV, &m.texture, &m.face_textured, &m.texture_factor, &m.face_albedo,
+                        &m.vertex_colors, &m.neighbors, &m.edges})
     if (t->defined()) *t = t->to(device);
   return m;
 }
@@ -105,6 +106,7 @@ struct DiffusionPrior::Impl {
   std::unique_ptr<NoiseSchedule> schedule;
   ViewPromptEmbeddings embeddings;
   RenderMesh reference;  // the undeformed mesh, normalised, on render_device
+  at::Tensor roi_index_host, roi_index;  // PriorInput::roi_to_full as last seen, and on render_device
   RandomViewSampler sampler;
   at::Generator generator;
   EncodeFn encode;
@@ -200,9 +202,9 @@ void DiffusionPrior::init(const Mesh& mesh, const Normalisation& normalisation, 
   Impl& m = *impl_;
   m.device = device;
   m.dtype = dtype;
-  // The CPU renders even next to a GPU: only rasterize() has a CUDA kernel, and shade() and
-  // antialias() refuse CUDA tensors. The images move to the network's device.
-  m.render_device = torch::Device(torch::kCPU);
+  // The renders are made where the networks run (the tensor backend of the render operators on a
+  // GPU, render_backend.h), so no image or image gradient crosses to the host.
+  m.render_device = device;
   m.unet.set_requires_grad(false);
   m.vae.set_requires_grad(false);
   m.schedule = std::make_unique<NoiseSchedule>(models.scheduler);
@@ -242,7 +244,7 @@ at::Tensor DiffusionPrior::latents(const at::Tensor& full_vertices, const std::v
   const at::Tensor image = render(m.reference.with_positions(V), cameras, s.render);  // [B, H, W, 3] sRGB
   synchronize(m.render_device);
   if (times) times->render += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-  if (torch::GradMode::is_enabled()) last_.renders = image.detach().to(torch::kCPU, torch::kFloat32);
+  if (torch::GradMode::is_enabled()) last_.renders = image.detach();
   t0 = Clock::now();
   const at::Tensor x = (image.permute({0, 3, 1, 2}) * 2 - 1).to(m.device, m.dtype).contiguous();  // [B, 3, H, W]
   const at::Tensor e = eps.to(m.device, m.dtype);
@@ -262,7 +264,19 @@ at::Tensor DiffusionPrior::operator()(const PriorInput& in) {
   //    and the undeformed mesh (without), DESIGN §1.4 and §1.6
   const std::vector<Camera> cameras = s.fixed_views ? fixed_views(s) : m.sampler.sample(s.views);
   const at::Tensor eps = torch::randn(latent_shape(B), m.generator, torch::TensorOptions().dtype(torch::kFloat32));
-  const at::Tensor z = latents(in.full_vertices(in.roi_vertices), cameras, eps, in.times);
+  at::Tensor V;
+  if (in.roi_to_full.defined()) {
+    // Only the ROI's n_roi × 3 deformed vertices come to the device (and their gradient goes
+    // back); the rest of the mesh is the reference's, already there.
+    if (!m.roi_index_host.defined() || !m.roi_index_host.is_same(in.roi_to_full)) {
+      m.roi_index_host = in.roi_to_full;
+      m.roi_index = in.roi_to_full.to(m.render_device, torch::kLong);
+    }
+    V = m.reference.V.index_copy(0, m.roi_index, in.roi_vertices.to(m.render_device, m.render_dtype));
+  } else {
+    V = in.full_vertices(in.roi_vertices);
+  }
+  const at::Tensor z = latents(V, cameras, eps, in.times);
   at::Tensor z_ref;
   {
     torch::NoGradGuard no_grad;

@@ -67,7 +67,7 @@ struct PriorReport {
   std::vector<int64_t> timesteps;
   int64_t unet_batch = 0;
   double grad_norm = 0;  ///< ‖weight·g‖ over all views
-  at::Tensor renders;    ///< [B, H, W, 3] the deformed renders, sRGB float32, CPU, detached
+  at::Tensor renders;    ///< [B, H, W, 3] the deformed renders, sRGB, detached, on the prior's device (float32, float64 for a float64 prior)
 };
 
 class DiffusionPrior {

@@ -336,9 +336,11 @@ Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, Stage
     PriorInput in;
     in.iteration = iteration_;
     in.roi_vertices = s.device == "cpu" ? f.V : f.V.to(torch::Device(s.device));
-    const at::Tensor base = s.device == "cpu" ? full_rest_n_ : full_rest_n_.to(torch::Device(s.device));
-    const at::Tensor index = s.device == "cpu" ? vertex_to_full_ : vertex_to_full_.to(torch::Device(s.device));
-    in.full_vertices = [base, index](const at::Tensor& roi) { return base.index_copy(0, index, roi); };
+    // The full mesh is copied to the device only by a prior that asks for it.
+    in.full_vertices = [base = full_rest_n_, index = vertex_to_full_](const at::Tensor& roi) {
+      return base.to(roi.device()).index_copy(0, index.to(roi.device()), roi);
+    };
+    in.roi_to_full = vertex_to_full_;
     in.times = times;
     f.prior = s.prior(in);
     if (f.prior.defined()) f.total = f.total + f.prior.to(torch::kCPU, torch::kFloat64);

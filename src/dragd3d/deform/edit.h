@@ -60,6 +60,9 @@ struct PriorInput {
   at::Tensor roi_vertices;
   /// Maps ROI vertices to the full normalised mesh [n, 3] (outside-ROI rows constant).
   std::function<at::Tensor(const at::Tensor&)> full_vertices;
+  /// [n_roi] int64 (CPU): the full mesh's row of each ROI vertex, the same tensor every iteration
+  /// (a prior that keeps the rest of the mesh on its device scatters roi_vertices into it).
+  at::Tensor roi_to_full;
   /// Where the prior writes its stage times (may be null).
   StageTimes* times = nullptr;
 };

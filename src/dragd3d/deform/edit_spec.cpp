@@ -268,7 +268,7 @@ const std::map<std::string, std::vector<std::string>>& edit_spec_key_sets() {
        {"$schema", "description", "mesh", "prompt", "negative_prompt", "handles", "reference_view", "normalisation",
         "region", "rigid", "mode", "front_azimuth_deg", "weights", "reg_norm", "parameterisation", "regulariser",
         "boundary", "prior", "view_sampling", "texture", "model", "views", "resolution", "guidance_scale", "grad_scale", "t_range", "dtype",
-        "vae_checkpointing", "iterations", "target_schedule", "seed", "device", "learning_rate", "lr_decay", "optimiser",
+        "vae_checkpointing", "render_backend", "rasterizer", "iterations", "target_schedule", "seed", "device", "learning_rate", "lr_decay", "optimiser",
         "preview_every",
         "frame_every", "output"}},
       {"target_schedule[]", {"iteration", "targets"}},
@@ -442,6 +442,16 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
   }
   if (j.contains("dtype")) s.dtype = r.string(j["dtype"], "dtype");
   if (j.contains("vae_checkpointing")) s.vae_checkpointing = boolean("vae_checkpointing");
+  if (j.contains("render_backend")) {
+    s.render_backend = r.string(j["render_backend"], "render_backend");
+    if (s.render_backend != "auto" && s.render_backend != "cpu" && s.render_backend != "tensor")
+      r.fail("render_backend", fmt::format(" = \"{}\": expected \"auto\", \"cpu\" or \"tensor\"", s.render_backend));
+  }
+  if (j.contains("rasterizer")) {
+    s.rasterizer = r.string(j["rasterizer"], "rasterizer");
+    if (s.rasterizer != "auto" && s.rasterizer != "cpu" && s.rasterizer != "cuda")
+      r.fail("rasterizer", fmt::format(" = \"{}\": expected \"auto\", \"cpu\" or \"cuda\"", s.rasterizer));
+  }
   if (j.contains("preview_every")) s.preview_every = count("preview_every", 0, 100000000);
   if (j.contains("frame_every")) s.frame_every = count("frame_every", 0, 100000000);
   if (j.contains("iterations")) {
@@ -737,6 +747,8 @@ json resolved_spec_json(const EditSpec& spec, const ResolvedEdit& res) {
   j["t_range"] = json::array({spec.t_min, spec.t_max});
   j["dtype"] = spec.dtype;
   j["vae_checkpointing"] = spec.vae_checkpointing;
+  j["render_backend"] = spec.render_backend;
+  j["rasterizer"] = spec.rasterizer;
   j["iterations"] = spec.iterations;
   if (!spec.target_schedule.empty()) {
     json ts = json::array();

@@ -104,6 +104,12 @@ struct EditSpec {
   double t_min = 0.02, t_max = 0.98;  ///< t_range, fractions of the training timesteps
   std::string dtype = "float32";   ///< network dtype: float32 (CPU, CUDA), float16 / bfloat16 (CUDA)
   bool vae_checkpointing = false;  ///< recompute the VAE encoder in backward, one view at a time
+  /// The prior's render operators after the rasteriser (render/render_backend.h): "auto" (the CPU
+  /// kernels on the CPU, the tensor backend on a GPU), "cpu" or "tensor".
+  std::string render_backend = "auto";
+  /// The prior's rasteriser: "auto" (the device's), "cpu" (on the host, only the [B, H, W, 4]
+  /// buffer moving to the device) or "cuda".
+  std::string rasterizer = "auto";
   // What the user sees.
   int preview_every = 100;         ///< preview contact sheet every N iterations (0: none)
   int frame_every = 0;             ///< frame sequence every N iterations (0: none)

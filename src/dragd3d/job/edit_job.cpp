@@ -15,6 +15,7 @@
 #include "dragd3d/diffusion/model_dir.h"
 #include "dragd3d/job/edit_outputs.h"
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/render/render_backend.h"
 
 namespace dragd3d {
 
@@ -104,6 +105,8 @@ std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mes
   ps.device = spec.device;
   ps.dtype = spec.dtype;
   ps.vae_checkpointing = spec.vae_checkpointing;
+  ps.render.backend = parse_render_backend(spec.render_backend);
+  ps.render.rasterizer = parse_rasterizer(spec.rasterizer);
   ps.seed = spec.seed;
   try {  // dtype against device etc., before the (slow) load; the message names the spec
     DiffusionPrior::check_settings(ps);
