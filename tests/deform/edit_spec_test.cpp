@@ -61,6 +61,8 @@ TEST(EditSpec, DefaultsOnMinimalSpec) {
   EXPECT_EQ(s.weight_user, 50);
   EXPECT_EQ(s.weight_boundary, 100);
   EXPECT_EQ(s.learning_rate, 0.005);
+  EXPECT_EQ(s.render_backend, "auto");
+  EXPECT_EQ(s.rasterizer, "auto");
   EXPECT_EQ(s.output, (g.dir / "out" / "t").lexically_normal());
   const ResolvedEdit r = resolve_edit_spec(s, read_mesh(s.mesh));
   ASSERT_EQ(r.handles.size(), 1u);
@@ -155,6 +157,10 @@ TEST(EditSpec, ErrorsNameTheField) {
   EXPECT_NE(err(ok + R"(, "region": {"faces": [99]}})").find("region.faces[0] = 99 is out of range"), std::string::npos);
   EXPECT_NE(err(ok + R"(, "iterations": 0})").find("iterations = 0 must be positive"), std::string::npos);
   EXPECT_NE(err(ok + R"(, "mode": "bend"})").find("mode = \"bend\""), std::string::npos);
+  EXPECT_NE(err(ok + R"(, "render_backend": "gpu"})").find("render_backend = \"gpu\": expected \"auto\", \"cpu\" or \"tensor\""),
+            std::string::npos);
+  EXPECT_NE(err(ok + R"(, "rasterizer": "opengl"})").find("rasterizer = \"opengl\""), std::string::npos);
+  EXPECT_EQ(err(ok + R"(, "render_backend": "tensor", "rasterizer": "cpu"})"), "");
   EXPECT_NE(g.error_of(R"({"mesh": "nope.off", )" + ok + "}").find("mesh = \"nope.off\": file not found"),
             std::string::npos);
   EXPECT_NE(err(R"("handles": [{"vertex": 12, "offset": [0, 0, 0.1], "source_position": [9, 9, 9]}]})")

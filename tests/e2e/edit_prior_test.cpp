@@ -155,6 +155,8 @@ TEST(EditPrior, BadInputsGiveOneClearLine) {
   expect_error("--model nobody/nothing", "--model /path/to/diffusers-folder");
   expect_error("--model " + quote(tiny_sd2()) + " --dtype float16 --res 32", "edit.json: dtype = \"float16\": the CPU runs");
   expect_error("--model " + quote(tiny_sd2()) + " --device cuda --res 32", "edit.json: device = \"cuda\"");
+  expect_error("--model " + quote(tiny_sd2()) + " --render-backend gpu", "--render-backend = \"gpu\"");
+  expect_error("--model " + quote(tiny_sd2()) + " --rasterizer opengl", "--rasterizer = \"opengl\"");
   // The model's VAE factor (tiny-sd2: four levels, 8), named in the message.
   expect_error("--model " + quote(tiny_sd2()) + " --res 36",
                "edit.json: resolution = 36: the VAE of " + tiny_sd2().string() + " has 4 levels and needs a multiple of 8");
