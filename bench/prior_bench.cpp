@@ -4,9 +4,16 @@
 // Poisson adjoint), forward geometry (Poisson) and Adan, as milliseconds and as a ratio to the
 // geometry-only iteration measured in the same run. 4 views, at 64² and 128² renders (with and without VAE checkpointing). The tiny
 // model makes the network cheap, so this shows what the renderer and the plumbing cost; the full
-// SD 2.1-base figure needs a GPU (scripts/gpu-bench.sh).
+// SD 2.1-base figure needs a GPU (scripts/gpu-bench.sh). peak_rss_mib: the process's peak
+// resident memory during the configuration's own iterations (Linux: VmHWM, reset before them).
+//
+// BM_RenderStage: the prior's render stage alone — the deformed mesh rendered with autograd and
+// backpropagated, the reference rendered without — at 4 × 512², for the CPU kernels and the
+// tensor backend (render/render_backend.h: the code a GPU runs) side by side in one loop, on the
+// CGAL armadillo (52k faces, grey) and the chair (5.5k faces, textured).
 //
 //   ./build/bench/prior_bench --benchmark_counters_tabular=true
+//   ./build/bench/prior_bench --benchmark_filter=RenderStage --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
 #include <spdlog/spdlog.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -14,7 +21,9 @@
 
 #include <chrono>
 #include <filesystem>
+#include <fstream>
 #include <memory>
+#include <string>
 
 #include "dragd3d/core/threads.h"
 #include "dragd3d/geometry/parallel.h"
@@ -45,6 +54,21 @@ const Chair* chair() {
     return c;
   }();
   return c.get();
+}
+
+// Linux: resets the peak resident set size (VmHWM) to the current one; false where unsupported.
+bool reset_peak_rss() {
+  std::ofstream f("/proc/self/clear_refs");
+  f << "5";
+  return static_cast<bool>(f.flush());
+}
+
+// VmHWM of /proc/self/status in MiB (0 where unreadable).
+double peak_rss_mib() {
+  std::ifstream f("/proc/self/status");
+  for (std::string line; std::getline(f, line);)
+    if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;  // kB
+  return 0;
 }
 
 double time_steps(Edit& edit, benchmark::State* state, StageTimes* sum, int64_t* count) {
@@ -96,7 +120,9 @@ void BM_PriorIteration(benchmark::State& state) {
   Edit edit(c->mesh.V, c->mesh.F, es);
   StageTimes sum;
   int64_t n = 0;
+  const bool rss = reset_peak_rss();
   const double step_ms = time_steps(edit, &state, &sum, &n);
+  if (rss) state.counters["peak_rss_mib"] = peak_rss_mib();
   const double k = 1.0 / static_cast<double>(std::max<int64_t>(n, 1));
   state.counters["render_ms"] = sum.render * k;
   state.counters["vae_enc_ms"] = sum.vae_encode * k;
@@ -111,7 +137,54 @@ void BM_PriorIteration(benchmark::State& state) {
   state.counters["threads"] = at::get_num_threads();
 }
 
+void BM_RenderStage(benchmark::State& state, const fs::path& path) {
+  if (!fs::exists(path)) {
+    state.SkipWithError(("missing " + path.string()).c_str());
+    return;
+  }
+  const Mesh mesh = read_mesh(path);
+  const RenderMesh reference = make_render_mesh(mesh, bounding_box_normalisation(mesh.V));
+  const std::vector<Camera> cams = RandomViewSampler(0).sample(4);  // 512², DESIGN §1.6
+  const at::Tensor V0 = reference.V.detach().clone();
+  auto stage = [&](RenderBackend backend) {
+    RenderOptions opt;  // the prior's training renders: black background, antialiased
+    opt.backend = backend;
+    const auto t0 = std::chrono::steady_clock::now();
+    const at::Tensor V = V0.clone().requires_grad_(true);
+    render(reference.with_positions(V), cams, opt).mean().backward();
+    {
+      torch::NoGradGuard no_grad;
+      benchmark::DoNotOptimize(render(reference, cams, opt).data_ptr());
+    }
+    benchmark::DoNotOptimize(V.grad().data_ptr());
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  };
+  stage(RenderBackend::Cpu);  // warm-up
+  stage(RenderBackend::Tensor);
+  double cpu = 0, tensor = 0;
+  int64_t n = 0;
+  for (auto _ : state) {
+    cpu += stage(RenderBackend::Cpu);
+    tensor += stage(RenderBackend::Tensor);
+    ++n;
+  }
+  state.counters["faces"] = static_cast<double>(mesh.num_faces());
+  state.counters["cpu_ms"] = cpu / static_cast<double>(std::max<int64_t>(n, 1));
+  state.counters["tensor_ms"] = tensor / static_cast<double>(std::max<int64_t>(n, 1));
+  state.counters["tensor_over_cpu"] = tensor / std::max(cpu, 1e-9);
+  state.counters["threads"] = at::get_num_threads();
+}
+
 }  // namespace
+
+BENCHMARK_CAPTURE(BM_RenderStage, armadillo_52k, fs::path(DRAGD3D_DATA_DIR) / "cgal" / "meshes" / "armadillo.off")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(3.0);
+BENCHMARK_CAPTURE(BM_RenderStage, chair, fs::path(DRAGD3D_SHARED_DIR) / "cases" / "chair" / "mesh.obj")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->MinTime(3.0);
 
 BENCHMARK(BM_PriorIteration)
     ->ArgNames({"res", "ckpt"})

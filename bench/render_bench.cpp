@@ -19,6 +19,7 @@
 #include "dragd3d/mesh/mesh_io.h"
 #include "dragd3d/render/antialias.h"
 #include "dragd3d/render/interpolate.h"
+#include "dragd3d/render/normals.h"
 #include "dragd3d/render/rasterize.h"
 #include "dragd3d/render/renderer.h"
 #include "dragd3d/render/shade.h"
@@ -82,7 +83,8 @@ void forward_backward(benchmark::State& state, const std::filesystem::path& path
   if (load(path, mesh, state)) time_forward_backward(state, mesh);
 }
 
-// Forward stages one by one (armadillo, 4 × 512²), to see where the time goes.
+// Forward stages one by one (armadillo, 4 × 512²), to see where the time goes; second argument
+// the backend of the operators after the rasteriser (0: the CPU kernels, 1: the tensor backend).
 void stages(benchmark::State& state) {
   set_threads();
   RenderMesh mesh;
@@ -99,19 +101,25 @@ void stages(benchmark::State& state) {
   surface.albedo = mesh.face_albedo;
   const at::Tensor color = shade(surface, mesh.F, rast, light, ShadeParams{});
   const int stage = static_cast<int>(state.range(0));
+  const RenderBackend be = state.range(1) ? RenderBackend::Tensor : RenderBackend::Cpu;
   for (auto _ : state) {
     at::Tensor out;
     switch (stage) {
       case 0: out = rasterize(clip, mesh.F, 512, 512); break;
-      case 1: out = interpolate(attr, rast, mesh.F); break;
-      case 2: out = shade(surface, mesh.F, rast, light, ShadeParams{}); break;
-      case 3: out = antialias(color, rast, clip, mesh.F, mesh.neighbors, mesh.edges); break;
-      default: out = linear_to_srgb(color); break;
+      case 1: out = interpolate(attr, rast, mesh.F, be); break;
+      case 2: out = shade(surface, mesh.F, rast, light, ShadeParams{}, be); break;
+      case 3: out = antialias(color, rast, clip, mesh.F, mesh.neighbors, mesh.edges, be); break;
+      case 4: out = linear_to_srgb(color, be); break;
+      default: out = vertex_normals(mesh.V, mesh.F, be); break;
     }
     benchmark::DoNotOptimize(out.data_ptr());
   }
 }
-BENCHMARK(stages)->DenseRange(0, 4)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(stages)
+    ->ArgsProduct({{0, 1, 2, 3, 4, 5}, {0, 1}})
+    ->ArgNames({"stage", "tensor"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 // A UV sphere of 2·125·200 = 50,000 faces ((125 + 1)·(200 + 1) vertices, the seam and the poles
 // duplicated so UVs are per vertex), faces split into `materials` longitude bands, band k sampling
