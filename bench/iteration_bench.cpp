@@ -6,6 +6,7 @@
 //
 //   iteration_bench [--device=cpu|cuda] [--dtype=float32|bfloat16|float16] [--views=4] [--res=512]
 //                   [--iters=5] [--threads=N] [--spec=EDIT.json] [--vae-checkpointing=0|1]
+//                   [--render-backend=auto|cpu|tensor] [--rasterizer=auto|cpu|cuda]
 //
 // --spec: the edit whose mesh, region and handles are used (default: the paper's chair in
 // ../shared/cases, else examples/elephant_trunk.json once scripts/setup.sh has extracted its mesh).
@@ -42,7 +43,7 @@ using namespace dragd3d;
 namespace {
 
 struct Flags {
-  std::string device = "cpu", dtype = "float32";
+  std::string device = "cpu", dtype = "float32", render_backend = "auto", rasterizer = "auto";
   int views = 4, res = 512, iters = 5, threads = 0;
   bool vae_checkpointing = false;
   fs::path spec;
@@ -75,6 +76,8 @@ Flags parse(int argc, char** argv) {
     else if (take(argv[i], "--threads", v)) f.threads = to_int("threads", v, 1);
     else if (take(argv[i], "--vae-checkpointing", v)) f.vae_checkpointing = to_int("vae-checkpointing", v, 0) != 0;
     else if (take(argv[i], "--spec", v)) f.spec = v;
+    else if (take(argv[i], "--render-backend", v)) f.render_backend = v;
+    else if (take(argv[i], "--rasterizer", v)) f.rasterizer = v;
     else throw InvalidInput(fmt::format("unknown argument '{}' (see the comment at the top of bench/iteration_bench.cpp)", argv[i]));
   }
   if (f.spec.empty()) {
@@ -134,6 +137,8 @@ int run(const Flags& f) {
   ps.device = f.device;
   ps.dtype = f.dtype;
   ps.vae_checkpointing = f.vae_checkpointing;
+  ps.render.backend = parse_render_backend(f.render_backend, "--render-backend");
+  ps.render.rasterizer = parse_rasterizer(f.rasterizer, "--rasterizer");
   ps.seed = spec.seed;
   DiffusionPrior::check_settings(ps);
   std::printf("building SD 2.1-base with random weights (UNet, VAE) on %s\n", f.device.c_str());
@@ -156,9 +161,9 @@ int run(const Flags& f) {
 
   const double stages = st.render + st.vae_encode + st.unet + st.backward + st.poisson + st.optimiser;
   std::printf("\n## One DragD3D iteration, SD 2.1-base (random weights), %s %s, %d views at %d², UNet batch %lld, "
-              "mean of %d steps\n\n",
+              "mean of %d steps; render backend %s, rasterizer %s, VAE checkpointing %s\n\n",
               f.device.c_str(), f.dtype.c_str(), f.views, f.res, static_cast<long long>(prior.last().unet_batch),
-              f.iters);
+              f.iters, f.render_backend.c_str(), f.rasterizer.c_str(), f.vae_checkpointing ? "on" : "off");
   std::printf("| stage | ms per iteration | share |\n|---|---:|---:|\n");
   const std::pair<const char*, double> rows[] = {
       {"render (deformed + reference)", st.render},   {"VAE encode (deformed + reference)", st.vae_encode},

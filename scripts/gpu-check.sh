@@ -12,7 +12,10 @@
 # weights with its stage table (iteration_bench); a 200-iteration guided edit (DDS, random weights,
 # the chair case of ../shared if present, else examples/elephant_trunk.json where setup.sh has
 # extracted its mesh, else a horned sphere the check writes itself: scripts/make_edit_case.py):
-# iterations per second, peak GPU memory, the projected time of a 2000-iteration edit.
+# iterations per second, peak GPU memory, the projected time of a 2000-iteration edit; the
+# iteration again with the host rasteriser (rasterizer cpu) and with VAE checkpointing (render
+# stage and peak memory per configuration). The dry run times the tensor render backend (the code
+# a GPU runs) and the rasterizer-cpu variant on the CPU.
 # Environment: DEPS (carried folder, default .dev/gpu-deps; unused when absent), BUILD_DIR
 # (default build-gpu, build-gpu-dry for --dry-run), JOBS (default nproc), PYTHON (default python3),
 # EDIT_ITERS (default 200).
@@ -25,7 +28,7 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --out) [ $# -ge 2 ] || { echo "gpu-check.sh: --out needs a folder" >&2; exit 2; }; out=$2; shift ;;
     --dry-run) mode=dry ;;
-    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,23p' "$0"; exit 0 ;;
     *) echo "gpu-check.sh: unknown option '$1' (see --help)" >&2; exit 2 ;;
   esac
   shift
@@ -156,12 +159,17 @@ iteration() {  # LOG ARGS...
 }
 figures_of() {  # LOG: the iteration time, iterations per second, peak memory
   local f=$out/$1
-  echo "$(grep -m1 -o '^| \*\*iteration\*\* | \*\*[0-9.]*' "$f" | grep -o '[0-9.]*$') ms/iteration; $(grep -m1 -o '^[0-9.]* iterations per second; a 2000-iteration edit would take [0-9.]* min' "$f"); $(grep -m1 -o 'peak GPU memory [0-9.]* GiB' "$f" || grep -m1 -o 'peak RSS [0-9.]* GiB' "$f")"
+  echo "$(grep -m1 -o '^| \*\*iteration\*\* | \*\*[0-9.]*' "$f" | grep -o '[0-9.]*$') ms/iteration (render $(grep -m1 -o '^| render (deformed + reference) | [0-9.]*' "$f" | grep -o '[0-9.]*$') ms); $(grep -m1 -o '^[0-9.]* iterations per second; a 2000-iteration edit would take [0-9.]* min' "$f"); $(grep -m1 -o 'peak GPU memory [0-9.]* GiB' "$f" || grep -m1 -o 'peak RSS [0-9.]* GiB' "$f")"
 }
 if [ "$built" = 1 ] && [ "$mode" = gpu ]; then
   say "one full iteration, 4 x 512², bfloat16"
   status=$(iteration iteration.log --device=cuda --dtype=bfloat16 --views=4 --res=512 --iters=5)
   row "full iteration 4 x 512² bf16 (iteration_bench)" "$status" "$(figures_of iteration.log)" iteration.log
+  say "the same iteration with the host rasteriser (rasterizer cpu), then with VAE checkpointing"
+  status=$(iteration iteration-rasterizer-cpu.log --device=cuda --dtype=bfloat16 --views=4 --res=512 --iters=5 --rasterizer=cpu)
+  row "full iteration 4 x 512² bf16, rasterizer cpu" "$status" "$(figures_of iteration-rasterizer-cpu.log)" iteration-rasterizer-cpu.log
+  status=$(iteration iteration-vae-ckpt.log --device=cuda --dtype=bfloat16 --views=4 --res=512 --iters=5 --vae-checkpointing=1)
+  row "full iteration 4 x 512² bf16, VAE checkpointing" "$status" "$(figures_of iteration-vae-ckpt.log)" iteration-vae-ckpt.log
   say "guided edit: $EDIT_ITERS iterations, DDS, random weights"
   status=$(iteration edit.log --device=cuda --dtype=bfloat16 --views=4 --res=512 --iters="$EDIT_ITERS")
   row "guided edit, $EDIT_ITERS iterations, $(basename "$(dirname "$spec")")" "$status" "$(figures_of edit.log)" edit.log
@@ -169,6 +177,11 @@ elif [ "$built" = 1 ]; then
   say "dry run: the iteration at 1 x 64² on the CPU"
   status=$(iteration iteration.log --device=cpu --dtype=float32 --views=1 --res=64 --iters=1 --threads=2)
   row "full iteration 1 x 64² float32 CPU (iteration_bench)" "$status" "$(figures_of iteration.log)" iteration.log
+  for variant in "render-backend tensor" "rasterizer cpu"; do
+    read -r opt val <<<"$variant"
+    status=$(iteration "iteration-$opt-$val.log" --device=cpu --dtype=float32 --views=1 --res=64 --iters=1 --threads=2 "--$opt=$val")
+    row "full iteration 1 x 64² float32 CPU, $opt $val" "$status" "$(figures_of "iteration-$opt-$val.log")" "iteration-$opt-$val.log"
+  done
   status=$(iteration edit.log --device=cpu --dtype=float32 --views=1 --res=64 --iters=3 --threads=2)
   row "guided edit, 3 iterations at 1 x 64², CPU" "$status" "$(figures_of edit.log)" edit.log
   row "full iteration 4 x 512² bf16 and the $EDIT_ITERS-iteration edit" "not run (GPU only)" "" ""
@@ -189,7 +202,8 @@ fi
     printf '\n## %s\n\n' "$log"
     sed -n '/^| benchmark/,$p' "$out/$log"
   done
-  for log in iteration.log edit.log; do
+  for log in iteration.log iteration-render-backend-tensor.log iteration-rasterizer-cpu.log iteration-vae-ckpt.log \
+             edit.log; do
     [ -f "$out/$log" ] || continue
     printf '\n## %s\n' "$log"
     sed -n '/^## One DragD3D iteration/,$p' "$out/$log" | tail -n +2
