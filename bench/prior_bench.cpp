@@ -5,7 +5,9 @@
 // geometry-only iteration measured in the same run. 4 views, at 64² and 128² renders (with and without VAE checkpointing). The tiny
 // model makes the network cheap, so this shows what the renderer and the plumbing cost; the full
 // SD 2.1-base figure needs a GPU (scripts/gpu-check.sh). peak_rss_mib: the process's peak
-// resident memory during the configuration's own iterations (Linux: VmHWM, reset before them).
+// resident memory during the configuration's own iterations (Linux: VmHWM, reset before them);
+// the allocator keeps what an earlier configuration freed, so compare configurations each in its
+// own process (--benchmark_filter='PriorIteration/res:128/ckpt:1').
 //
 // BM_RenderStage: the prior's render stage alone — the deformed mesh rendered with autograd and
 // backpropagated, the reference rendered without — at 4 × 512², for the CPU kernels and the
