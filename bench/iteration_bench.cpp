@@ -11,11 +11,16 @@
 // --spec: the edit whose mesh, region and handles are used (default: the paper's chair in
 // ../shared/cases, else examples/elephant_trunk.json once scripts/setup.sh has extracted its mesh).
 // The five view prompts' text states are random too: the text encoder runs once per edit, not per
-// iteration. One warm-up step is not timed. A markdown table is printed last.
+// iteration. One warm-up step is not timed. A markdown table is printed last, then the peak
+// memory and the host↔device traffic per iteration: every aten::copy_ between two devices (where
+// .to(), .cpu() and .cuda() end) and every item() of a device tensor, counted by a RecordFunction
+// callback during the timed steps.
+#include <ATen/record_function.h>
 #include <torch/torch.h>
 
 #include <sys/resource.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -90,6 +95,29 @@ Flags parse(int argc, char** argv) {
   return f;
 }
 
+// Copies counted by count_copies(): between two devices (bytes of the source), and within one.
+std::atomic<int64_t> g_cross_copies{0}, g_cross_bytes{0}, g_local_copies{0};
+
+std::unique_ptr<at::ObserverContext> count_copies(const at::RecordFunction& fn) {
+  const char* name = fn.name();
+  const auto in = fn.inputs();
+  if (std::strcmp(name, "aten::copy_") == 0 && in.size() >= 2 && in[0].isTensor() && in[1].isTensor()) {
+    const at::Tensor& dst = in[0].toTensor();
+    const at::Tensor& src = in[1].toTensor();
+    if (dst.device() != src.device()) {
+      ++g_cross_copies;
+      g_cross_bytes += static_cast<int64_t>(src.numel()) * static_cast<int64_t>(src.element_size());
+    } else {
+      ++g_local_copies;
+    }
+  } else if (std::strcmp(name, "aten::_local_scalar_dense") == 0 && !in.empty() && in[0].isTensor() &&
+             !in[0].toTensor().device().is_cpu()) {
+    ++g_cross_copies;
+    g_cross_bytes += static_cast<int64_t>(in[0].toTensor().element_size());
+  }
+  return nullptr;
+}
+
 double peak_rss_gib() {
   rusage ru{};
   getrusage(RUSAGE_SELF, &ru);
@@ -99,6 +127,7 @@ double peak_rss_gib() {
 /// Runs `iters` timed steps after one untimed one: the mean wall time and stage times per step.
 std::pair<double, StageTimes> time_steps(Edit& edit, int iters) {
   edit.step();
+  g_cross_copies = g_cross_bytes = g_local_copies = 0;
   StageTimes sum;
   double wall = 0;
   for (int i = 0; i < iters; ++i) {
@@ -157,7 +186,10 @@ int run(const Flags& f) {
   es.prior = prior.term();
   es.device = f.device;
   Edit edit(mesh.V, mesh.F, es);
+  const at::CallbackHandle copy_counter =
+      at::addGlobalCallback(at::RecordFunctionCallback(count_copies).needsInputs(true).scopes({at::RecordScope::FUNCTION}));
   const auto [step_ms, st] = time_steps(edit, f.iters);
+  at::removeCallback(copy_counter);
 
   const double stages = st.render + st.vae_encode + st.unet + st.backward + st.poisson + st.optimiser;
   std::printf("\n## One DragD3D iteration, SD 2.1-base (random weights), %s %s, %d views at %d², UNet batch %lld, "
@@ -177,6 +209,9 @@ int run(const Flags& f) {
   std::printf("\n%.2f iterations per second; a 2000-iteration edit would take %.1f min\n", 1000.0 / step_ms,
               2000.0 * step_ms / 60000.0);
   std::printf("\npeak RSS %.2f GiB\n", peak_rss_gib());
+  std::printf("host<->device per iteration: %.1f copies, %.1f KiB (device-local copies: %.1f)\n",
+              static_cast<double>(g_cross_copies) / f.iters, static_cast<double>(g_cross_bytes) / 1024.0 / f.iters,
+              static_cast<double>(g_local_copies) / f.iters);
 #if defined(DRAGD3D_BENCH_CUDA)
   if (f.device.rfind("cuda", 0) == 0) {
     // allocated_bytes[0] is StatType::AGGREGATE (an enum whose namespace moved between versions).

@@ -14,8 +14,8 @@
 # extracted its mesh, else a horned sphere the check writes itself: scripts/make_edit_case.py):
 # iterations per second, peak GPU memory, the projected time of a 2000-iteration edit; the
 # iteration again with the host rasteriser (rasterizer cpu) and with VAE checkpointing (render
-# stage and peak memory per configuration). The dry run times the tensor render backend (the code
-# a GPU runs) and the rasterizer-cpu variant on the CPU.
+# stage, peak memory and host<->device traffic per configuration). The dry run times the tensor
+# render backend (the code a GPU runs) and the rasterizer-cpu variant on the CPU.
 # Environment: DEPS (carried folder, default .dev/gpu-deps; unused when absent), BUILD_DIR
 # (default build-gpu, build-gpu-dry for --dry-run), JOBS (default nproc), PYTHON (default python3),
 # EDIT_ITERS (default 200).
@@ -159,7 +159,7 @@ iteration() {  # LOG ARGS...
 }
 figures_of() {  # LOG: the iteration time, iterations per second, peak memory
   local f=$out/$1
-  echo "$(grep -m1 -o '^| \*\*iteration\*\* | \*\*[0-9.]*' "$f" | grep -o '[0-9.]*$') ms/iteration (render $(grep -m1 -o '^| render (deformed + reference) | [0-9.]*' "$f" | grep -o '[0-9.]*$') ms); $(grep -m1 -o '^[0-9.]* iterations per second; a 2000-iteration edit would take [0-9.]* min' "$f"); $(grep -m1 -o 'peak GPU memory [0-9.]* GiB' "$f" || grep -m1 -o 'peak RSS [0-9.]* GiB' "$f")"
+  echo "$(grep -m1 -o '^| \*\*iteration\*\* | \*\*[0-9.]*' "$f" | grep -o '[0-9.]*$') ms/iteration (render $(grep -m1 -o '^| render (deformed + reference) | [0-9.]*' "$f" | grep -o '[0-9.]*$') ms); $(grep -m1 -o '^[0-9.]* iterations per second; a 2000-iteration edit would take [0-9.]* min' "$f"); $(grep -m1 -o 'peak GPU memory [0-9.]* GiB' "$f" || grep -m1 -o 'peak RSS [0-9.]* GiB' "$f"); $(grep -m1 -o 'host<->device per iteration: [0-9.]* copies, [0-9.]* KiB' "$f")"
 }
 if [ "$built" = 1 ] && [ "$mode" = gpu ]; then
   say "one full iteration, 4 x 512², bfloat16"
