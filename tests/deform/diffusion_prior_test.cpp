@@ -119,31 +119,40 @@ TEST(DiffusionPrior, InjectedGradientMatchesFiniteDifferencesOfGDotZ) {
   EXPECT_LE(worst / scale, 1e-5);
 }
 
+// VAE checkpointing recomputes the encoder one view at a time in backward: the same latents and
+// gradient up to rounding. float32: oneDNN's batch-of-1 and batch-of-3 convolutions round
+// differently (measured 1.3e-6 / 2.6e-6), so 1e-5; float64 shows the rest is exact (≤ 1e-10).
 TEST(DiffusionPrior, VaeCheckpointingGivesTheSameLatentsAndGradient) {
   DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
   const Mesh mesh = sphere(2);
   const Normalisation n = bounding_box_normalisation(mesh.V);
   const std::vector<Camera> cameras = {canonical_view("front", 32), canonical_view("back", 32), canonical_view("top", 32)};
-  torch::manual_seed(5);
-  at::Tensor grads[2], zs[2];
-  for (int ck = 0; ck < 2; ++ck) {
-    DiffusionPriorSettings ps = tiny_prior(32, 3);
-    ps.vae_checkpointing = ck == 1;
-    DiffusionPrior prior(mesh, n, ps);
-    const at::Tensor eps = torch::ones(prior.latent_shape(3));
-    const at::Tensor g = torch::linspace(-1, 1, eps.numel()).reshape(eps.sizes());
-    const at::Tensor V = torch::from_blob(const_cast<double*>(apply_normalisation(mesh.V, n).eval().data()),
-                                          {3, mesh.V.rows()}, torch::kFloat64)
-                             .t()
-                             .contiguous()
-                             .requires_grad_(true);
-    zs[ck] = prior.latents(V, cameras, eps);
-    inject_gradient(zs[ck], g).backward();
-    grads[ck] = V.grad();
+  for (const char* dtype : {"float32", "float64"}) {
+    const double tol = std::strcmp(dtype, "float32") == 0 ? 1e-5 : 1e-10;
+    at::Tensor grads[2], zs[2];
+    for (int ck = 0; ck < 2; ++ck) {
+      DiffusionPriorSettings ps = tiny_prior(32, 3);
+      ps.dtype = dtype;
+      ps.vae_checkpointing = ck == 1;
+      DiffusionPrior prior(mesh, n, ps);
+      const at::Tensor eps = torch::ones(prior.latent_shape(3));
+      const at::Tensor g = torch::linspace(-1, 1, eps.numel()).reshape(eps.sizes());
+      const at::Tensor V = torch::from_blob(const_cast<double*>(apply_normalisation(mesh.V, n).eval().data()),
+                                            {3, mesh.V.rows()}, torch::kFloat64)
+                               .t()
+                               .contiguous()
+                               .requires_grad_(true);
+      zs[ck] = prior.latents(V, cameras, eps).to(torch::kFloat64);
+      inject_gradient(zs[ck], g.to(torch::kFloat64)).backward();
+      grads[ck] = V.grad();
+    }
+    const double dz = (zs[1] - zs[0]).abs().max().item<double>() / zs[0].abs().max().item<double>();
+    const double dg = (grads[1] - grads[0]).abs().max().item<double>() / grads[0].abs().max().item<double>();
+    std::printf("%s: latents %.2e, gradient %.2e (max |ckpt - plain| / max |plain|)\n", dtype, dz, dg);
+    ASSERT_GT(grads[0].abs().max().item<double>(), 0) << dtype;
+    EXPECT_LE(dz, tol) << dtype;
+    EXPECT_LE(dg, tol) << dtype;
   }
-  EXPECT_TRUE(torch::allclose(zs[0], zs[1], 1e-5, 1e-6));
-  ASSERT_GT(grads[0].abs().max().item<double>(), 0);
-  EXPECT_LE((grads[0] - grads[1]).abs().max().item<double>(), 1e-5 * grads[0].abs().max().item<double>());
 }
 
 // The prior renders on its network's device: given PriorInput::roi_to_full it scatters the ROI's
