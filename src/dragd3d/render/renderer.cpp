@@ -263,7 +263,7 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
     const at::Tensor covered = r.rast.select(3, 3).detach() != 0;
     const at::Tensor face_id = (r.rast.select(3, 3).detach().to(at::kLong) - 1).clamp_min(0);
     const at::Tensor pixel_layer = at::where(covered, face_layer.index_select(0, face_id.reshape({-1})).reshape(face_id.sizes()),
-                                             at::full({}, -1, at::kLong));
+                                             at::full({}, -1, face_id.options()));
     const at::Tensor uv = interpolate(mesh.UV.to(dtype), r.rast, mesh.FUV.to(at::kLong), be);
     at::Tensor albedo = texture_sample(textures, pixel_layer, uv, options.wrap, be);
     const at::Tensor flat_id = face_id.reshape({-1});
