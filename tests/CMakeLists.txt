@@ -50,6 +50,9 @@ dragd3d_test_module(baseline dragd3d_baseline)
 dragd3d_test_module(metrics dragd3d_metrics)
 dragd3d_test_module(job dragd3d_job)
 dragd3d_test_module(serve dragd3d_serve dragd3d_httplib nlohmann_json::nlohmann_json)
+if(TARGET serve_tests)
+  add_dependencies(serve_tests dragd3d)  # upload_token_test.cpp starts `dragd3d serve`
+endif()
 dragd3d_test_module(e2e dragd3d_mesh dragd3d_render dragd3d_diffusion nlohmann_json::nlohmann_json dragd3d_job)
 if(TARGET e2e_tests)
   add_dependencies(e2e_tests dragd3d)
@@ -91,8 +94,14 @@ add_test(NAME batch.slurm_harness COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slur
 add_test(NAME batch.slurm COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slurm_batch_test.sh $<TARGET_FILE:dragd3d> ${DRAGD3D_DATA_DIR})
 set_tests_properties(batch.slurm_harness batch.slurm PROPERTIES LABELS "batch;slurm" SKIP_RETURN_CODE 77 TIMEOUT 600)
 
+# The Python module's pytest files (label python; skipped at configure time without the module).
+add_subdirectory(python)
+
 # The script tests run the CLI at the same fixed thread count as the GoogleTest modules.
 get_property(_script_tests DIRECTORY PROPERTY TESTS)
 if(_script_tests)
   set_tests_properties(${_script_tests} PROPERTIES ENVIRONMENT DRAGD3D_THREADS=${DRAGD3D_TEST_THREADS})
 endif()
+
+# The Blender add-on in Debian's Blender, headless (tests/blender/README in run_blender_test.py).
+add_subdirectory(blender)
