@@ -115,12 +115,13 @@ if [ -z "$spec" ]; then
   fi
 fi
 
-# 2. The rasteriser (and, as they gain CUDA paths, the render stages): CUDA against the CPU kernels.
+# 2. The rasteriser, and the whole render on the GPU (tensor backend; CUDA and host rasteriser):
+#    against the CPU kernels (RasterizeCuda.*, TensorBackend.CudaRenderMatchesTheCpuKernels).
 if [ "$built" = 1 ] && [ "$mode" = gpu ]; then
   say "rasteriser: CUDA vs CPU"
   status=$(run_stage render.log "$build/tests/render_tests" --gtest_filter='RasterizeCuda.*:*Cuda*' --gtest_brief=0)
   figures=$(grep -cE '^\[       OK \]' "$out/render.log") ; figures="$figures tests passed; $(grep -c 'SKIPPED' "$out/render.log") skipped"
-  row "rasteriser CUDA vs CPU (forward + gradients)" "$status" "$figures" render.log
+  row "rasteriser CUDA vs CPU, whole render on the GPU vs CPU kernels (forward + gradients)" "$status" "$figures" render.log
 elif [ "$built" = 1 ]; then
   say "dry run: the CPU render tests (the CUDA comparison needs a GPU)"
   status=$(run_stage render.log "$build/tests/render_tests" --gtest_brief=1)
