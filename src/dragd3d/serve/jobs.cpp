@@ -14,6 +14,7 @@
 #include "dragd3d/render/contact_sheet.h"
 #include "dragd3d/render/image_io.h"
 #include "dragd3d/render/renderer.h"
+#include "dragd3d/serve/job_warnings.h"
 
 namespace dragd3d::serve {
 
@@ -148,6 +149,15 @@ void ServerJob::publish_frame(const Eigen::MatrixXd& roi_positions, int64_t iter
 }
 
 void ServerJob::work(std::shared_ptr<ServerJob> resume_from) {
+  // The library's warnings (a region split in components, a render that failed) go to the
+  // page too, through the job's status and events.
+  const WarningCapture capture([this](const std::string& w) {
+    {
+      std::lock_guard<std::mutex> lock(m_);
+      if (state_.warnings.size() < 50) state_.warnings.push_back(w);
+    }
+    cv_.notify_all();
+  });
   auto fail = [&](const std::string& message) {
     {
       std::lock_guard<std::mutex> lock(m_);

@@ -44,6 +44,7 @@ struct JobSnapshot {
   uint64_t preview_seq = 0;
   int64_t preview_iteration = -1;
   std::string preview_png;
+  std::vector<std::string> warnings;  ///< what the job logged as warnings (one line each, the first 50)
   bool finished() const { return status == "done" || status == "stopped" || status == "failed"; }
 };
 

@@ -15,8 +15,10 @@
 #include "dragd3d/job/report.h"
 #include "dragd3d/mesh/mesh_io.h"
 #include "dragd3d/serve/file_access.h"
+#include "dragd3d/serve/job_metrics.h"
 #include "dragd3d/serve/jobs.h"
 #include "dragd3d/serve/mesh_payload.h"
+#include "dragd3d/serve/spec_resolve.h"
 #include "dragd3d/serve/web_assets.h"
 
 // Last: it includes <resolv.h>, whose `_res` macro breaks Eigen's headers.
@@ -92,6 +94,7 @@ json status_json(const ServerJob& job) {
               {"iterations", job.spec().iterations},
               {"last", s.last_line},
               {"summary", s.summary},
+              {"warnings", s.warnings},
               {"targets", targets},
               {"target_schedule", schedule}};
 }
@@ -211,23 +214,32 @@ struct EditorServer::Impl {
       if (!files.contains(spec.mesh)) throw HttpError(403, fmt::format("{}: mesh {} is outside the served folder", spec.name, spec.mesh.string()));
       const Mesh mesh = read_mesh(spec.mesh);
       const ResolvedEdit r = resolve_edit_spec(spec, mesh);
-      json handles = json::array();
-      for (size_t k = 0; k < r.settings.handles.size(); ++k) {
-        const SurfaceHandle& h = r.settings.handles[k];
-        const Eigen::Vector3d& q = r.handle_points[k];
-        handles.push_back({{"face", h.face},
-                           {"barycentric", {h.barycentric[0], h.barycentric[1], h.barycentric[2]}},
-                           {"target", {h.target[0], h.target[1], h.target[2]}},
-                           {"point", {q[0], q[1], q[2]}}});
-      }
       std::ifstream in(p, std::ios::binary);
       send_json(res, json{{"path", files.relative(p)},
                           {"spec", json::parse(in)},
                           {"mesh", files.relative(spec.mesh)},
-                          {"resolved",
-                           {{"handles", handles},
-                            {"region_faces", r.settings.region_faces.empty() ? json("all") : json(r.settings.region_faces)},
-                            {"rigid_faces", r.settings.rigid_faces}}}});
+                          {"resolved", resolved_edit_json(spec, r)}});
+    }));
+
+    // A specification checked and resolved by the parser `dragd3d edit` uses, without running
+    // it: the page's import shows the parser's own one-line message (issue 29, point 10).
+    http.Post("/api/spec/resolve", guarded([this](const httplib::Request& req, httplib::Response& res) {
+      const json body = parse_body(req);
+      if (!body.contains("spec") || !body["spec"].is_object())
+        throw HttpError(400, "spec: expected the edit specification (a JSON object)");
+      const fs::path base = under_root(string_field(body, "base"), "base", false);
+      const std::string name = string_field(body, "name", "spec");
+      const EditSpec spec = load_edit_spec_json(body["spec"], base, name, json::object());
+      if (!files.contains(spec.mesh))
+        throw HttpError(403, fmt::format("{}: mesh = \"{}\": outside the served folder", name, spec.mesh.string()));
+      const Mesh mesh = read_mesh(spec.mesh);
+      const ResolvedEdit r = resolve_edit_spec(spec, mesh);
+      send_json(res, json{{"mesh", files.relative(spec.mesh)}, {"resolved", resolved_edit_json(spec, r)}});
+    }));
+
+    http.Get(R"(/api/jobs/(\d+)/metrics)", guarded([this](const httplib::Request& req, httplib::Response& res) {
+      const bool si = !(req.has_param("self_intersections") && req.get_param_value("self_intersections") == "0");
+      send_json(res, job_metrics_json(*job_of(req), si));
     }));
 
     http.Post("/api/jobs", guarded([this](const httplib::Request& req, httplib::Response& res) { start_job(req, res); }));
@@ -445,7 +457,8 @@ struct EditorServer::Impl {
                                      {"method", job->method()},
                                      {"iterations", job->spec().iterations},
                                      {"vertex_count", job->mesh().num_vertices()},
-                                     {"roi_vertices", base64_u32(job->roi_vertices())}});
+                                     {"roi_vertices", base64_u32(job->roi_vertices())},
+                                     {"warnings", s.warnings}});
           }
           // Progress is throttled: while it is, only frames, previews and the end wake us.
           const auto since = Clock::now() - st->last_progress;
@@ -475,7 +488,7 @@ struct EditorServer::Impl {
             out += sse("preview", json{{"iteration", s.preview_iteration}, {"png", base64_encode(s.preview_png)}});
           }
           if (s.finished() && s.line_seq == st->line && s.frame_seq == st->frame) {
-            out += sse("done", json{{"status", s.status}, {"error", s.error}, {"summary", s.summary}});
+            out += sse("done", json{{"status", s.status}, {"error", s.error}, {"summary", s.summary}, {"warnings", s.warnings}});
             if (!sink.write(out.data(), out.size())) return false;
             sink.done();
             return true;
