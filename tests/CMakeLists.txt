@@ -75,6 +75,13 @@ if(DRAGD3D_NODE)
   add_test(NAME web.editor COMMAND ${DRAGD3D_NODE} ${PROJECT_SOURCE_DIR}/web/test/editor_test.mjs
     --binary $<TARGET_FILE:dragd3d> --root ${DRAGD3D_DATA_DIR}/cgal/meshes --out ${CMAKE_CURRENT_BINARY_DIR}/web_editor)
   set_tests_properties(web.editor PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL TRUE)
+  # The editor as a new user meets it (issue 29): one case per point, real mouse and key events.
+  add_test(NAME web.editor_ux COMMAND ${DRAGD3D_NODE} ${PROJECT_SOURCE_DIR}/web/test/editor_ux_test.mjs
+    --binary $<TARGET_FILE:dragd3d> --root ${DRAGD3D_DATA_DIR}/cgal/meshes --out ${CMAKE_CURRENT_BINARY_DIR}/web_editor_ux)
+  set_tests_properties(web.editor_ux PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL TRUE)
+  # The page's pure logic (face-set runs, G / R / S maths, undo history) under `node --test`.
+  add_test(NAME web.unit COMMAND ${DRAGD3D_NODE} --test ${PROJECT_SOURCE_DIR}/web/test/unit/)
+  set_tests_properties(web.unit PROPERTIES LABELS web TIMEOUT 120)
 endif()
 
 # `dragd3d batch`: the ablation grid's summary.html in chromium (web/test/batch_summary_test.mjs; the

@@ -19,12 +19,26 @@ async function answer(res) {
   return body;
 }
 
+/** The message of a request that never reached the server (its status is 0). */
+export const UNREACHABLE = 'the server is unreachable (is dragd3d serve still running?)';
+
+/** fetch, with a request that gets no answer (server gone, network down) as an ApiError of
+ *  status 0 and one plain message instead of the browser's "Failed to fetch". */
+export async function request(url, init) {
+  try {
+    return await fetch(url, init);
+  } catch (e) {
+    if (e && e.name === 'AbortError') throw e;
+    throw new ApiError(0, UNREACHABLE);
+  }
+}
+
 export async function getJSON(url) {
-  return answer(await fetch(url, { cache: 'no-store' }));
+  return answer(await request(url, { cache: 'no-store' }));
 }
 
 export async function postJSON(url, body) {
-  return answer(await fetch(url, {
+  return answer(await request(url, {
     method: 'POST',
     headers: { 'Content-Type': 'application/json' },
     body: JSON.stringify(body ?? {}),
@@ -32,7 +46,7 @@ export async function postJSON(url, body) {
 }
 
 export async function getBinary(url) {
-  const res = await fetch(url, { cache: 'no-store' });
+  const res = await request(url, { cache: 'no-store' });
   if (!res.ok) await answer(res);
   return res.arrayBuffer();
 }

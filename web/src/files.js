@@ -1,4 +1,5 @@
-// Files: the root's meshes and specs in the menus, and opening a mesh.
+// Files: the root's meshes and specs in the menus, and opening a mesh (with the state the last
+// session left on it, from local storage).
 import { getJSON, q } from './api.js';
 import { MeshView, decodeMesh } from './meshview.js';
 import * as sel from './selection.js';
@@ -8,6 +9,10 @@ import { status, hud, plot } from './status.js';
 import { history } from './history.js';
 import { applySelectionDisplay } from './paint.js';
 import { rebuildHandles } from './handles.js';
+import { loadSession, setFormValues, saveSession, sessionHooks } from './session.js';
+import { reconnect } from './jobs.js';
+import { setTool, setPaintTarget, setBrush, setErase, setXray } from './input.js';
+import { updateWeightPlaceholders } from './specio.js';
 
 export async function loadFiles() {
   S.files = await getJSON('/api/files');
@@ -32,7 +37,32 @@ function fillSelect(select, items, placeholder) {
 
 export const textures = new Map();
 
-export async function openMesh(path) {
+function restoreSession(st) {
+  const F = S.data.F;
+  S.handles = st.handles.filter((h) => Number.isInteger(h.face) && h.face >= 0 && h.face < F)
+    .map((h) => ({ face: h.face, bary: h.bary.slice(0, 3), target: h.target.slice(0, 3) }));
+  S.selected = Math.min(st.selected ?? -1, S.handles.length - 1);
+  S.picked = new Set((st.picked || []).filter((i) => i < S.handles.length));
+  if (S.selected >= 0) S.picked.add(S.selected);
+  S.region = sel.fromRuns(st.region || [], F);
+  S.rigid = sel.fromRuns(st.rigid || [], F);
+  S.extra = st.extra || {};
+  S.specPath = st.specPath || null;
+  S.dirty = !!st.dirty;
+  setFormValues(st.form);
+  updateWeightPlaceholders();
+  if (st.tool) setTool(st.tool);
+  if (st.paintTarget) setPaintTarget(st.paintTarget);
+  if (st.brushPx) setBrush(st.brushPx);
+  setErase(!!st.erase);
+  setXray($('xray').checked);
+  S.view.setFlat($('flat').checked);
+  if (st.camera) sessionHooks.setCamera(st.camera);
+}
+
+/** Opens mesh `path`; `restore` false: without the state kept from the last session (a spec
+ *  is about to set it). */
+export async function openMesh(path, { restore = true } = {}) {
   if (S.job && isRunning(S.job)) {
     status('stop the running job before opening another mesh', true);
     $('mesh-select').value = S.data ? S.data.path : '';
@@ -54,6 +84,10 @@ export async function openMesh(path) {
     S.vf = sel.vertexFaces(data.faces, data.V);
     S.handles = [];
     S.selected = -1;
+    S.picked = new Set();
+    S.metrics = null;
+    S.arapMetrics = null;
+    S.dirty = false;
     S.region = new Uint8Array(data.F);
     S.rigid = new Uint8Array(data.F);
     S.extra = {};
@@ -68,10 +102,14 @@ export async function openMesh(path) {
     $('sphere-radius').value = (0.1 * data.diagonal).toPrecision(3);
     $('mesh-select').value = path;
     frameCamera();
+    const kept = restore ? loadSession(path, data.F) : null;
+    if (kept) restoreSession(kept);
     applySelectionDisplay();
     rebuildHandles();
-    status(`${path}: ${data.V} vertices, ${data.F} faces`);
+    status(`${path}: ${data.V} vertices, ${data.F} faces` + (kept ? `; restored the last session's ${S.handles.length} handle(s), region, mask, form and view` : ''));
     S.ready = true;
+    if (kept && kept.job && kept.job.id) await reconnect(kept.job.id, kept.job.handles);
+    saveSession();
     return true;
   } catch (e) {
     status(`${path}: ${e.message}`, true);

@@ -1,12 +1,14 @@
 // Undo / redo of the editable state (handles, region, mask), and what a change of it feeds: the
-// display and the running job (its targets, or a resumed job).
+// display, the running job (its targets, or a resumed job), the ended job (a target moved after
+// it: go on from its pose) and the session kept in local storage.
 import * as sel from './selection.js';
 import { S, isRunning } from './state.js';
-import { requestRender } from './scene.js';
+import { requestRender, transform } from './scene.js';
 import { status, hud } from './status.js';
 import { rebuildHandles, updateHandleVisuals, refreshHandleInputs, attachGizmo } from './handles.js';
 import { applySelectionDisplay } from './paint.js';
-import { targetsChanged, resumeJob, stopJob } from './jobs.js';
+import { targetsChanged, resumeJob, stopJob, resumeAfterEnd } from './jobs.js';
+import { saveSessionSoon } from './session.js';
 
 export const history = new sel.History(
   () => ({
@@ -14,21 +16,28 @@ export const history = new sel.History(
     region: S.region.slice(),
     rigid: S.rigid.slice(),
     selected: S.selected,
+    picked: [...S.picked],
   }),
   (st) => {
     S.handles = st.handles;
     S.region = st.region;
     S.rigid = st.rigid;
     S.selected = Math.min(st.selected, S.handles.length - 1);
+    S.picked = new Set(st.picked.filter((i) => i < S.handles.length));
+    if (S.selected >= 0) S.picked.add(S.selected);
   },
 );
 
 export function undo() {
-  if (history.undo()) { afterStateChange(); status('undone'); }
+  if (history.undo()) { afterStateChange(); status(`undone: ${describeState()}`); } else status('nothing to undo');
 }
 
 export function redo() {
-  if (history.redo()) { afterStateChange(); status('redone'); }
+  if (history.redo()) { afterStateChange(); status(`redone: ${describeState()}`); } else status('nothing to redo');
+}
+
+function describeState() {
+  return `${S.handles.length} handle(s), region ${sel.count(S.region) || 'all'}, mask ${sel.count(S.rigid)} faces`;
 }
 
 /** Everything the state feeds: the display, and the running job (targets or a resumed job). */
@@ -52,7 +61,17 @@ export function afterStateChange({ targetsOnly = false } = {}) {
       stopJob();
     }
     if (!sameSet(j.region, S.region) || !sameSet(j.rigid, S.rigid)) S.selectionStale = true;
+  } else if (j && j.done && j.method === 'edit' && ['done', 'stopped'].includes(j.status) && targetsOnly &&
+             sameHandles(j.handles, S.handles) && sameSet(j.region, S.region) && sameSet(j.rigid, S.rigid)) {
+    // A target moved after the job ended: go on from its pose once the move is over.
+    S.resumeWanted = true;
+    if (!transform.dragging && !S.modal) resumeAfterEnd();
+  } else if (j && j.done && j.method === 'edit' && targetsOnly && !transform.dragging && !S.modal) {
+    // It cannot go on from there (it failed, or the handles, region or mask changed): say so.
+    status(`job ${j.id} ended (${j.status}) and cannot go on from its pose with these handles, region and mask: Run (Enter) starts again`);
   }
+  S.dirty = true;
+  saveSessionSoon();
   hud();
 }
 

@@ -1,33 +1,56 @@
-// Pointer and keyboard: clicks and strokes of the tools on the canvas, the gizmo's drags, the
-// tool and view toggles, and the shortcuts.
+// Pointer and keyboard: clicks and strokes of the tools on the canvas, the gizmo's drags, G / R / S
+// on the selected targets, the tool and view toggles, and the shortcuts (Blender's navigation
+// and transform keys; the keymap is in the help overlay and docs/serve.md). Keys go to the view
+// only: while a button, a field or the help has the focus, they do what that control does, and
+// moving the mouse over the view gives it the keys back.
 import * as THREE from 'three';
 import * as sel from './selection.js';
+import * as xf from './xform.js';
 import { $, S } from './state.js';
 import {
-  canvas, transform, orbit, gizmoTarget, arapGroup, requestRender, markMeshDirty, markArapDirty,
-  layoutArap, frameCamera,
+  canvas, transform, orbit, gizmoTarget, arapGroup, camera, requestRender, markMeshDirty, markArapDirty,
+  layoutArap, frameCamera, setOrtho, isOrtho, viewFrom, frameOn,
 } from './scene.js';
 import { status, hud } from './status.js';
-import { selectHandle, addHandle, removeHandle } from './handles.js';
+import {
+  selectHandle, selectAllHandles, pickedHandles, addHandle, removeHandles, attachGizmo,
+} from './handles.js';
 import { history, undo, redo, afterStateChange } from './history.js';
 import { applySelectionDisplay, activeSet, setOp } from './paint.js';
-import { pickSurface, pickHandle, renderFaceIds, dab } from './picking.js';
+import { pickSurface, pickHandle, renderFaceIds, prepareXray, dab } from './picking.js';
 import { run, stopJob, saveJob, flushTargets } from './jobs.js';
+import { saveSessionSoon } from './session.js';
 
 let press = null; // {x, y, t, gizmo, stroke, last}
+let mouse = null; // the last pointer position over the page (client px)
 
 function canvasXY(ev) {
   const r = canvas.getBoundingClientRect();
   return [ev.clientX - r.left, ev.clientY - r.top];
 }
 
+window.addEventListener('pointermove', (ev) => {
+  mouse = [ev.clientX, ev.clientY];
+  if (S.modal) updateModal();
+}, true);
+
+// During G / R / S a press ends it, before the gizmo and the orbit see it: left click confirms,
+// right click cancels (as Blender).
 canvas.addEventListener('pointerdown', (ev) => {
-  canvas.focus();
+  if (!S.modal) return;
+  ev.preventDefault();
+  ev.stopImmediatePropagation();
+  endModal(ev.button === 0);
+}, true);
+
+canvas.addEventListener('pointerdown', (ev) => {
+  canvas.focus({ preventScroll: true });
   if (ev.button !== 0 || !S.view) return;
   const [x, y] = canvasXY(ev);
   press = { x, y, t: performance.now(), gizmo: transform.dragging, stroke: false, changed: 0, last: [x, y] };
   if (S.tool === 'brush' && !press.gizmo) {
     renderFaceIds();
+    if (S.xray) prepareXray();
     history.push();
     press.stroke = true;
     press.changed += dab(x, y);
@@ -37,6 +60,10 @@ canvas.addEventListener('pointerdown', (ev) => {
 });
 
 canvas.addEventListener('pointermove', (ev) => {
+  // The keys follow the mouse (as in Blender): over the view, a focused button or toggle gives
+  // the focus back; a text field keeps it.
+  const a = document.activeElement;
+  if (a && a !== canvas && $('help').hidden && !isTextEntry(a)) canvas.focus({ preventScroll: true });
   const [x, y] = canvasXY(ev);
   const cur = $('brush-cursor');
   if (S.tool === 'brush') {
@@ -69,7 +96,7 @@ canvas.addEventListener('pointerup', (ev) => {
   if (p.gizmo || Math.hypot(x - p.x, y - p.y) > 4) return; // a drag, not a click
   if (S.tool === 'handle') {
     const hi = pickHandle(ev);
-    if (hi >= 0) { selectHandle(hi); return; }
+    if (hi >= 0) { selectHandle(hi, { toggle: ev.shiftKey }); return; }
     const hit = pickSurface(ev);
     if (hit) addHandle(hit.face, hit.point);
   } else if (S.tool === 'sphere') {
@@ -94,15 +121,17 @@ canvas.addEventListener('pointerup', (ev) => {
 
 canvas.addEventListener('contextmenu', (ev) => ev.preventDefault());
 
+// A gizmo drag moves every selected target by the active one's move.
 let gizmoBefore = null;
 transform.addEventListener('dragging-changed', (ev) => {
   orbit.enabled = !ev.value;
   if (ev.value) {
     history.push();
-    gizmoBefore = S.selected >= 0 ? S.handles[S.selected].target.slice() : null;
+    gizmoBefore = pickedHandles().map((i) => [i, S.handles[i].target.slice()]);
   } else {
     const h = S.handles[S.selected];
-    if (gizmoBefore && h && gizmoBefore.every((x, k) => x === h.target[k])) history.cancelLast();
+    const active = gizmoBefore && gizmoBefore.find(([i]) => i === S.selected);
+    if (active && h && active[1].every((x, k) => x === h.target[k])) history.cancelLast();
     gizmoBefore = null;
     flushTargets();
   }
@@ -111,34 +140,182 @@ transform.addEventListener('dragging-changed', (ev) => {
 transform.addEventListener('objectChange', () => {
   const h = S.handles[S.selected];
   if (!h) return;
-  h.target = gizmoTarget.position.toArray();
+  const p = gizmoTarget.position.toArray();
+  const active = gizmoBefore && gizmoBefore.find(([i]) => i === S.selected);
+  if (active) {
+    const d = [0, 1, 2].map((k) => p[k] - active[1][k]);
+    for (const [i, t0] of gizmoBefore) S.handles[i].target = [0, 1, 2].map((k) => t0[k] + d[k]);
+  } else {
+    h.target = p;
+  }
   afterStateChange({ targetsOnly: true });
 });
+
+// ---------------------------------------------------------------------------------------------
+// G / R / S: grab, rotate, scale the selected targets (Blender's modal transforms)
+
+const KINDS = { g: 'grab', r: 'rotate', s: 'scale' };
+
+function startModal(kind) {
+  if (!S.view) return;
+  const idx = pickedHandles();
+  if (!idx.length) { status(`${kind}: select a handle first (click it; Shift+click adds, A selects all)`, true); return; }
+  history.push();
+  const start = idx.map((i) => S.handles[i].target.slice());
+  // Rotate and scale turn one target about its handle's point (its drag), several about their
+  // centre (Blender's median point).
+  const pivot = kind !== 'grab' && idx.length === 1
+    ? S.view.pointOn(S.handles[idx[0]].face, S.handles[idx[0]].bary)
+    : xf.centroid(start);
+  const m = mouse || (() => { const r = canvas.getBoundingClientRect(); return [r.left + r.width / 2, r.top + r.height / 2]; })();
+  S.modal = {
+    kind, idx, start, pivot, axis: null, typed: '', mouse0: m.slice(),
+    describe() {
+      const v = this.typed ? ` ${this.typed}` : '';
+      const ax = this.axis == null ? '' : ` along ${'XYZ'[this.axis]}`;
+      return `${this.kind}${ax}${v}: move the mouse or type a value (${this.kind === 'grab' ? 'distance' : this.kind === 'rotate' ? 'degrees' : 'factor'}); ` +
+        'X / Y / Z: axis; Enter or click: confirm; Esc or right click: cancel';
+    },
+  };
+  orbit.enabled = false;
+  attachGizmo();
+  updateModal();
+  status(S.modal.describe());
+  hud();
+}
+
+/** A point of the page (client px) on the plane through `p` facing the camera. */
+function unprojectAt(client, p) {
+  camera.updateMatrixWorld();
+  const r = canvas.getBoundingClientRect();
+  const z = new THREE.Vector3(...p).project(camera).z;
+  return new THREE.Vector3(((client[0] - r.left) / r.width) * 2 - 1, -((client[1] - r.top) / r.height) * 2 + 1, z)
+    .unproject(camera).toArray();
+}
+
+function screenOf(p) {
+  const v = new THREE.Vector3(...p).project(camera);
+  const r = canvas.getBoundingClientRect();
+  return [r.left + (v.x + 1) / 2 * r.width, r.top + (1 - v.y) / 2 * r.height];
+}
+
+function updateModal() {
+  const M = S.modal;
+  if (!M) return;
+  const typed = xf.parseTyped(M.typed);
+  const cur = mouse || M.mouse0;
+  let next;
+  if (M.kind === 'grab') {
+    let d;
+    if (typed != null) d = xf.typedDelta(typed, M.axis);
+    else {
+      const a = unprojectAt(M.mouse0, M.pivot), b = unprojectAt(cur, M.pivot);
+      d = [0, 1, 2].map((k) => b[k] - a[k]);
+    }
+    next = xf.grab(M.start, d, M.axis);
+  } else if (M.kind === 'rotate') {
+    let deg = typed;
+    if (deg == null) {
+      const c = screenOf(M.pivot);
+      const a0 = Math.atan2(M.mouse0[1] - c[1], M.mouse0[0] - c[0]);
+      const a1 = Math.atan2(cur[1] - c[1], cur[0] - c[0]);
+      deg = -(a1 - a0) * 180 / Math.PI;  // screen y points down
+    }
+    const view = new THREE.Vector3();
+    camera.getWorldDirection(view);
+    next = xf.rotate(M.start, M.pivot, xf.rotationAxis(M.axis, view.negate().toArray()), deg);
+  } else {
+    let f = typed;
+    if (f == null) {
+      const c = screenOf(M.pivot);
+      const d0 = Math.hypot(M.mouse0[0] - c[0], M.mouse0[1] - c[1]);
+      f = d0 > 1 ? Math.hypot(cur[0] - c[0], cur[1] - c[1]) / d0 : 1;
+    }
+    next = xf.scale(M.start, M.pivot, f, M.axis);
+  }
+  M.idx.forEach((i, k) => { S.handles[i].target = next[k]; });
+  afterStateChange({ targetsOnly: true });
+}
+
+function endModal(confirm) {
+  const M = S.modal;
+  if (!M) return;
+  if (!confirm) M.idx.forEach((i, k) => { S.handles[i].target = M.start[k].slice(); });
+  const moved = M.idx.some((i, k) => S.handles[i].target.some((x, c) => x !== M.start[k][c]));
+  if (!moved) history.cancelLast();
+  S.modal = null;
+  orbit.enabled = true;
+  afterStateChange({ targetsOnly: true });
+  attachGizmo();
+  flushTargets();
+  status(confirm ? (moved ? `${M.kind}: ${M.idx.length} target(s) moved` : `${M.kind}: nothing moved`) : `${M.kind} cancelled`);
+  hud();
+}
+
+function modalKey(ev) {
+  const M = S.modal;
+  const k = ev.key;
+  if (k === 'Escape') endModal(false);
+  else if (k === 'Enter' || k === ' ') endModal(true);
+  else if ('xyzXYZ'.includes(k) && k.length === 1) {
+    const a = 'xyz'.indexOf(k.toLowerCase());
+    M.axis = M.axis === a ? null : a;
+    updateModal();
+  } else if (/^[0-9.]$/.test(k) || (k === '-' && !M.typed)) {
+    M.typed += k;
+    updateModal();
+  } else if (k === 'Backspace') {
+    M.typed = M.typed.slice(0, -1);
+    updateModal();
+  } else if (KINDS[k.toLowerCase()] && KINDS[k.toLowerCase()] !== M.kind) {
+    // Another of G / R / S: switch, from the targets as they were.
+    const kind = KINDS[k.toLowerCase()];
+    endModal(false);
+    startModal(kind);
+    return;
+  } else return;
+  ev.preventDefault();
+  if (S.modal) { status(S.modal.describe()); hud(); }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Tools and toggles
 
 export function setTool(tool) {
   S.tool = tool;
   for (const r of document.querySelectorAll('input[name=tool]')) r.checked = r.value === tool;
+  // Blender's navigation: middle drag orbits (Shift: pans), the wheel zooms; the left button
+  // orbits on empty space too, except in the brush tool, where it paints (the right orbits).
   if (tool === 'brush') {
-    orbit.mouseButtons = { LEFT: null, MIDDLE: THREE.MOUSE.DOLLY, RIGHT: THREE.MOUSE.ROTATE };
+    orbit.mouseButtons = { LEFT: null, MIDDLE: THREE.MOUSE.ROTATE, RIGHT: THREE.MOUSE.ROTATE };
   } else {
-    orbit.mouseButtons = { LEFT: THREE.MOUSE.ROTATE, MIDDLE: THREE.MOUSE.DOLLY, RIGHT: THREE.MOUSE.PAN };
+    orbit.mouseButtons = { LEFT: THREE.MOUSE.ROTATE, MIDDLE: THREE.MOUSE.ROTATE, RIGHT: THREE.MOUSE.PAN };
     $('brush-cursor').hidden = true;
   }
   // The gizmo only in the handle tool, so painting near a target paints.
   transform.enabled = tool === 'handle';
   transform.getHelper().visible = tool === 'handle';
+  saveSessionSoon();
   requestRender();
 }
 
 export function setPaintTarget(t) {
   S.paintTarget = t;
   for (const r of document.querySelectorAll('input[name=target]')) r.checked = r.value === t;
+  saveSessionSoon();
 }
 
 export function setErase(on) {
   S.erase = on;
   $('erase').checked = on;
   $('brush-cursor').classList.toggle('erase', on);
+}
+
+export function setXray(on) {
+  S.xray = on;
+  $('xray').checked = on;
+  $('brush-cursor').classList.toggle('xray', on);
+  saveSessionSoon();
 }
 
 export function setBrush(px) {
@@ -149,6 +326,8 @@ export function setBrush(px) {
 
 export function toggleHelp(show) {
   $('help').hidden = show === undefined ? !$('help').hidden : !show;
+  if (!$('help').hidden) $('help').focus({ preventScroll: true });
+  else canvas.focus({ preventScroll: true });
 }
 
 export function setShowRest(on) {
@@ -166,44 +345,96 @@ export function setShowArap(on) {
   requestRender();
 }
 
+function frameSelected() {
+  const idx = pickedHandles();
+  if (!idx.length) { frameCamera(); return; }
+  const pts = [];
+  for (const i of idx) {
+    const h = S.handles[i];
+    pts.push(h.target, S.view.pointOn(h.face, h.bary));
+  }
+  frameOn(xf.centroid(idx.map((i) => S.handles[i].target)), pts, 0.05 * S.data.diagonal);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Keyboard
+
+function isTextEntry(el) {
+  return el && (el.tagName === 'INPUT' && !['checkbox', 'radio', 'range', 'button', 'submit'].includes(el.type) ||
+    el.tagName === 'TEXTAREA' || el.tagName === 'SELECT' || el.isContentEditable);
+}
+
+/** True when the keys belong to the view: nothing but the page or the canvas has the focus. */
+function viewHasKeys() {
+  const a = document.activeElement;
+  return !a || a === document.body || a === document.documentElement || a === canvas;
+}
+
+const NUMPAD_VIEWS = {
+  Numpad1: [[0, 0, 1], [0, 0, -1]],   // front (+Z, the front of DESIGN §1.5) / back
+  Numpad3: [[1, 0, 0], [-1, 0, 0]],   // right / left
+  Numpad7: [[0, 1, 0], [0, -1, 0]],   // top / bottom
+};
+
 window.addEventListener('keydown', (ev) => {
-  const t = ev.target;
-  const typing = t && (t.tagName === 'INPUT' && !['checkbox', 'radio', 'range'].includes(t.type) ||
-    t.tagName === 'TEXTAREA' || t.tagName === 'SELECT');
   const mod = ev.ctrlKey || ev.metaKey;
   const k = ev.key;
-  if (mod && (k === 'z' || k === 'Z')) {
-    if (typing) return;
-    ev.preventDefault();
-    if (ev.shiftKey) redo(); else undo();
+  // Ctrl+S saves from anywhere (a field too): the browser's "save page" is never what is meant.
+  if (mod && (k === 's' || k === 'S')) { ev.preventDefault(); saveJob(); return; }
+  const helpOpen = !$('help').hidden;
+  if (helpOpen) {
+    if (k === 'Escape' || k === '?') { ev.preventDefault(); toggleHelp(false); }
+    return;  // a dialog: no other shortcut
+  }
+  if (!viewHasKeys()) {
+    // A button, a field: the key is theirs. Enter or Esc in a field ends the typing and gives
+    // the keys back to the view (after the field has taken the value).
+    const a = document.activeElement;
+    if ((k === 'Enter' || k === 'Escape') && isTextEntry(a) && a.tagName !== 'SELECT' && a.tagName !== 'TEXTAREA') {
+      setTimeout(() => { if (document.activeElement === a) a.blur(); }, 0);
+    }
     return;
   }
-  if (mod && (k === 'y' || k === 'Y')) { if (typing) return; ev.preventDefault(); redo(); return; }
-  if (mod && (k === 's' || k === 'S')) { ev.preventDefault(); saveJob(); return; }
-  if (typing || mod || ev.altKey) return;
+  if (S.modal) { modalKey(ev); return; }
+  if (mod && (k === 'z' || k === 'Z')) { ev.preventDefault(); if (ev.shiftKey) redo(); else undo(); return; }
+  if (mod && (k === 'y' || k === 'Y')) { ev.preventDefault(); redo(); return; }
+  if (mod && (k === '+' || k === '=' || ev.code === 'NumpadAdd')) { ev.preventDefault(); setOp('grow'); return; }
+  if (mod && (k === '-' || k === '_' || ev.code === 'NumpadSubtract')) { ev.preventDefault(); setOp('shrink'); return; }
+  if (mod && (k === 'i' || k === 'I')) { ev.preventDefault(); setOp('invert'); return; }
+  const view = NUMPAD_VIEWS[ev.code];
+  if (view && !ev.altKey) { ev.preventDefault(); viewFrom(view[mod ? 1 : 0]); return; }
+  if (ev.code === 'Numpad5') { ev.preventDefault(); setOrtho(!isOrtho()); status(isOrtho() ? 'orthographic view (Numpad 5: perspective)' : 'perspective view (Numpad 5: orthographic)'); return; }
+  if (ev.code === 'NumpadDecimal') { ev.preventDefault(); frameSelected(); return; }
+  if (mod) return;
+  if (ev.altKey) {
+    if (k === 'a' || k === 'A' || ev.code === 'KeyA') { ev.preventDefault(); selectAllHandles(false); }
+    else if (ev.code === 'KeyX') { ev.preventDefault(); setOp('clear'); }
+    else if (ev.code === 'KeyZ') { ev.preventDefault(); setXray(!S.xray); status(`X-ray ${S.xray ? 'on: the brush paints through the mesh' : 'off'}`); }
+    return;
+  }
   switch (k) {
     case '?': toggleHelp(); break;
-    case 'Escape': if (!$('help').hidden) toggleHelp(false); else stopJob(); break;
+    case 'Escape': stopJob(); break;
     case 'Enter': run(); break;
+    case 'g': case 'G': startModal('grab'); break;
+    case 'r': case 'R': startModal('rotate'); break;
+    case 's': case 'S': startModal('scale'); break;
     case 'h': case 'H': setTool('handle'); break;
     case 'p': case 'P': setTool('brush'); break;
     case 'o': case 'O': setTool('sphere'); break;
-    case 'r': case 'R': setPaintTarget('region'); break;
-    case 'm': case 'M': setPaintTarget('rigid'); break;
+    case 'm': case 'M': setPaintTarget(S.paintTarget === 'rigid' ? 'region' : 'rigid'); break;
     case 'e': case 'E': setErase(!S.erase); break;
     case '[': setBrush(S.brushPx / 1.25); break;
     case ']': setBrush(S.brushPx * 1.25); break;
-    case 'g': setOp('grow'); break;
-    case 'G': setOp('shrink'); break;
-    case 'i': case 'I': setOp('invert'); break;
-    case 'x': case 'X': setOp('clear'); break;
-    case 'Delete': case 'Backspace': removeHandle(S.selected); break;
+    case 'a': case 'A': selectAllHandles(true); break;
+    case 'x': case 'X': case 'Delete': case 'Backspace': removeHandles(pickedHandles()); break;
     case 'Tab':
       if (S.handles.length) { ev.preventDefault(); selectHandle((S.selected + 1) % S.handles.length); }
       break;
-    case 'v': case 'V': setShowRest(!$('show-rest').checked); break;
-    case 'a': case 'A': setShowArap(!$('show-arap').checked); break;
-    case 'f': case 'F': frameCamera(); break;
+    case 'v': setShowRest(!$('show-rest').checked); break;
+    case 'V': setShowArap(!$('show-arap').checked); break;
+    case 'f': case 'F': case 'Home': frameCamera(); break;
     default: return;
   }
+  ev.preventDefault();
 });

@@ -1,15 +1,17 @@
 // Jobs and their event stream: Run, Stop, the live target posts, the resumed job when the
-// handles change, Save, and the ARAP baseline beside.
+// handles change (or a target is dragged after the job ended), reconnecting to a job after a
+// reload or while the server is unreachable, Save, and the ARAP baseline beside.
 import { getJSON, postJSON, getBinary, b64Uint32, dirname } from './api.js';
 import { MeshView } from './meshview.js';
 import { $, S, logPush, isRunning } from './state.js';
 import {
   arapGroup, requestRender, requestLiveRender, markMeshDirty, markArapDirty, frameCamera,
 } from './scene.js';
-import { status, hud, fmt, plot } from './status.js';
+import { status, hud, fmt, plot, jobFigures } from './status.js';
 import { textures, loadFiles } from './files.js';
 import { currentSpec } from './specio.js';
 import { setShowArap } from './input.js';
+import { saveSession } from './session.js';
 
 const TARGET_POST_MS = 33; // ~30 target updates a second while dragging
 
@@ -48,6 +50,12 @@ export async function startEdit(resumeId) {
     status(`Run: ${e.message}`, true);
     return null;
   }
+  return attachEdit(created, resumeId);
+}
+
+/** The page follows edit job `created` ({id, iterations, roi_vertices}) from now on: its
+ *  stream, its frames, its end. */
+function attachEdit(created, resumeId, { reconnected = false } = {}) {
   const old = S.job;
   if (old && !old.done) {
     // The resumed job replaces it (the server may have stopped it already).
@@ -62,17 +70,20 @@ export async function startEdit(resumeId) {
     roi: created.roi_vertices ? b64Uint32(created.roi_vertices) : null,
     handles: S.handles.map((h) => ({ face: h.face, bary: h.bary.slice() })),
     region: S.region.slice(), rigid: S.rigid.slice(),
-    resumedFrom: resumeId, done: false,
+    resumedFrom: resumeId, done: false, warnings: created.warnings || [],
   };
   S.job = job;
-  S.jobsStarted++;
+  if (!reconnected) S.jobsStarted++;
   S.selectionStale = false;
   S.lastProgress = null;
+  S.resumeWanted = false;
   if (resumeId) plot.nextJob();
   $('stop-btn').disabled = false;
   $('save-btn').disabled = true;
   $('run-btn').disabled = true;
-  status(resumeId ? `job ${job.id} resumes from ${resumeId}` : `job ${job.id} started`);
+  status(reconnected ? `reconnected to job ${job.id} (still running on the server)`
+    : resumeId ? `job ${job.id} resumes from ${resumeId}` : `job ${job.id} started`);
+  saveSession();
   listen(job, {
     frame: (d) => {
       if (!job.roi) return;
@@ -89,6 +100,7 @@ export async function startEdit(resumeId) {
     },
     start: (d) => {
       job.status = 'running';
+      if (d.warnings) job.warnings = d.warnings;
       if (d.roi_vertices) job.roi = b64Uint32(d.roi_vertices);
       if (d.iterations) job.iterations = d.iterations;
       if (!job.roi) return;
@@ -109,7 +121,7 @@ export async function startEdit(resumeId) {
     },
     done: async (d) => {
       if (S.job !== job) return;
-      try {
+      if (d.status !== 'lost') try {
         const buf = await getBinary(`/api/jobs/${job.id}/vertices?format=f32`);
         const P = new Float32Array(buf);
         if (P.length === S.view.current.length) { S.view.current.set(P); markMeshDirty(); }
@@ -119,11 +131,17 @@ export async function startEdit(resumeId) {
       $('stop-btn').disabled = true;
       $('run-btn').disabled = false;
       $('save-btn').disabled = !(d.status === 'done' || d.status === 'stopped');
-      const s = d.summary;
-      if (d.status === 'failed') status(`job ${job.id} failed: ${d.error}`, true);
-      else status(`job ${job.id} ${d.status}` + (s ? `: ${s.iterations_done ?? ''} iterations, handle error ${fmt(s.max_handle_error_pct)} % of diagonal` : ''));
+      const f = jobFigures(job);
+      if (d.status === 'failed' || d.status === 'lost') status(`job ${job.id} ${d.status}: ${d.error}`, true);
+      else {
+        status(`job ${job.id} ${d.status}: ${f.iteration} iterations, handle error ${fmt(f.error)} % of diagonal` +
+          (d.summary && d.summary.flipped_faces ? `, ${d.summary.flipped_faces} flipped faces` : '') +
+          '\ndrag a target to go on from this pose');
+        fetchMetrics(job, 'metrics');
+      }
+      saveSession();
       requestRender();
-      if ($('arap-auto').checked && d.status !== 'failed') runArap();
+      if ($('arap-auto').checked && d.status !== 'failed' && d.status !== 'lost') runArap();
     },
   });
   return job;
@@ -175,20 +193,113 @@ function listen(job, on) {
     try { d = JSON.parse(ev.data); } catch { /* keep {} */ }
     finish(job, d, on);
   });
-  es.onerror = async () => {
+  es.onerror = () => {
     // The stream broke without `done` (server gone, or the job unknown): ask for the status.
-    if (job.done) return;
-    try {
-      const st = await getJSON(`/api/jobs/${job.id}`);
-      if (!['loading', 'running'].includes(st.status)) {
-        es.close();
-        finish(job, { status: st.status, error: st.error, summary: st.summary }, on);
+    if (job.done || job.es !== es) return;
+    es.close();
+    checkJob(job, on);
+  };
+}
+
+/** After a broken stream: the job's status decides. Unreachable server: say so and retry
+ *  every 2 s; back with the job running: listen again; the job gone (the server restarted):
+ *  say so. */
+async function checkJob(job, on, attempt = 0) {
+  if (job.done) return;
+  let st;
+  try {
+    st = await getJSON(`/api/jobs/${job.id}`);
+  } catch (e) {
+    if (e.status === 0) {
+      if (!S.offline) {
+        S.offline = true;
+        status(`the server is unreachable: job ${job.id} may still run there; retrying every 2 s…`, true);
+        hud();
       }
-    } catch (e) {
-      es.close();
+      setTimeout(() => checkJob(job, on, attempt + 1), 2000);
+      return;
+    }
+    const wasOffline = S.offline;
+    S.offline = false;
+    if (e.status === 404) {
+      finish(job, { status: 'lost', error: wasOffline
+        ? `the server is back, but without job ${job.id} (it was restarted): Run again`
+        : `job ${job.id} is no longer on the server: Run again`, summary: null }, on);
+    } else {
       finish(job, { status: 'failed', error: e.message, summary: null }, on);
     }
+    return;
+  }
+  if (S.offline) {
+    S.offline = false;
+    status(`the server is back: job ${job.id} is ${st.status}`);
+    loadFiles().catch(() => {});
+  }
+  if (!['loading', 'running'].includes(st.status)) {
+    finish(job, { status: st.status, error: st.error, summary: st.summary, warnings: st.warnings }, on);
+  } else {
+    // Still running: a new stream (after a pause, so a stream that keeps breaking cannot spin).
+    setTimeout(() => { if (!job.done) listen(job, on); }, attempt ? 0 : 300);
+  }
+}
+
+/** GET /api/jobs/ID/metrics into S[key] (the flipped faces and self-intersections shown beside
+ *  the handle error). */
+async function fetchMetrics(job, key) {
+  try {
+    const m = await getJSON(`/api/jobs/${job.id}/metrics`);
+    S[key] = m;
+  } catch (e) {
+    S[key] = null;
+    if (e.status === 0) status(`job ${job.id}: metrics: ${e.message}`, true);
+  }
+  hud();
+}
+
+/** After a reload: follows the job the last session ran on this mesh, if the server still has
+ *  it — running: listen again; ended while away: show its result (Save keeps it). */
+export async function reconnect(id, handles) {
+  let st;
+  try {
+    st = await getJSON(`/api/jobs/${id}`);
+  } catch {
+    return false;
+  }
+  if (st.method !== 'edit' || !S.data || st.mesh !== S.data.path.split('/').pop()) return false;
+  if (['loading', 'running'].includes(st.status)) {
+    attachEdit({ id: st.id, iterations: st.iterations, roi_vertices: null, warnings: st.warnings }, st.resumed_from, { reconnected: true });
+    if (handles) S.job.handles = handles.map((h) => ({ face: h.face, bary: h.bary.slice() }));
+    return true;
+  }
+  if (!['done', 'stopped'].includes(st.status)) return false;
+  const job = {
+    id: st.id, method: 'edit', status: st.status, iteration: st.iteration, iterations: st.iterations,
+    summary: st.summary, warnings: st.warnings || [], done: true, roi: null,
+    handles: (handles || S.handles).map((h) => ({ face: h.face, bary: h.bary.slice() })),
+    region: S.region.slice(), rigid: S.rigid.slice(),
   };
+  S.job = job;
+  try {
+    const P = new Float32Array(await getBinary(`/api/jobs/${job.id}/vertices?format=f32`));
+    if (P.length === S.view.current.length) { S.view.current.set(P); markMeshDirty(); }
+  } catch { /* the status still says what it was */ }
+  $('save-btn').disabled = false;
+  const f = jobFigures(job);
+  status(`job ${job.id} ended while the page was away (${job.status}): ${f.iteration} iterations, handle error ${fmt(f.error)} % of diagonal; Save keeps it`);
+  fetchMetrics(job, 'metrics');
+  requestRender();
+  hud();
+  return true;
+}
+
+/** A target moved after the edit ended: go on from the job's pose (a job resumed from its
+ *  parameters), once the drag or the G / R / S is over. */
+export function resumeAfterEnd() {
+  const j = S.job;
+  if (!j || !j.done || j.method !== 'edit' || !['done', 'stopped'].includes(j.status)) return;
+  if (S.arap && isRunning(S.arap)) { status('the ARAP job is still running: Run again once it ends', true); return; }
+  S.resumeWanted = false;
+  startEdit(j.id);
 }
 
 function finish(job, d, on) {
@@ -197,6 +308,7 @@ function finish(job, d, on) {
   job.status = d.status || 'done';
   job.summary = d.summary;
   job.error = d.error;
+  if (d.warnings) job.warnings = d.warnings;
   for (const w of job.waiters || []) w();
   job.waiters = [];
   on.done && on.done(d);
@@ -252,6 +364,7 @@ export function targetsChanged() {
 export function flushTargets() {
   if (poster.timer) { clearTimeout(poster.timer); poster.timer = null; poster.last = 0; }
   pumpTargets();
+  if (S.resumeWanted) resumeAfterEnd();
 }
 
 async function pumpTargets() {
@@ -288,6 +401,7 @@ export async function saveJob() {
   try {
     const r = await postJSON(`/api/jobs/${j.id}/save`, {});
     S.lastSaved = r;
+    S.dirty = false;
     status(`saved ${r.mesh}\nand ${r.spec}`);
     loadFiles().catch(() => {});
   } catch (e) {
@@ -306,14 +420,19 @@ export async function runArap() {
     status(`ARAP: ${e.message}`, true);
     return;
   }
-  const job = { id: created.id, method: 'arap', status: 'loading', iteration: 0, done: false };
+  const job = {
+    id: created.id, method: 'arap', status: 'loading', iteration: 0, done: false, warnings: created.warnings || [],
+    handles: S.handles.map((h) => ({ face: h.face, bary: h.bary.slice(), target: h.target.slice() })),
+  };
+  S.arapMetrics = null;
   S.arap = job;
   hud();
   listen(job, {
     start: () => { job.status = 'running'; },
     done: async (d) => {
       if (S.arap !== job) return;
-      if (d.status === 'failed') { status(`ARAP job ${job.id} failed: ${d.error}`, true); return; }
+      if (d.status === 'failed' || d.status === 'lost') { status(`ARAP job ${job.id} ${d.status}: ${d.error}`, true); return; }
+      fetchMetrics(job, 'arapMetrics');
       try {
         const P = new Float32Array(await getBinary(`/api/jobs/${job.id}/vertices?format=f32`));
         if (!S.arapView) {
@@ -328,7 +447,7 @@ export async function runArap() {
         const first = !$('show-arap').checked;
         setShowArap(true);
         if (first) frameCamera();
-        status(`ARAP job ${job.id} ${d.status}: shown beside (A toggles)`);
+        status(`ARAP job ${job.id} ${d.status}: shown beside (Shift+V toggles)`);
       } catch (e) {
         status(`ARAP: ${e.message}`, true);
       }

@@ -2,22 +2,27 @@
 // mask, jobs on the server with the mesh following the SSE frames live (docs/serve.md). This
 // module wires the page's controls to the modules that do the work and boots the page.
 import * as sel from './selection.js';
-import { $, S } from './state.js';
+import { $, S, isRunning } from './state.js';
 import {
   arapGroup, BACKGROUND, softwareGL, hooks, resize, requestRender, renderIdle, frameCamera,
-  updateLabels, project,
+  updateLabels, project, canvas, orbit, cameraState, setCameraState, isOrtho,
 } from './scene.js';
-import { status, plot } from './status.js';
+import { status, plot, hud, currentWarnings } from './status.js';
+import { sessionHooks, saveSession, saveSessionSoon, lastMesh } from './session.js';
+import { arapMarkerCount, updateArapMarkers } from './handles.js';
 import { loadFiles, openMesh } from './files.js';
 import { openSpec, importSpecFile, exportSpec, updateWeightPlaceholders } from './specio.js';
 import { updateHandleVisuals } from './handles.js';
 import { undo, redo } from './history.js';
 import { setOp } from './paint.js';
-import { setTool, setPaintTarget, setErase, setBrush, toggleHelp, setShowRest, setShowArap } from './input.js';
+import { setTool, setPaintTarget, setErase, setXray, setBrush, toggleHelp, setShowRest, setShowArap } from './input.js';
 import { run, stopJob, saveJob, runArap, targetsPending } from './jobs.js';
 
 hooks.meshRefreshed = updateHandleVisuals;
-hooks.rendered = () => { plot.draw(); updateLabels(); };
+hooks.rendered = () => { plot.draw(); updateLabels(); updateArapMarkers(); };
+sessionHooks.camera = cameraState;
+sessionHooks.setCamera = setCameraState;
+orbit.addEventListener('change', saveSessionSoon);
 
 $('mesh-select').onchange = (e) => { if (e.target.value) openMesh(e.target.value); };
 $('spec-select').onchange = (e) => { if (e.target.value) openSpec(e.target.value); };
@@ -28,9 +33,13 @@ $('import-file').onchange = (e) => {
   e.target.value = '';
 };
 $('export-btn').onclick = exportSpec;
-for (const r of document.querySelectorAll('input[name=tool]')) r.onchange = () => setTool(r.value);
-for (const r of document.querySelectorAll('input[name=target]')) r.onchange = () => setPaintTarget(r.value);
-$('erase').onchange = (e) => setErase(e.target.checked);
+// A tool or a toggle chosen with the mouse hands the keys back to the view (so ] after a click
+// on Brush resizes the brush); buttons keep the focus, so Enter on them is theirs (issue 29, 9).
+const toView = () => canvas.focus({ preventScroll: true });
+for (const r of document.querySelectorAll('input[name=tool]')) r.onchange = () => { setTool(r.value); toView(); };
+for (const r of document.querySelectorAll('input[name=target]')) r.onchange = () => { setPaintTarget(r.value); toView(); };
+$('erase').onchange = (e) => { setErase(e.target.checked); toView(); };
+$('xray').onchange = (e) => { setXray(e.target.checked); toView(); };
 $('brush-radius').oninput = (e) => setBrush(Number(e.target.value));
 $('grow-btn').onclick = () => setOp('grow');
 $('shrink-btn').onclick = () => setOp('shrink');
@@ -39,6 +48,13 @@ $('clear-btn').onclick = () => setOp('clear');
 $('undo-btn').onclick = undo;
 $('redo-btn').onclick = redo;
 $('mode').onchange = updateWeightPlaceholders;
+$('prior').addEventListener('change', updateWeightPlaceholders);
+// The form is part of the session: kept as it is typed.
+for (const el of document.querySelectorAll('#panel input, #panel select')) {
+  if (el.type === 'file') continue;
+  el.addEventListener('input', () => { S.dirty = true; saveSessionSoon(); });
+  el.addEventListener('change', saveSessionSoon);
+}
 $('run-btn').onclick = run;
 $('stop-btn').onclick = stopJob;
 $('save-btn').onclick = saveJob;
@@ -55,6 +71,17 @@ $('help-btn').onclick = () => toggleHelp();
 $('help').onclick = () => toggleHelp(false);
 updateWeightPlaceholders();
 setTool('handle');
+
+// Leaving: the session is kept; ask first when there is unsaved work (handles placed or moved
+// since the last Save or Export) or a job still running.
+window.addEventListener('beforeunload', (ev) => {
+  saveSession();
+  if ((S.dirty && S.handles.length) || (S.job && isRunning(S.job))) {
+    ev.preventDefault();
+    ev.returnValue = '';
+  }
+});
+window.addEventListener('pagehide', saveSession);
 
 /** Read-only state for tests and scripts (docs/serve.md, "The page"). */
 window.dragd3dEditor = Object.freeze({
@@ -91,22 +118,52 @@ window.dragd3dEditor = Object.freeze({
   get background() { return BACKGROUND.slice(); },
   get renderIdle() { return renderIdle(); },
   get softwareGL() { return softwareGL; },
+  get pickedHandles() { return [...S.picked].sort((a, b) => a - b); },
+  get camera() { return cameraState(); },
+  get orthographic() { return isOrtho(); },
+  get warnings() { return currentWarnings(); },
+  get jobWarnings() { return S.job && S.job.warnings ? S.job.warnings.slice() : []; },
+  get metrics() { return S.metrics ? { ...S.metrics } : null; },
+  get arapMetrics() { return S.arapMetrics ? { ...S.arapMetrics } : null; },
+  get arapSummary() { return S.arap && S.arap.summary ? { ...S.arap.summary } : null; },
+  get arapMarkers() { return arapMarkerCount(); },
+  get jobSummary() { return S.job && S.job.summary ? { ...S.job.summary } : null; },
+  get resumedFrom() { return S.job ? S.job.resumedFrom ?? null : null; },
+  get offline() { return S.offline; },
+  get dirty() { return S.dirty; },
+  get xray() { return S.xray; },
+  get modal() { return S.modal ? S.modal.kind : null; },
+  get shownPositions() { return S.view ? Array.from(S.view.shown) : []; },
+  get restPositions() { return S.data ? Array.from(S.data.rest) : []; },
   /** Page coordinates of a scene point [x, y, z]. */
   project: (p) => project(p),
 });
 
 async function boot() {
   resize();
+  let files;
   try {
-    const files = await loadFiles();
+    files = await loadFiles();
+  } catch (e) {
+    // Not up yet, or gone: say so and try again.
+    S.offline = e.status === 0;
+    status(`cannot reach the server: ${e.message}; retrying every 2 s…`, true);
+    hud();
+    setTimeout(boot, 2000);
+    return;
+  }
+  S.offline = false;
+  try {
     const want = new URLSearchParams(location.search).get('mesh');
-    const open = want || files.open;
+    const last = lastMesh();
+    const open = want || files.open || (last && files.meshes.includes(last) ? last : null);
     if (open && (files.specs.includes(open) || /\.json$/i.test(open))) await openSpec(open);
     else if (open) await openMesh(open);
     else if (files.meshes.length === 1) await openMesh(files.meshes[0]);
     else status(`${files.meshes.length} meshes under ${files.root}: choose one`);
   } catch (e) {
-    status(`cannot reach the server: ${e.message}`, true);
+    status(`${e.message}`, true);
   }
+  hud();
 }
 boot();

@@ -12,12 +12,18 @@ renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
 export const scene = new THREE.Scene();
 scene.background = new THREE.Color(0x2a2d35);
 export const BACKGROUND = [0x2a, 0x2d, 0x35];
-export const camera = new THREE.PerspectiveCamera(40, 1, 0.01, 1000);
-scene.add(camera);
+// The perspective camera, and the orthographic one that Numpad 5 swaps in; `camera` is the one
+// in use (a live binding: the other modules always see the current one).
+const perspCamera = new THREE.PerspectiveCamera(40, 1, 0.01, 1000);
+const orthoCamera = new THREE.OrthographicCamera(-1, 1, 1, -1, 0.01, 1000);
+export let camera = perspCamera;
+scene.add(perspCamera, orthoCamera);
 scene.add(new THREE.HemisphereLight(0xffffff, 0x404050, 1.3));
-const headLight = new THREE.DirectionalLight(0xffffff, 1.6);
-headLight.position.set(0.5, 0.8, 1);
-camera.add(headLight);
+for (const cam of [perspCamera, orthoCamera]) {
+  const headLight = new THREE.DirectionalLight(0xffffff, 1.6);
+  headLight.position.set(0.5, 0.8, 1);
+  cam.add(headLight);
+}
 
 export const meshGroup = new THREE.Group();
 export const arapGroup = new THREE.Group();
@@ -87,8 +93,107 @@ function frame() {
 export function resize() {
   const r = $('view').getBoundingClientRect();
   renderer.setSize(Math.max(1, r.width), Math.max(1, r.height), false);
-  camera.aspect = Math.max(1, r.width) / Math.max(1, r.height);
-  camera.updateProjectionMatrix();
+  perspCamera.aspect = Math.max(1, r.width) / Math.max(1, r.height);
+  perspCamera.updateProjectionMatrix();
+  fitOrtho();
+  requestRender();
+}
+
+/** The orthographic frustum that shows at the target what the perspective camera shows. */
+function fitOrtho() {
+  const d = perspCamera.position.distanceTo(orbit.target) || 1;
+  const h = d * Math.tan(THREE.MathUtils.degToRad(perspCamera.fov) / 2);
+  orthoCamera.top = h; orthoCamera.bottom = -h;
+  orthoCamera.left = -h * perspCamera.aspect; orthoCamera.right = h * perspCamera.aspect;
+  orthoCamera.near = perspCamera.near; orthoCamera.far = perspCamera.far;
+  orthoCamera.updateProjectionMatrix();
+}
+
+export function isOrtho() {
+  return camera === orthoCamera;
+}
+
+/** Perspective or orthographic (Numpad 5), keeping the view's centre, direction and scale. */
+export function setOrtho(on) {
+  if (on === isOrtho()) return;
+  if (on) {
+    fitOrtho();
+    orthoCamera.position.copy(perspCamera.position);
+    orthoCamera.quaternion.copy(perspCamera.quaternion);
+    orthoCamera.up.copy(perspCamera.up);
+    orthoCamera.zoom = 1;
+    orthoCamera.updateProjectionMatrix();
+    camera = orthoCamera;
+  } else {
+    // The orthographic zoom becomes a distance.
+    const dir = orthoCamera.position.clone().sub(orbit.target);
+    const d = dir.length() / (orthoCamera.zoom || 1);
+    perspCamera.position.copy(orbit.target).addScaledVector(dir.normalize(), d);
+    perspCamera.quaternion.copy(orthoCamera.quaternion);
+    camera = perspCamera;
+  }
+  orbit.object = camera;
+  transform.camera = camera;
+  orbit.update();
+  requestRender();
+}
+
+/** Looks at the orbit target from direction `dir` (Numpad 1 / 3 / 7), at the same distance. */
+export function viewFrom(dir) {
+  const d = camera.position.distanceTo(orbit.target);
+  const v = new THREE.Vector3(...dir).normalize();
+  // Straight down or up: a hair off the pole, so the orbit keeps a defined azimuth.
+  if (Math.abs(v.y) > 0.999) v.set(0, Math.sign(v.y), 1e-4).normalize();
+  camera.up.set(0, 1, 0);
+  camera.position.copy(orbit.target).addScaledVector(v, d);
+  camera.lookAt(orbit.target);
+  orbit.update();
+  requestRender();
+}
+
+/** Centres the view on `centre` (Numpad .: the selected targets), close enough to see all of
+ *  `points` (the targets and their handles' points), at least `radius` round it. */
+export function frameOn(centre, points, radius) {
+  const c = new THREE.Vector3(...centre);
+  let r = radius;
+  for (const p of points) r = Math.max(r, c.distanceTo(new THREE.Vector3(...p)));
+  const dir = camera.position.clone().sub(orbit.target).normalize();
+  const dist = r / Math.sin(THREE.MathUtils.degToRad(perspCamera.fov) / 2) * 1.2;
+  orbit.target.copy(c);
+  camera.position.copy(c).addScaledVector(dir, dist);
+  if (isOrtho()) { orthoCamera.zoom = 1; fitOrthoAt(dist); }
+  orbit.update();
+  requestRender();
+}
+
+function fitOrthoAt(dist) {
+  const h = dist * Math.tan(THREE.MathUtils.degToRad(perspCamera.fov) / 2);
+  orthoCamera.top = h; orthoCamera.bottom = -h;
+  orthoCamera.left = -h * perspCamera.aspect; orthoCamera.right = h * perspCamera.aspect;
+  orthoCamera.updateProjectionMatrix();
+}
+
+/** The view as local storage keeps it. */
+export function cameraState() {
+  return {
+    position: camera.position.toArray(), target: orbit.target.toArray(), up: camera.up.toArray(),
+    ortho: isOrtho(), zoom: camera.zoom,
+  };
+}
+
+export function setCameraState(st) {
+  if (!st || !Array.isArray(st.position) || !Array.isArray(st.target)) return;
+  setOrtho(false);
+  orbit.target.fromArray(st.target);
+  perspCamera.position.fromArray(st.position);
+  if (Array.isArray(st.up)) perspCamera.up.fromArray(st.up);
+  perspCamera.lookAt(orbit.target);
+  orbit.update();
+  if (st.ortho) {
+    setOrtho(true);
+    orthoCamera.zoom = st.zoom || 1;
+    orthoCamera.updateProjectionMatrix();
+  }
   requestRender();
 }
 new ResizeObserver(resize).observe($('view'));
@@ -105,14 +210,17 @@ export function frameCamera() {
   if (arapGroup.visible) hi.x += arapGroup.position.x;
   const c = lo.clone().add(hi).multiplyScalar(0.5);
   const radius = hi.clone().sub(lo).length() / 2;
-  const fov = THREE.MathUtils.degToRad(camera.fov) / 2;
-  const fovX = Math.atan(Math.tan(fov) * camera.aspect);
-  const dist = radius / Math.sin(Math.min(fov, fovX)) * 0.9;
+  const fov = THREE.MathUtils.degToRad(perspCamera.fov) / 2;
+  const fovX = Math.atan(Math.tan(fov) * perspCamera.aspect);
+  // Some room around the mesh, so the gizmo of a handle near its edge stays in the view.
+  const dist = radius / Math.sin(Math.min(fov, fovX)) * 1.05;
   orbit.target.copy(c);
-  camera.near = radius / 200;
-  camera.far = radius * 100;
+  for (const cam of [perspCamera, orthoCamera]) { cam.near = radius / 200; cam.far = radius * 100; }
   const dir = new THREE.Vector3(0.25, 0.2, 0.95).normalize();
   camera.position.copy(c).addScaledVector(dir, dist);
+  camera.up.set(0, 1, 0);
+  camera.lookAt(c);
+  if (isOrtho()) { orthoCamera.zoom = 1; fitOrthoAt(dist); }
   camera.updateProjectionMatrix();
   orbit.update();
   requestRender();
@@ -144,6 +252,7 @@ export function updateLabels() {
 
 /** Page (client) coordinates of a point of the scene. */
 export function project(p) {
+  camera.updateMatrixWorld();  // the orbit may have moved it since the last render
   const v = new THREE.Vector3(p[0], p[1], p[2]).project(camera);
   const r = canvas.getBoundingClientRect();
   return { x: r.left + (v.x + 1) / 2 * r.width, y: r.top + (1 - v.y) / 2 * r.height };

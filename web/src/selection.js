@@ -118,3 +118,26 @@ export class History {
     this.redoStack.length = 0;
   }
 }
+
+/** A face set as runs [start, length, start, length, …] (what local storage keeps: a painted
+ *  region of a million faces is a few runs, not a million indices). */
+export function toRuns(set) {
+  const out = [];
+  for (let f = 0; f < set.length;) {
+    if (!set[f]) { f++; continue; }
+    const s = f;
+    while (f < set.length && set[f]) f++;
+    out.push(s, f - s);
+  }
+  return out;
+}
+
+/** The set of `faceCount` faces that runs (toRuns) describe; runs beyond it are cut off. */
+export function fromRuns(runs, faceCount) {
+  const out = new Uint8Array(faceCount);
+  for (let i = 0; i + 1 < runs.length; i += 2) {
+    const s = Math.max(0, runs[i] | 0), e = Math.min(faceCount, s + (runs[i + 1] | 0));
+    for (let f = s; f < e; f++) out[f] = 1;
+  }
+  return out;
+}

@@ -10,12 +10,14 @@ export const S = {
   arapView: null,        // MeshView of the ARAP result
   vf: null,              // vertex -> faces
   handles: [],           // {face, bary: [3], target: [3]}
-  selected: -1,
+  selected: -1,          // the active handle (the gizmo's)
+  picked: new Set(),     // the selected handles (the active one among them)
   region: new Uint8Array(0),
   rigid: new Uint8Array(0),
   tool: 'handle',
   paintTarget: 'region',
   erase: false,
+  xray: false,           // the brush paints through the mesh
   brushPx: 40,
   extra: {},             // fields of an opened spec that the page does not edit
   specPath: null,        // the spec opened from the server, if any
@@ -35,6 +37,11 @@ export const S = {
   targetLog: [],         // the last target posts: {t, answered, iteration applied before}
   runLog: [],            // {t, id}: when each Run was clicked and the job it started
   progressLog: [],       // {t, iteration, max_handle_error_pct} of the progress events
+  metrics: null,         // GET /api/jobs/ID/metrics of the edit's last job that ended
+  arapMetrics: null,     // the same for the ARAP job
+  offline: false,        // the server did not answer: retrying
+  dirty: false,          // edited since the last Save / Export
+  modal: null,           // G / R / S in progress (input.js)
 };
 
 export function logPush(list, item, max = 2000) {

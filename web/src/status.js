@@ -1,14 +1,43 @@
-// Feedback: the status line, the HUD over the view and the loss plot.
+// Feedback: the status line, the job line, the warnings and the metrics (pinned under the panel,
+// so they are in sight at any scroll), the HUD over the view and the loss plot. The job's
+// figures come from one place (jobFigures), so the HUD, the job line and the final message agree.
 import { $, S, isRunning } from './state.js';
 import { Plot } from './plot.js';
 
 export const plot = new Plot($('plot'));
 
+let statusIsError = false;
+
 export function status(msg, isError = false) {
   const el = $('status');
   el.textContent = msg;
   el.classList.toggle('err', isError);
+  statusIsError = isError;
   if (isError) S.lastError = msg;
+}
+
+/** Clears the status line when it still shows `prefix…` (a message about something now gone). */
+export function clearStatusAbout(prefix) {
+  const el = $('status');
+  if (el.textContent.startsWith(prefix)) status('');
+}
+
+export function statusShowsError() {
+  return statusIsError;
+}
+
+/** The job's iteration and handle error: its final summary once it ended, else its latest
+ *  progress line (the page's one source of these figures). */
+export function jobFigures(j) {
+  if (!j) return null;
+  const s = j.done && j.summary ? j.summary : null;
+  const p = s || (j === S.job ? S.lastProgress : null);
+  return {
+    iteration: s && s.iterations_done != null ? s.iterations_done : j.iteration,
+    error: p ? p.max_handle_error_pct : null,
+    loss: p ? p.loss : null,
+    final: !!s,
+  };
 }
 
 export function hud() {
@@ -16,16 +45,96 @@ export function hud() {
   if (S.data) lines.push(`${S.data.path}  ${S.data.V} vertices, ${S.data.F} faces`);
   const j = S.job;
   if (j) {
-    lines.push(`job ${j.id} ${j.method}: ${j.status}  iteration ${j.iteration}/${j.iterations ?? '?'}`);
-    const p = S.lastProgress;
-    if (p) {
-      lines.push(`loss ${fmt(p.loss)}  handle error ${fmt(p.max_handle_error_pct)} % of diagonal`);
-    }
+    const f = jobFigures(j);
+    lines.push(`job ${j.id} ${j.method}: ${j.status}  iteration ${f.iteration}/${j.iterations ?? '?'}`);
+    if (f.error != null) lines.push(`loss ${fmt(f.loss)}  handle error ${fmt(f.error)} % of diagonal${f.final ? ' (final)' : ''}`);
   }
-  if (S.arap) lines.push(`ARAP job ${S.arap.id}: ${S.arap.status}`);
+  if (S.arap) {
+    const s = S.arap.summary;
+    lines.push(`ARAP job ${S.arap.id}: ${S.arap.status}` +
+      (s && s.max_handle_error_pct != null ? `  handle error ${fmt(s.max_handle_error_pct)} % of diagonal` : ''));
+  }
   if (S.view && S.view.showRest) lines.push('showing the rest pose (V)');
-  if (S.selectionStale && j && isRunning(j)) lines.push('region or mask changed: Run again to apply');
+  if (S.modal) lines.push(S.modal.describe());
   $('hud').textContent = lines.join('\n');
+  jobLine();
+  renderWarnings();
+  renderMetrics();
+}
+
+function jobLine() {
+  const el = $('job-line');
+  const j = S.job;
+  if (S.offline) {
+    el.textContent = 'server unreachable: retrying…';
+    el.className = 'err';
+    return;
+  }
+  if (!j) {
+    el.textContent = !S.data ? 'open a mesh' : S.handles.length ? 'no job yet: Run (Enter)' : 'no job yet: click the surface to add a handle, then Run (Enter)';
+    el.className = 'muted';
+    return;
+  }
+  const f = jobFigures(j);
+  el.textContent = `job ${j.id} ${j.method}: ${j.status} · iteration ${f.iteration}/${j.iterations ?? '?'}` +
+    (f.error != null ? ` · handle error ${fmt(f.error)} %` : '');
+  el.className = j.status === 'failed' || j.status === 'lost' ? 'err' : '';
+}
+
+/** What the user should know before or after a run, each one line: the job's own warnings
+ *  (as the server logged them), a region that no longer matches the running job, a mesh that
+ *  nothing holds in place. */
+export function currentWarnings() {
+  const out = [];
+  const j = S.job;
+  if (j && j.warnings) for (const w of j.warnings) out.push(`job ${j.id}: ${w}`);
+  if (S.arap && S.arap.warnings) for (const w of S.arap.warnings) out.push(`ARAP job ${S.arap.id}: ${w}`);
+  if (S.selectionStale && j && isRunning(j)) out.push('region or mask changed since this job started: Run again to apply it');
+  const a = anchorWarning();
+  if (a) out.push(a);
+  return out;
+}
+
+/** Nothing anchors the mesh: the region has no boundary (all of it), no face is rigid and one
+ *  handle pulls it, so the edit only translates it (DESIGN §1.1, whole-mesh edits). */
+export function anchorWarning() {
+  if (!S.data || S.handles.length !== 1) return null;
+  const regionAll = !S.region.some((x) => x) || S.region.every((x) => x);
+  const rigid = S.rigid.some((x) => x);
+  if (!regionAll || rigid) return null;
+  return 'nothing holds the mesh in place: with the whole mesh as the region, no rigid faces and one handle, ' +
+    'Run only moves it; paint a region (P, O) or rigid faces (M), or add handles';
+}
+
+function renderWarnings() {
+  const ul = $('warnings');
+  const items = currentWarnings();
+  const text = items.join('\n');
+  if (ul.dataset.text === text) return;
+  ul.dataset.text = text;
+  ul.textContent = '';
+  for (const w of items) {
+    const li = document.createElement('li');
+    li.textContent = w;
+    ul.append(li);
+  }
+}
+
+/** The result's quality beside its handle error: flipped faces and self-intersections (the
+ *  metrics module's, docs/metrics.md), for the edit and the ARAP result. */
+function renderMetrics() {
+  const lines = [];
+  const one = (name, m) => {
+    if (!m) return;
+    const he = m.handle_error || {}, si = m.self_intersections || {};
+    lines.push(`${name}: handle error ${fmt(he.max_pct)} % · flipped faces ${m.flipped_faces ? m.flipped_faces.count : '–'}` +
+      ` · self-intersections ${si.after == null ? '–' : si.after}` + (si.created ? ` (${si.created} new)` : ''));
+  };
+  if (S.job && S.metrics && S.metrics.id === S.job.id) one(`job ${S.job.id}`, S.metrics);
+  if (S.arap && S.arapMetrics && S.arapMetrics.id === S.arap.id) one(`ARAP job ${S.arap.id}`, S.arapMetrics);
+  const el = $('metrics');
+  const text = lines.join('\n');
+  if (el.textContent !== text) el.textContent = text;
 }
 
 export function fmt(x) {

@@ -152,10 +152,10 @@ async function editOne(args, browser, meshName, index) {
   await page.mouse.down();
   for (let i = 1; i <= 16; i++) await page.mouse.move(point.x - 80 + 160 * i / 16, point.y + 10 - 40 * i / 16);
   await page.mouse.up();
-  // The brush paints the faces it sees; grow the region by two rings (G) so it also holds the
-  // faces just behind them (a thin part such as a chair's seat moves as a whole).
+  // The brush paints the faces it sees; grow the region by two rings (Ctrl++) so it also holds
+  // the faces just behind them (a thin part such as a chair's seat moves as a whole).
   const painted = (await ed('regionFaces')).length;
-  for (let i = 0; i < 2; i++) await page.keyboard.press('g');
+  for (let i = 0; i < 2; i++) await page.keyboard.press('Control+NumpadAdd');
   await until('the region to grow', (n) => window.dragd3dEditor.regionFaces.length > n, painted);
   const region = await ed('regionFaces');
   check(region.length > 0, `${mesh}: the brush stroke painted nothing`);
@@ -270,7 +270,10 @@ async function editOne(args, browser, meshName, index) {
     log(`${mesh}: note: no ARAP result within 60 s`);
   }
 
-  // 8. Screenshot, and the pixel test against the rest pose (same camera, same overlays).
+  // 8. Screenshot, and the pixel test against the rest pose (same camera, same overlays). The
+  // keys go to the view once the mouse is over it (the ARAP button had the focus).
+  const box = await page.locator('#gl').boundingBox();
+  await page.mouse.move(box.x + 20, box.y + 20);
   await page.keyboard.press('f');
   await idle();
   const shot = path.join(args.out, index ? `editor-${stem}.png` : 'editor.png');
