@@ -19,11 +19,10 @@ const orthoCamera = new THREE.OrthographicCamera(-1, 1, 1, -1, 0.01, 1000);
 export let camera = perspCamera;
 scene.add(perspCamera, orthoCamera);
 scene.add(new THREE.HemisphereLight(0xffffff, 0x404050, 1.3));
-for (const cam of [perspCamera, orthoCamera]) {
-  const headLight = new THREE.DirectionalLight(0xffffff, 1.6);
-  headLight.position.set(0.5, 0.8, 1);
-  cam.add(headLight);
-}
+// One head light, on the camera in use (setOrtho moves it).
+const headLight = new THREE.DirectionalLight(0xffffff, 1.6);
+headLight.position.set(0.5, 0.8, 1);
+perspCamera.add(headLight);
 
 export const meshGroup = new THREE.Group();
 export const arapGroup = new THREE.Group();
@@ -132,6 +131,7 @@ export function setOrtho(on) {
     perspCamera.quaternion.copy(orthoCamera.quaternion);
     camera = perspCamera;
   }
+  camera.add(headLight);
   orbit.object = camera;
   transform.camera = camera;
   orbit.update();
