@@ -388,11 +388,10 @@ window.addEventListener('keydown', (ev) => {
   }
   if (!viewHasKeys()) {
     // A button, a field: the key is theirs. Enter or Esc in a field ends the typing and gives
-    // the keys back to the view (after the field has taken the value).
+    // the keys back to the view (the blur commits the value: its change event). At once, not
+    // in a timer: the browser runs input before timers, so the next key could beat it.
     const a = document.activeElement;
-    if ((k === 'Enter' || k === 'Escape') && isTextEntry(a) && a.tagName !== 'SELECT' && a.tagName !== 'TEXTAREA') {
-      setTimeout(() => { if (document.activeElement === a) a.blur(); }, 0);
-    }
+    if ((k === 'Enter' || k === 'Escape') && isTextEntry(a) && a.tagName !== 'SELECT' && a.tagName !== 'TEXTAREA') a.blur();
     return;
   }
   if (S.modal) { modalKey(ev); return; }
