@@ -765,7 +765,10 @@ CASES.p13_arap_side = async (ctx) => {
 CASES.p14_fields_and_framing = async (ctx) => {
   const P = await openPage(ctx, ctx.browser);
   await load(P, ctx.url);
-  // The mesh is framed with room round it: every vertex at least 8 % of the view from its edges.
+  // The mesh is framed with room for the gizmo round it: the translate gizmo's Y arrows reach
+  // 0.54 of its size (0.75) × 1.9·tan(fov/2) / 4 of the distance, 9.6 % of the view's height
+  // above and below a handle, so a handle on the top or the bottom of the mesh keeps its arrows
+  // in the view when 10 % of it is left there.
   const M = await meshInfo(ctx.url);
   const pts = [];
   for (let v = 0; v < M.V.length / 3; v++) pts.push([M.V[3 * v], M.V[3 * v + 1], M.V[3 * v + 2]]);
@@ -778,7 +781,7 @@ CASES.p14_fields_and_framing = async (ctx) => {
     }
     return { top: (y0 - r.top) / r.height, bottom: (r.bottom - y1) / r.height, left: (x0 - r.left) / r.width, right: (r.right - x1) / r.width };
   }, pts);
-  check(m.top >= 0.08 && m.bottom >= 0.08 && m.left >= 0.08 && m.right >= 0.08,
+  check(m.top >= 0.10 && m.bottom >= 0.10 && m.left >= 0.08 && m.right >= 0.08,
     `the first view leaves ${JSON.stringify(m)} (fractions of the view) round the mesh`);
   await placeHandle(P);
   await dragTarget(P, 0, 13, -37);
