@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # One command for a fresh Debian 12 machine: installs every dependency from Debian's archive,
-# extracts the CGAL demo meshes to data/, installs the editor's npm packages (web/), builds the dragd3d binary (Release; only what it needs:
-# scripts/test.sh builds the tests and benchmarks) and runs an example edit. Prints each phase's
+# extracts the CGAL demo meshes to data/, installs the editor's npm packages (web/), builds the dragd3d binary, the
+# Python module build/python/dragd3d/ and the Blender add-on build/blender/dragd3d_blender.zip (Release; only
+# what they need: scripts/test.sh builds the tests and benchmarks) and runs an example edit. Prints each phase's
 # wall time at the end. Compiles through ccache (installed here), so a rebuild is quick.
 #   scripts/setup.sh                everything
 #   scripts/setup.sh --no-example   skip the example edit
@@ -32,6 +33,8 @@ packages=(
   ccache dpkg-dev                             # compiler cache; dpkg-shlibdeps for the .deb
   chromium                                    # the editor's browser test (Playwright drives it)
   slurm-wlm munge                             # dragd3d batch --slurm: the single-node cluster test
+  blender xvfb xauth                          # the Blender add-on's tests (ctest -L blender; Xvfb: its window test)
+  python3-dev pybind11-dev python3-numpy python3-torch python3-pytest   # import dragd3d (python3-torch: libtorch-dev's LibTorch)
 )
 # The editor's npm packages need Node.js and npm: Debian's, unless the machine already has both
 # (a NodeSource nodejs bundles npm and conflicts with Debian's npm package).
@@ -67,8 +70,8 @@ fi
 if [ "$build" = 1 ]; then
   phase "configure (Release, build/)"
   cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
-  phase "build the dragd3d binary"
-  cmake --build build --target dragd3d
+  phase "build the dragd3d binary, the Python module and the Blender add-on's zip"
+  cmake --build build --target dragd3d dragd3d_python dragd3d_blender_zip
 fi
 
 if [ "$run_example" = 1 ]; then

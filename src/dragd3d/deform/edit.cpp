@@ -39,6 +39,10 @@ Eigen::MatrixXd to_matrix(const at::Tensor& t) {
   return M;
 }
 
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
 at::Tensor vec_tensor(const std::vector<double>& v) { return torch::tensor(v, kF64); }
 
 // The proximal operator of u·‖x − ref‖ (a row of k numbers) in the metric diag(a):
@@ -47,7 +51,7 @@ at::Tensor vec_tensor(const std::vector<double>& v) { return torch::tensor(v, kF
 // Σ_j (a_j c_j/(a_j ρ + u))² = 1 in (0, ‖c‖] (decreasing in ρ; > 1 at 0, < 1 at ‖c‖):
 // safeguarded Newton.
 void proximal_group(double* x, const double* ref, const double* a, double u, int k) {
-  double c[9], ac2 = 0, c2 = 0;
+  double c[9] = {}, ac2 = 0, c2 = 0;
   for (int j = 0; j < k; ++j) {
     c[j] = x[j] - ref[j];
     ac2 += a[j] * a[j] * c[j] * c[j];
@@ -92,6 +96,8 @@ Edit::~Edit() = default;
 
 Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings settings)
     : settings_(std::move(settings)), V_input_(V), F_input_(F) {
+  const auto t_start = std::chrono::steady_clock::now();
+  auto t_stage = t_start;
   const EditSettings& s = settings_;
   DRAGD3D_CHECK(V.rows() > 0 && F.rows() > 0, "edit: the mesh is empty");
   DRAGD3D_CHECK(!s.handles.empty(), "handles: at least one handle is needed");
@@ -135,6 +141,8 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   const bool whole = roi_.boundary_vertices.empty();
   DRAGD3D_CHECK(!(whole && s.boundary == BoundaryMode::Hard),
                 "boundary = \"hard\": the region has no boundary (it covers whole components); use \"soft\"");
+  setup_times_.submesh = ms_since(t_stage);
+  t_stage = std::chrono::steady_clock::now();
   PoissonOptions po;
   po.boundary = s.boundary;
   po.anchor_vertices = roi_.boundary_vertices;
@@ -144,6 +152,8 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
     J_ = torch::empty({m, 3, 3}, kF64);
     std::copy(J.data(), J.data() + 9 * m, J_.data_ptr<double>());
   }
+  setup_times_.factorisation = ms_since(t_stage);
+  t_stage = std::chrono::steady_clock::now();
 
   // Regulariser coefficients: DESIGN §1.3, the released code's area weighting.
   graph_ = face_graph(roi_.F);
@@ -213,16 +223,25 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   proximal_ = s.optimiser == Optimiser::AdanProx && s.reg_norm == RegNorm::L2 && !vertex;
   if (proximal_) {
     const bool bd = nb > 0;
+    // One pass per vector: scanning reg_w inside the loop made the constructor O(m²).
     auto identity_weights = [&](const std::vector<double>& reg_w) {
-      std::vector<double> u(m);
-      for (int64_t i = 0; i < m; ++i) u[i] = (any(reg_w) ? reg_w[i] : 0.0) + (bd ? s.lambda_boundary * bf[i] : 0.0);
-      return u;
+      std::vector<double> u(m, 0.0);
+      if (any(reg_w)) u = reg_w;
+      if (bd)
+        for (int64_t i = 0; i < m; ++i) u[i] += s.lambda_boundary * bf[i];
+      ProximalRows p;
+      for (int64_t i = 0; i < m; ++i)
+        if (u[i] > 0) {
+          p.rows.push_back(i);
+          p.u.push_back(u[i]);
+        }
+      return p;
     };
     if (free) {
-      prox_free_w_ = identity_weights(rf);
+      prox_free_ = identity_weights(rf);
     } else {
-      prox_rot_w_ = identity_weights(rf);
-      prox_str_w_ = identity_weights(sf);
+      prox_rot_ = identity_weights(rf);
+      prox_str_ = identity_weights(sf);
     }
   }
 
@@ -257,13 +276,9 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   }
   if (whole) list.push_back(params_.translation);
   optimizer_ = std::make_unique<Adan>(list, AdanOptions(s.learning_rate));
+  setup_times_.regulariser = ms_since(t_stage);
+  setup_times_.total = ms_since(t_start);
 }
-
-namespace {
-double ms_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-}
-}  // namespace
 
 Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, StageTimes* times) {
   return losses(p, with_prior, times, false);
@@ -415,25 +430,28 @@ LossTerms Edit::step() {
 
 void Edit::proximal_step(double lr) {
   torch::NoGradGuard no_grad;
-  auto block = [&](at::Tensor& P, const double* ref, const std::vector<double>& u) {
-    if (!P.grad().defined()) return;  // not stepped (no gradient reached it)
-    const at::Tensor D = optimizer_->denominator(P).contiguous();
+  // Only the faces with an identity term: the denominator of those rows, not of the whole
+  // parameter (three passes over 12 numbers per face were most of the step at 277k faces).
+  auto block = [&](at::Tensor& P, const double* ref, const ProximalRows& p) {
+    if (!P.grad().defined() || p.rows.empty()) return;  // not stepped (no gradient reached it)
     const int k = static_cast<int>(P.size(1));
+    std::vector<double> d(p.rows.size() * static_cast<size_t>(k));
+    optimizer_->denominator_rows(P, p.rows, d.data());
     double* x = P.data_ptr<double>();
-    const double* d = D.data_ptr<double>();
-    double a[9];
-    for (int64_t i = 0; i < P.size(0); ++i) {
-      if (u[i] <= 0) continue;
-      for (int j = 0; j < k; ++j) a[j] = d[k * i + j] / lr;
-      proximal_group(x + k * i, ref, a, u[i], k);
-    }
+    at::parallel_for(0, static_cast<int64_t>(p.rows.size()), 512, [&](int64_t begin, int64_t end) {
+      double a[9];
+      for (int64_t r = begin; r < end; ++r) {
+        for (int j = 0; j < k; ++j) a[j] = d[k * r + j] / lr;
+        proximal_group(x + k * p.rows[r], ref, a, p.u[r], k);
+      }
+    });
   };
   static const double kFreeIdentity[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
   if (params_.free.defined()) {
-    block(params_.free, kFreeIdentity, prox_free_w_);
+    block(params_.free, kFreeIdentity, prox_free_);
   } else {
-    block(params_.rotation, kIdentityRotation6d, prox_rot_w_);
-    block(params_.stretch, kIdentityStretch6d, prox_str_w_);
+    block(params_.rotation, kIdentityRotation6d, prox_rot_);
+    block(params_.stretch, kIdentityStretch6d, prox_str_);
   }
 }
 

@@ -53,6 +53,15 @@ struct StageTimes {
   double render = 0, vae_encode = 0, unet = 0, backward = 0, poisson = 0, optimiser = 0;
 };
 
+/// Wall times of the Edit's set-up (its constructor), in ms: what a large mesh waits for before
+/// its first iteration (bench/edit_scaling_bench).
+struct SetupTimes {
+  double submesh = 0;        ///< normalisation, ROI extraction (components), index maps
+  double factorisation = 0;  ///< operators (gradient, mass, Laplacian) and the CHOLMOD factorisation
+  double regulariser = 0;    ///< face graph, per-face and per-pair weights, L_bd and L_user data
+  double total = 0;
+};
+
 /// What a prior term receives each iteration (all in the normalised frame, differentiable).
 struct PriorInput {
   int64_t iteration = 0;
@@ -169,6 +178,7 @@ class Edit {
   const FaceWeights& weights() const { return weights_; }
   const DeformParameters& parameters() const { return params_; }
   const EditSettings& settings() const { return settings_; }
+  const SetupTimes& setup_times() const { return setup_times_; }
   /// True when the ROI has no boundary and a global translation is optimised (DESIGN §1.1).
   bool has_translation() const { return params_.translation.defined(); }
 
@@ -196,6 +206,7 @@ class Edit {
   void proximal_step(double lr);
 
   EditSettings settings_;
+  SetupTimes setup_times_;
   Eigen::MatrixXd V_input_;
   Eigen::MatrixXi F_input_;
   double diagonal_ = 1;
@@ -209,9 +220,14 @@ class Edit {
   bool regulariser_ = true;  // L_reg is evaluated (EditSettings::regulariser, a parameterisation with R, S or T)
   at::Tensor rest_roi_, movable_;  // Parameterisation::Vertex: rest ROI vertices; hard boundary's [n, 1] mask
   bool proximal_ = false;  // Optimiser::AdanProx with reg_norm l2: the identity terms take proximal steps
-  // Per parameter block (rotation, stretch; or free): the identity terms' total weight per face
-  // (λ_bd·L_bd's boundary-face weight + L_reg's identity weight), the proximal step's data.
-  std::vector<double> prox_rot_w_, prox_str_w_, prox_free_w_;
+  // Per parameter block (rotation, stretch; or free): the faces with an identity term and their
+  // total weight u (λ_bd·L_bd's boundary-face weight + L_reg's identity weight), the proximal
+  // step's data. Only these faces are stepped (often just the boundary faces).
+  struct ProximalRows {
+    std::vector<int64_t> rows;
+    std::vector<double> u;
+  };
+  ProximalRows prox_rot_, prox_str_, prox_free_;
   at::Tensor handle_corners_, handle_bary_, handle_targets_;       // L_user data (normalised)
   at::Tensor full_rest_n_;                                         // [n, 3] normalised full mesh
   at::Tensor vertex_to_full_;
