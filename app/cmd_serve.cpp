@@ -3,6 +3,7 @@
 // Ctrl-C stops the server and the jobs it runs.
 #include <unistd.h>
 
+#include <cctype>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -82,14 +83,23 @@ int run_serve(const ServeArgs& a) {
   const int port = server.bind();
   const std::string shown = o.host.find(':') != std::string::npos ? "[" + o.host + "]" : o.host;
   const std::string url = fmt::format("http://{}:{}/", shown == "0.0.0.0" ? "127.0.0.1" : shown, port);
+  // With a token the page's address carries it once (percent-encoded: a base64 token has + / =);
+  // the server trades it for a cookie (auth.h).
+  std::string page = url;
+  if (!o.token.empty()) {
+    page += "?token=";
+    for (unsigned char c : o.token)
+      page += std::isalnum(c) || c == '-' || c == '_' || c == '.' || c == '~' ? std::string(1, static_cast<char>(c))
+                                                                            : fmt::format("%{:02X}", c);
+  }
   std::printf("dragd3d serve: %s (files under %s); Ctrl-C stops\nopen %s\n", url.c_str(),
-              files.root().string().c_str(), url.c_str());
+              files.root().string().c_str(), page.c_str());
   if (a.generate_token) std::printf("token: %s\n", o.token.c_str());
   std::fflush(stdout);
   g_server = &server;
   auto prev_int = std::signal(SIGINT, on_signal);
   auto prev_term = std::signal(SIGTERM, on_signal);
-  if (a.open) open_browser(url);
+  if (a.open) open_browser(page);
   server.run();
   std::signal(SIGINT, prev_int == SIG_ERR ? SIG_DFL : prev_int);
   std::signal(SIGTERM, prev_term == SIG_ERR ? SIG_DFL : prev_term);

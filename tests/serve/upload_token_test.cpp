@@ -228,6 +228,40 @@ TEST_F(UploadServer, WithATokenEveryAPIRequestMustCarryIt) {
   EXPECT_EQ(r->status, 200);
 }
 
+// The page: a browser cannot set a header on an EventSource, so `/?token=T` trades the token for an
+// HttpOnly, SameSite=Strict cookie that every API request then carries.
+TEST_F(UploadServer, ThePageTradesTheTokenForACookieThatTheAPIAccepts) {
+  start(kToken);
+  auto r = client_->Get("/?token=0123456789abcdef-test-tokem");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 401);
+  EXPECT_FALSE(r->has_header("Set-Cookie"));
+  EXPECT_NE(error_of(r).find("wrong token"), std::string::npos) << r->body;
+  r = client_->Get(std::string("/?token=") + kToken);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 303);
+  EXPECT_EQ(r->get_header_value("Location"), "/");
+  const std::string cookie = r->get_header_value("Set-Cookie");
+  EXPECT_EQ(cookie, std::string(serve::kTokenCookie) + "=" + kToken + "; Path=/; HttpOnly; SameSite=Strict");
+  const std::string pair = cookie.substr(0, cookie.find(';'));
+  r = client_->Get("/api/files", {{"Cookie", "theme=dark; " + pair}});
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200);
+  r = client_->Get("/api/jobs/1/events", {{"Cookie", pair}});  // the EventSource's request
+  ASSERT_TRUE(r);
+  EXPECT_NE(r->status, 401);
+  for (const std::string& bad : {std::string(serve::kTokenCookie) + "=0123456789abcdef-test-tokem",
+                                std::string(serve::kTokenCookie) + "=", std::string("x") + pair}) {
+    r = client_->Get("/api/files", {{"Cookie", bad}});
+    ASSERT_TRUE(r) << bad;
+    EXPECT_EQ(r->status, 401) << bad;
+  }
+  EXPECT_EQ(serve::token_cookie("a=1; dragd3d_token=xyz; b=2"), "xyz");
+  EXPECT_EQ(serve::token_cookie("a=1;dragd3d_token=xyz"), "xyz");
+  EXPECT_EQ(serve::token_cookie("xdragd3d_token=xyz"), "");
+  EXPECT_EQ(serve::token_cookie(""), "");
+}
+
 TEST_F(UploadServer, OnLoopbackWithoutATokenTheAPIAnswers) {
   start();
   auto r = client_->Get("/api/files");
@@ -329,11 +363,13 @@ TEST(ServeCommand, AGeneratedTokenIsPrintedAndRequired) {
   ServeProcess p("--root " + quote(d) + " --port 0 --generate-token");
   const int port = port_of(p.line());
   ASSERT_GT(port, 0);
-  EXPECT_NE(p.line().find("open http://127.0.0.1:"), std::string::npos);
+  const std::string open = p.line();
+  EXPECT_NE(open.find("open http://127.0.0.1:"), std::string::npos);
   std::string t = p.line();
   ASSERT_EQ(t.rfind("token: ", 0), 0u) << t;
   t = t.substr(7, t.find_last_not_of("\r\n") - 6);
   EXPECT_EQ(t.size(), 32u);
+  EXPECT_NE(open.find("/?token=" + t), std::string::npos) << open;  // the page's address carries it
   httplib::Client c("127.0.0.1", port);
   auto r = c.Get("/api/files");
   ASSERT_TRUE(r);
@@ -357,6 +393,23 @@ TEST(ServeCommand, ATokenFileIsRequiredAndLoopbackWithoutOneStillWorks) {
     r = c.Get("/api/files", {{"Authorization", std::string("Bearer ") + kToken}});
     ASSERT_TRUE(r);
     EXPECT_EQ(r->status, 200);
+  }
+  {  // A base64 token (+ / =): the printed page address encodes it, and opening it sets the cookie.
+    const std::string b64 = "AbC+dEf/GhI+jKl/mNo=";
+    std::ofstream(d / "token64") << b64 << "\n";
+    ServeProcess p("--root " + quote(d) + " --port 0 --token-file " + quote(d / "token64"));
+    const int port = port_of(p.line());
+    ASSERT_GT(port, 0);
+    std::string open = p.line();
+    const auto at = open.find("/?token=");
+    ASSERT_NE(at, std::string::npos) << open;
+    open = open.substr(at, open.find_last_not_of("\r\n") + 1 - at);
+    EXPECT_EQ(open, "/?token=AbC%2BdEf%2FGhI%2BjKl%2FmNo%3D");
+    httplib::Client c("127.0.0.1", port);
+    auto r = c.Get(open);
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 303);
+    EXPECT_EQ(r->get_header_value("Set-Cookie").rfind(std::string(serve::kTokenCookie) + "=" + b64 + ";", 0), 0u);
   }
   ServeProcess p("--root " + quote(d) + " --port 0");
   const int port = port_of(p.line());

@@ -33,14 +33,33 @@ std::string generate_token() {
   return t;
 }
 
-bool bearer_token_matches(const std::string& authorization, const std::string& token) {
-  const std::string expected = "Bearer " + token;
+bool token_matches(const std::string& candidate, const std::string& token) {
   // Length is not secret (the token's length is in the docs); the contents are compared in full.
-  if (token.empty() || authorization.size() != expected.size()) return false;
+  if (token.empty() || candidate.size() != token.size()) return false;
   unsigned diff = 0;
-  for (size_t i = 0; i < expected.size(); ++i)
-    diff |= static_cast<unsigned char>(authorization[i]) ^ static_cast<unsigned char>(expected[i]);
+  for (size_t i = 0; i < token.size(); ++i)
+    diff |= static_cast<unsigned char>(candidate[i]) ^ static_cast<unsigned char>(token[i]);
   return diff == 0;
+}
+
+bool bearer_token_matches(const std::string& authorization, const std::string& token) {
+  static const std::string kScheme = "Bearer ";
+  if (authorization.compare(0, kScheme.size(), kScheme) != 0) return false;
+  return token_matches(authorization.substr(kScheme.size()), token);
+}
+
+std::string token_cookie(const std::string& cookie_header) {
+  const std::string name = std::string(kTokenCookie) + "=";
+  size_t pos = 0;
+  while (pos < cookie_header.size()) {
+    size_t end = cookie_header.find(';', pos);
+    if (end == std::string::npos) end = cookie_header.size();
+    size_t b = cookie_header.find_first_not_of(' ', pos);
+    if (b != std::string::npos && b < end && cookie_header.compare(b, name.size(), name) == 0)
+      return cookie_header.substr(b + name.size(), end - b - name.size());
+    pos = end + 1;
+  }
+  return "";
 }
 
 }  // namespace dragd3d::serve

@@ -1,6 +1,8 @@
 // The API token of `dragd3d serve --token-file F` / `--generate-token` (docs/serve.md): every
-// /api/ request must carry `Authorization: Bearer <token>`. Required whenever the server listens on
-// an address other than loopback, so that reaching the port is not enough to read the meshes.
+// /api/ request must carry `Authorization: Bearer <token>` (the add-on, scripts) or the cookie the
+// page is given for it (a browser: opening `/?token=<token>` once sets it, as Jupyter does, since an
+// EventSource cannot send a header). Required whenever the server listens on an address other than
+// loopback, so that reaching the port is not enough to read the meshes.
 #pragma once
 
 #include <filesystem>
@@ -19,5 +21,14 @@ std::string generate_token();
 /// True when `authorization` (the header's value) is exactly "Bearer <token>". Compares in time
 /// independent of where the strings first differ, so the token cannot be guessed byte by byte.
 bool bearer_token_matches(const std::string& authorization, const std::string& token);
+
+/// The cookie that carries the token for the page.
+inline constexpr const char* kTokenCookie = "dragd3d_token";
+
+/// The value of the kTokenCookie cookie in a Cookie header ("a=1; dragd3d_token=…"), or "".
+std::string token_cookie(const std::string& cookie_header);
+
+/// True when `candidate` is exactly `token` (non-empty), compared as bearer_token_matches does.
+bool token_matches(const std::string& candidate, const std::string& token);
 
 }  // namespace dragd3d::serve

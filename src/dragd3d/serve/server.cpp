@@ -186,12 +186,26 @@ struct EditorServer::Impl {
     return "/api/file?path=" + httplib::detail::encode_query_param(rel);
   }
 
-  // --token-file: every /api/ request carries the token; the page's own files stay public (they
-  // are the same in every copy of the binary).
+  // --token-file: every /api/ request carries the token, as a bearer header or as the page's
+  // cookie; the page's own files stay public (they are the same in every copy of the binary).
+  // `/?token=T` trades a right token for the cookie (HttpOnly: no script reads it; SameSite=Strict:
+  // no other site's page sends it) and redirects to `/`, so the token leaves the address bar.
   void require_token() {
     if (options.token.empty()) return;
     http.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
-      if (req.path.rfind("/api/", 0) != 0 || bearer_token_matches(req.get_header_value("Authorization"), options.token))
+      if (req.path.rfind("/api/", 0) != 0) {
+        if (!req.has_param("token")) return httplib::Server::HandlerResponse::Unhandled;
+        if (!token_matches(req.get_param_value("token"), options.token)) {
+          send_error(res, 401, "wrong token in the address: open the URL dragd3d serve printed");
+          return httplib::Server::HandlerResponse::Handled;
+        }
+        res.set_header("Set-Cookie",
+                       fmt::format("{}={}; Path=/; HttpOnly; SameSite=Strict", kTokenCookie, options.token));
+        res.set_redirect(req.path, 303);
+        return httplib::Server::HandlerResponse::Handled;
+      }
+      if (bearer_token_matches(req.get_header_value("Authorization"), options.token) ||
+          token_matches(token_cookie(req.get_header_value("Cookie")), options.token))
         return httplib::Server::HandlerResponse::Unhandled;
       res.set_header("WWW-Authenticate", "Bearer");
       send_error(res, 401,
