@@ -13,6 +13,7 @@ add-on never touches the user's own Blender setup.
 import argparse
 import os
 import shutil
+import signal
 import subprocess
 import sys
 
@@ -56,13 +57,20 @@ def main():
         cmd = [xvfb, "-a", "-s", "-screen 0 960x640x24", blender, "--factory-startup", "-p", "0", "0", "960", "640",
                "--enable-event-simulate", "--python", a.script, "--", "--zip", a.zip, "--binary", a.binary,
                "--data", a.data, "--screenshot", os.path.join(out, "ui.png"), "--limit", str(max(30, a.timeout - 30))]
+    # Its own process group, ended whatever happens: xvfb-run's Blender and Xvfb outlive xvfb-run
+    # when only xvfb-run is killed (a timed-out run would leave them spinning on the cores).
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        p = subprocess.run(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=a.timeout)
-    except subprocess.TimeoutExpired as e:
-        sys.stdout.write((e.stdout or b"").decode("utf-8", "replace"))
+        stdout, _ = p.communicate(timeout=a.timeout)
+    except subprocess.TimeoutExpired:
+        kill_group(p)
+        stdout, _ = p.communicate()
+        sys.stdout.write(stdout.decode("utf-8", "replace"))
         print(f"FAIL: Blender ran past {a.timeout:.0f} s")
         return 1
-    text = p.stdout.decode("utf-8", "replace")
+    finally:
+        kill_group(p)
+    text = stdout.decode("utf-8", "replace")
     sys.stdout.write(text)
     if p.returncode != 0:
         print(f"FAIL: Blender exited with {p.returncode}")
@@ -74,6 +82,13 @@ def main():
         print("FAIL: the case did not finish")
         return 1
     return 0
+
+
+def kill_group(p):
+    try:
+        os.killpg(p.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
 
 
 if __name__ == "__main__":
