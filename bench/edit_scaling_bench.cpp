@@ -13,12 +13,14 @@
 // below). Figures: BENCHMARKS.md "Large meshes".
 //
 //   ./build/bench/edit_scaling_bench --benchmark_counters_tabular=true
+//   SPLIT_SOLVE_MIN_VERTICES=1000000000 ./build/bench/edit_scaling_bench ...   (without the split solve)
 #include <benchmark/benchmark.h>
 #include <spdlog/spdlog.h>
 #include <torch/torch.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -178,6 +180,8 @@ int main(int argc, char** argv) {
   configure_allocator();  // as the CLI (app/main.cpp): no mmap/page-fault churn per step
   spdlog::set_level(spdlog::level::warn);
   configure_threads();    // as the CLI: DRAGD3D_THREADS or the hardware's count, adaptive
+  // The A/B of the split Poisson solve (geometry/poisson.h): SPLIT_SOLVE_MIN_VERTICES=N.
+  if (const char* v = std::getenv("SPLIT_SOLVE_MIN_VERTICES")) dragd3d::detail::set_split_solve_min_vertices(std::atoi(v));
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();

@@ -163,6 +163,42 @@ TEST(Poisson, SplitFaceLoopsAreAdjointAndThreadIndependent) {
   }
 }
 
+// The split solve (columns 0–1 and column 2 at the same time on two threads) gives the very bits of
+// the three-column solve: against one thread, and against a solver built without it, forward and
+// adjoint, every boundary mode.
+TEST(Poisson, SplitSolveIsBitEqualToTheThreeColumnSolve) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::sphere_mesh(5, V, F);
+  std::vector<int> cap;
+  for (int v = 0; v < V.rows(); ++v)
+    if (V(v, 2) < -0.8 * V.col(2).cwiseAbs().maxCoeff()) cap.push_back(v);
+  const int threads_before = at::get_num_threads();
+  for (const PoissonOptions& options :
+       {PoissonOptions{BoundaryMode::Soft, {}}, PoissonOptions{BoundaryMode::Soft, cap},
+        PoissonOptions{BoundaryMode::Hard, cap}}) {
+    const int before = detail::set_split_solve_min_vertices(1000000000);
+    const PoissonSolver whole(V, F, options);
+    detail::set_split_solve_min_vertices(100);
+    const PoissonSolver split(V, F, options);
+    detail::set_split_solve_min_vertices(before);
+    const JacobianStack M = whole.rest_jacobians() + 0.3 * JacobianStack::Random(3 * F.rows(), 3);
+    const Eigen::MatrixXd dV = Eigen::MatrixXd::Random(V.rows(), 3);
+    at::set_num_threads(2);
+    const Eigen::MatrixXd X = whole.solve(M), Xs = split.solve(M);
+    const JacobianStack dM = whole.solve_adjoint(dV, X), dMs = split.solve_adjoint(dV, X);
+    at::set_num_threads(1);
+    const Eigen::MatrixXd X1 = split.solve(M);
+    const JacobianStack dM1 = split.solve_adjoint(dV, X);
+    at::set_num_threads(threads_before);
+    EXPECT_GT(X.cwiseAbs().maxCoeff(), 0.0);
+    EXPECT_TRUE(Xs == X) << "max difference " << (Xs - X).cwiseAbs().maxCoeff();
+    EXPECT_TRUE(dMs == dM) << "max difference " << (dMs - dM).cwiseAbs().maxCoeff();
+    EXPECT_TRUE(X1 == X);
+    EXPECT_TRUE(dM1 == dM);
+  }
+}
+
 // The AVX2 + FMA face loops (picked at run time) and the portable ones agree to rounding, on a
 // mesh large enough for the split face ranges and with every boundary mode.
 TEST(Poisson, PortableAndAvx2FaceLoopsAgree) {

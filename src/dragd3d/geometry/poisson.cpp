@@ -39,6 +39,8 @@ bool cpu_has_avx2() { return __builtin_cpu_supports("avx2") && __builtin_cpu_sup
 #endif
 
 std::atomic<bool> g_avx2_allowed{true};  // detail::set_poisson_avx2_allowed
+std::atomic<int> g_split_solve_min_vertices{20000};  // detail::set_split_solve_min_vertices
+int split_solve_min_vertices() { return g_split_solve_min_vertices.load(); }
 
 // The face loops run as this many fixed face ranges (at most that many threads), each forward
 // range into its own accumulator: the sums, and so the results, do not depend on the thread count.
@@ -299,12 +301,28 @@ struct PoissonSolver::Impl {
   cholmod_dense* Y = nullptr;
   cholmod_dense* E = nullptr;
   cholmod_dense* B = nullptr;
+  // The split solve (large systems, two threads or more): columns 0–1 and column 2 of B solved at
+  // the same time, each by its own CHOLMOD workspace; the factor is only read. Per column the
+  // simplicial triangular solves do the same operations in the same order whatever the number of
+  // right-hand sides, so the result is bit-equal to the three-column solve
+  // (Poisson.SplitSolveIsBitEqualToTheThreeColumnSolve).
+  bool split = false;
+  cholmod_common common2{};
+  cholmod_dense* X2 = nullptr;
+  cholmod_dense* Y2 = nullptr;
+  cholmod_dense* E2 = nullptr;
+  std::vector<double> x_split;  // the two results side by side, column-major n_free×3
 
   ~Impl() {
     if (factor) cholmod_free_factor(&factor, &common);
     for (cholmod_dense** d : {&X, &Y, &E, &B})
       if (*d) cholmod_free_dense(d, &common);
     cholmod_finish(&common);
+    if (split) {
+      for (cholmod_dense** d : {&X2, &Y2, &E2})
+        if (*d) cholmod_free_dense(d, &common2);
+      cholmod_finish(&common2);
+    }
   }
 
   int n() const { return static_cast<int>(V0.rows()); }
@@ -317,10 +335,35 @@ struct PoissonSolver::Impl {
 
   // X = L_r⁻¹ B in place of CHOLMOD's reused buffers (column-major n_free×3); returns X's data.
   const double* reduced_solve() {
+    if (split && at::get_num_threads() >= 2) return split_solve();
     const int ok = cholmod_solve2(CHOLMOD_A, factor, B, nullptr, &X, nullptr, &Y, &E, &common);
     DRAGD3D_CHECK_AS(SolverError, ok && common.status == CHOLMOD_OK,
                      "Poisson solve: CHOLMOD solve failed (status {})", common.status);
     return static_cast<const double*>(X->x);
+  }
+
+  // The simplicial solve walks L once per call, one dependent row after another: at 140k free
+  // vertices it is latency-bound, so two walks at once (2 + 1 columns) take about the time of one.
+  const double* split_solve() {
+    const size_t nf = static_cast<size_t>(n_free());
+    cholmod_dense b01 = *B, b2 = *B;
+    b01.ncol = 2;
+    b01.nzmax = 2 * nf;
+    b2.ncol = 1;
+    b2.nzmax = nf;
+    b2.x = static_cast<double*>(B->x) + 2 * nf;
+    int ok[2] = {0, 0};
+    at::parallel_for(0, 2, 1, [&](int64_t begin, int64_t end) {
+      for (int64_t part = begin; part < end; ++part)
+        ok[part] = part == 0 ? cholmod_solve2(CHOLMOD_A, factor, &b01, nullptr, &X, nullptr, &Y, &E, &common)
+                             : cholmod_solve2(CHOLMOD_A, factor, &b2, nullptr, &X2, nullptr, &Y2, &E2, &common2);
+    });
+    DRAGD3D_CHECK_AS(SolverError, ok[0] && ok[1] && common.status == CHOLMOD_OK && common2.status == CHOLMOD_OK,
+                     "Poisson solve: CHOLMOD solve failed (status {}, {})", common.status, common2.status);
+    x_split.resize(3 * nf);
+    std::copy_n(static_cast<const double*>(X->x), 2 * nf, x_split.data());
+    std::copy_n(static_cast<const double*>(X2->x), nf, x_split.data() + 2 * nf);
+    return x_split.data();
   }
 };
 
@@ -458,6 +501,12 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
                    "Laplacian not positive definite (CHOLMOD status {}): the region has degenerate "
                    "faces or unreferenced vertices; run `dragd3d info` on the mesh",
                    s.common.status);
+  s.split = s.n_free() >= split_solve_min_vertices();
+  if (s.split) {
+    cholmod_start(&s.common2);
+    s.common2.print = 0;
+    s.common2.error_handler = nullptr;
+  }
 }
 
 PoissonSolver::~PoissonSolver() = default;
@@ -668,6 +717,8 @@ Eigen::MatrixXd PoissonSolver::solve_raw(const Eigen::MatrixXd& b) const {
 namespace detail {
 
 void set_poisson_avx2_allowed(bool allowed) { g_avx2_allowed = allowed; }
+
+int set_split_solve_min_vertices(int vertices) { return g_split_solve_min_vertices.exchange(vertices); }
 
 }  // namespace detail
 

@@ -77,6 +77,12 @@ namespace detail {
 /// (when the CPU has them; default true). For tests of the portable loops on an AVX2 machine.
 void set_poisson_avx2_allowed(bool allowed);
 
+/// Solvers constructed from now on with at least this many free vertices solve columns 0–1 and
+/// column 2 of each right-hand side at the same time when two threads or more are allowed (the
+/// result is bit-equal to the three-column solve). For tests and benchmarks; the default is the
+/// measured break-even (BENCHMARKS.md "Large meshes"). Returns the previous value.
+int set_split_solve_min_vertices(int vertices);
+
 }  // namespace detail
 
 }  // namespace dragd3d
