@@ -13,8 +13,7 @@
 #include "support/fixtures.h"
 #include "support/mesh_gen.h"
 
-// Last: it includes <resolv.h>, whose `_res` macro breaks Eigen's headers.
-#include <httplib.h>
+#include "running_server.h"  // last: it includes <httplib.h>
 
 namespace dragd3d {
 namespace {
@@ -37,16 +36,11 @@ class PageRoutes : public ::testing::Test {
     serve::ServerOptions o;
     o.root = root_;
     o.port = 0;
-    server_ = std::make_unique<serve::EditorServer>(o);
-    port_ = server_->bind();
-    thread_ = std::thread([this] { server_->run(); });
-    client_ = std::make_unique<httplib::Client>("127.0.0.1", port_);
-    client_->set_read_timeout(30, 0);
+    running_ = std::make_unique<test::RunningServer>(o, 30);
+    client_ = &running_->client();
+    port_ = running_->port();
   }
-  void TearDown() override {
-    server_->stop();
-    thread_.join();
-  }
+  void TearDown() override { running_.reset(); }
   httplib::Result post(const std::string& path, const json& body) {
     return client_->Post(path.c_str(), body.dump(), "application/json");
   }
@@ -78,10 +72,9 @@ class PageRoutes : public ::testing::Test {
   }
 
   fs::path root_;
-  std::unique_ptr<serve::EditorServer> server_;
-  std::thread thread_;
+  std::unique_ptr<test::RunningServer> running_;
   int port_ = 0;
-  std::unique_ptr<httplib::Client> client_;
+  httplib::Client* client_ = nullptr;
 };
 
 TEST_F(PageRoutes, ResolveChecksASpecWithTheParserWithoutRunningIt) {

@@ -19,8 +19,7 @@
 #include "support/fixtures.h"
 #include "support/mesh_gen.h"
 
-// Last: it includes <resolv.h>, whose `_res` macro breaks Eigen's headers.
-#include <httplib.h>
+#include "running_server.h"  // last: it includes <httplib.h>
 
 namespace dragd3d {
 namespace {
@@ -50,17 +49,11 @@ class Served : public ::testing::Test {
     o.root = root_;
     o.port = 0;
     o.orphan_timeout = orphan;
-    server_ = std::make_unique<serve::EditorServer>(o);
-    port_ = server_->bind();
-    thread_ = std::thread([this] { server_->run(); });
-    client_ = std::make_unique<httplib::Client>("127.0.0.1", port_);
-    client_->set_read_timeout(20, 0);
+    running_ = std::make_unique<test::RunningServer>(o);
+    client_ = &running_->client();
+    port_ = running_->port();
   }
-  void TearDown() override {
-    if (server_) server_->stop();
-    if (thread_.joinable()) thread_.join();
-    server_.reset();
-  }
+  void TearDown() override { running_.reset(); }
 
   // The spec the editor sends: the centre vertex pulled up, a sphere region.
   json spec(int iterations = 4000) const {
@@ -103,10 +96,9 @@ class Served : public ::testing::Test {
 
   fs::path base_, root_;
   Eigen::MatrixXd rest_;
-  std::unique_ptr<serve::EditorServer> server_;
-  std::thread thread_;
+  std::unique_ptr<test::RunningServer> running_;
   int port_ = 0;
-  std::unique_ptr<httplib::Client> client_;
+  httplib::Client* client_ = nullptr;
 };
 
 TEST_F(Served, TraversalAttemptsAreRefusedAndReadNothing) {

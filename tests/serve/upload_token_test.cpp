@@ -19,8 +19,7 @@
 #include "support/fixtures.h"
 #include "support/mesh_gen.h"
 
-// Last: it includes <resolv.h>, whose `_res` macro breaks Eigen's headers.
-#include <httplib.h>
+#include "running_server.h"  // last: it includes <httplib.h>
 
 namespace dragd3d {
 namespace {
@@ -64,16 +63,11 @@ class UploadServer : public ::testing::Test {
     o.port = 0;
     o.token = token;
     o.max_body = max_body;
-    server_ = std::make_unique<serve::EditorServer>(o);
-    port_ = server_->bind();
-    thread_ = std::thread([this] { server_->run(); });
-    client_ = std::make_unique<httplib::Client>("127.0.0.1", port_);
-    client_->set_read_timeout(20, 0);
+    running_ = std::make_unique<test::RunningServer>(o);
+    client_ = &running_->client();
+    port_ = running_->port();
   }
-  void TearDown() override {
-    if (server_) server_->stop();
-    if (thread_.joinable()) thread_.join();
-  }
+  void TearDown() override { running_.reset(); }
   httplib::Result upload(const std::string& name, const std::string& bytes, const httplib::Headers& h = {}) {
     return client_->Post(("/api/meshes?name=" + httplib::detail::encode_query_param(name)).c_str(), h, bytes,
                          "application/octet-stream");
@@ -82,10 +76,9 @@ class UploadServer : public ::testing::Test {
 
   fs::path base_, root_, outside_;
   std::string obj_;
-  std::unique_ptr<serve::EditorServer> server_;
-  std::thread thread_;
+  std::unique_ptr<test::RunningServer> running_;
   int port_ = 0;
-  std::unique_ptr<httplib::Client> client_;
+  httplib::Client* client_ = nullptr;
 };
 
 TEST_F(UploadServer, StoresUnderANewNameNeverOverwritingAndTheMeshCanBeEdited) {
