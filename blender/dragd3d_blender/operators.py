@@ -40,6 +40,12 @@ def selected_vertices(obj):
     return [v.index for v in obj.data.vertices if v.select]
 
 
+def running_session(obj):
+    """The object's session while its job runs, else None."""
+    s = session.sessions.get(obj.name)
+    return s if s is not None and not s.finished else None
+
+
 class DRAGD3D_OT_add_handles(bpy.types.Operator):
     """Add a handle at each selected vertex, with an empty at its position as its target"""
     bl_idname = "dragd3d.add_handles"
@@ -147,8 +153,8 @@ class DRAGD3D_OT_stop(bpy.types.Operator):
     @guarded
     def execute(self, context):
         obj = mesh_object(context)
-        s = session.sessions.get(obj.name)
-        if s is None or s.finished:
+        s = running_session(obj)
+        if s is None:
             raise DragD3DError(f"{obj.name}: no job running")
         s.stop()
         return {"FINISHED"}
@@ -163,8 +169,7 @@ class DRAGD3D_OT_apply(bpy.types.Operator):
     @guarded
     def execute(self, context):
         obj = mesh_object(context)
-        running = session.sessions.get(obj.name)
-        if running is not None and not running.finished:
+        if running_session(obj) is not None:
             raise DragD3DError(f"{obj.name}: stop the running job first")
         if obj.mode != "OBJECT":
             bpy.ops.object.mode_set(mode="OBJECT")
@@ -181,8 +186,8 @@ class DRAGD3D_OT_revert(bpy.types.Operator):
     @guarded
     def execute(self, context):
         obj = mesh_object(context)
-        running = session.sessions.get(obj.name)
-        if running is not None and not running.finished:
+        running = running_session(obj)
+        if running is not None:
             running.stop()
             running._end("stopped", "")
         if not mesh_data.remove_shape_key(obj):
