@@ -45,12 +45,21 @@ EOF
 _slurm_tool() { command -v "$1" 2>/dev/null || { [ -x "/usr/sbin/$1" ] && echo "/usr/sbin/$1"; }; }
 
 # Backgrounds "$@" (a daemon run in the foreground) with its output in log/NAME.out and records
-# its PID in pid/NAME: stop kills exactly these processes.
+# its PID in pid/NAME: stop kills exactly these processes. Returns once the child has exec'd the
+# daemon (or died): until then /proc/PID/cmdline is this shell's, and _slurm_alive would call a
+# daemon that is only starting dead (on a loaded machine, the CI's batch.slurm_harness failure).
 _slurm_spawn() {
-  local name=$1; shift
+  local name=$1 pid t; shift
   "$@" >>"$SLURM_CLUSTER_DIR/log/$name.out" 2>&1 </dev/null &
-  echo $! >"$SLURM_CLUSTER_DIR/pid/$name"
-  disown $!   # no "Killed" notice from bash when stop has to KILL it
+  pid=$!
+  echo "$pid" >"$SLURM_CLUSTER_DIR/pid/$name"
+  disown "$pid"   # no "Killed" notice from bash when stop has to KILL it
+  for t in $(seq 200); do
+    _slurm_alive "$name" && return 0
+    kill -0 "$pid" 2>/dev/null || return 0
+    sleep 0.01
+  done
+  return 0
 }
 
 _slurm_alive() {
