@@ -14,6 +14,7 @@
 //
 //   ./build/bench/edit_scaling_bench --benchmark_counters_tabular=true
 //   SPLIT_SOLVE_MIN_VERTICES=1000000000 ./build/bench/edit_scaling_bench ...   (without the split solve)
+//   NESTED_DISSECTION_MIN_VERTICES=1000000000 ./build/bench/edit_scaling_bench ...   (AMD at every size)
 #include <benchmark/benchmark.h>
 #include <spdlog/spdlog.h>
 #include <torch/torch.h>
@@ -163,6 +164,7 @@ void BM_EditIteration(benchmark::State& state) {
   state.counters["optimiser_ms"] = sum.optimiser / n;
   state.counters["step_ns_per_region_face"] = 1e6 * ms / n / region;
   state.counters["solves_ms"] = solves_ms;
+  state.counters["factor_nnz"] = solver.factor_nonzeros();
   state.counters["step_over_solves"] = ms / n / solves_ms;
 }
 
@@ -182,6 +184,8 @@ int main(int argc, char** argv) {
   configure_threads();    // as the CLI: DRAGD3D_THREADS or the hardware's count, adaptive
   // The A/B of the split Poisson solve (geometry/poisson.h): SPLIT_SOLVE_MIN_VERTICES=N.
   if (const char* v = std::getenv("SPLIT_SOLVE_MIN_VERTICES")) dragd3d::detail::set_split_solve_min_vertices(std::atoi(v));
+  if (const char* v = std::getenv("NESTED_DISSECTION_MIN_VERTICES"))
+    dragd3d::detail::set_nested_dissection_min_vertices(std::atoi(v));
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();

@@ -199,6 +199,36 @@ TEST(Poisson, SplitSolveIsBitEqualToTheThreeColumnSolve) {
   }
 }
 
+// Large systems are ordered by METIS's nested dissection: a sparser factor of the same system, so
+// forward and adjoint solves agree with the AMD-ordered solver to rounding, in every boundary mode.
+TEST(Poisson, NestedDissectionSolvesTheSameSystemWithASparserFactor) {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::sphere_mesh(5, V, F);
+  std::vector<int> cap;
+  for (int v = 0; v < V.rows(); ++v)
+    if (V(v, 2) < -0.8 * V.col(2).cwiseAbs().maxCoeff()) cap.push_back(v);
+  for (const PoissonOptions& options :
+       {PoissonOptions{BoundaryMode::Soft, {}}, PoissonOptions{BoundaryMode::Soft, cap},
+        PoissonOptions{BoundaryMode::Hard, cap}}) {
+    const int before = detail::set_nested_dissection_min_vertices(1000000000);
+    const PoissonSolver amd(V, F, options);
+    detail::set_nested_dissection_min_vertices(100);
+    const PoissonSolver nd(V, F, options);
+    detail::set_nested_dissection_min_vertices(before);
+    EXPECT_FALSE(amd.nested_dissection());
+    ASSERT_TRUE(nd.nested_dissection()) << "CHOLMOD without METIS: the AMD fallback was taken";
+    EXPECT_LT(nd.factor_nonzeros(), 0.95 * amd.factor_nonzeros());
+    const JacobianStack M = amd.rest_jacobians() + 0.3 * JacobianStack::Random(3 * F.rows(), 3);
+    const Eigen::MatrixXd dV = Eigen::MatrixXd::Random(V.rows(), 3);
+    const Eigen::MatrixXd X = amd.solve(M), Xn = nd.solve(M);
+    const JacobianStack dM = amd.solve_adjoint(dV, X), dMn = nd.solve_adjoint(dV, X);
+    EXPECT_GT(X.cwiseAbs().maxCoeff(), 0.1);
+    EXPECT_LT((Xn - X).cwiseAbs().maxCoeff(), 1e-10 * X.cwiseAbs().maxCoeff());
+    EXPECT_LT((dMn - dM).cwiseAbs().maxCoeff(), 1e-10 * dM.cwiseAbs().maxCoeff());
+  }
+}
+
 // The AVX2 + FMA face loops (picked at run time) and the portable ones agree to rounding, on a
 // mesh large enough for the split face ranges and with every boundary mode.
 TEST(Poisson, PortableAndAvx2FaceLoopsAgree) {

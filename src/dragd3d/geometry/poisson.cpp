@@ -41,6 +41,12 @@ bool cpu_has_avx2() { return __builtin_cpu_supports("avx2") && __builtin_cpu_sup
 std::atomic<bool> g_avx2_allowed{true};  // detail::set_poisson_avx2_allowed
 std::atomic<int> g_split_solve_min_vertices{20000};  // detail::set_split_solve_min_vertices
 int split_solve_min_vertices() { return g_split_solve_min_vertices.load(); }
+// From 20k free vertices, METIS's nested dissection leaves 10-23 % fewer nonzeros in the factor of
+// these surface Laplacians than AMD (CHOLMOD's default pick), so the bandwidth-bound solves read that
+// much less, for an analysis up to twice as long (subdivided elephant: 35k free vertices, factor
+// 0.09 -> 0.17 s, step 16.1 -> 14.6 ms; 139k, 0.70 -> 0.85 s, solves 29.7 -> 25.1 ms). Below, AMD's
+// analysis is the cheaper and the solves gain little (8.8k free vertices: 2.84 -> 2.80 ms).
+std::atomic<int> g_nested_dissection_min_vertices{20000};
 
 // The face loops run as this many fixed face ranges (at most that many threads), each forward
 // range into its own accumulator: the sums, and so the results, do not depend on the thread count.
@@ -307,6 +313,8 @@ struct PoissonSolver::Impl {
   // right-hand sides, so the result is bit-equal to the three-column solve
   // (Poisson.SplitSolveIsBitEqualToTheThreeColumnSolve).
   bool split = false;
+  bool nested_dissection = false;
+  double factor_nonzeros = 0;
   cholmod_common common2{};
   cholmod_dense* X2 = nullptr;
   cholmod_dense* Y2 = nullptr;
@@ -494,7 +502,19 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   A.dtype = CHOLMOD_DOUBLE;
   A.sorted = 1;
   A.packed = 1;
+  s.nested_dissection = s.n_free() >= g_nested_dissection_min_vertices.load();
+  if (s.nested_dissection) {
+    s.common.nmethods = 1;
+    s.common.method[0].ordering = CHOLMOD_METIS;
+  }
   s.factor = cholmod_analyze(&A, &s.common);
+  if (!s.factor && s.nested_dissection && s.common.status == CHOLMOD_NOT_INSTALLED) {  // built without METIS
+    s.nested_dissection = false;
+    s.common.nmethods = 0;
+    s.common.status = CHOLMOD_OK;
+    s.factor = cholmod_analyze(&A, &s.common);
+  }
+  s.factor_nonzeros = s.common.lnz;
   DRAGD3D_CHECK_AS(SolverError, s.factor, "Poisson solver: CHOLMOD analysis failed (status {})", s.common.status);
   const int ok = cholmod_factorize(&A, s.factor, &s.common);
   DRAGD3D_CHECK_AS(SolverError, ok && s.common.status == CHOLMOD_OK,
@@ -518,6 +538,8 @@ int PoissonSolver::num_faces() const { return static_cast<int>(impl_->F.rows());
 const PoissonOptions& PoissonSolver::options() const { return impl_->options; }
 const SparseMatrixd& PoissonSolver::gradient() const { return impl_->G; }
 const Eigen::VectorXd& PoissonSolver::mass() const { return impl_->mass; }
+double PoissonSolver::factor_nonzeros() const { return impl_->factor_nonzeros; }
+bool PoissonSolver::nested_dissection() const { return impl_->nested_dissection; }
 const SparseMatrixd& PoissonSolver::laplacian() const { return impl_->L; }
 const Eigen::MatrixXd& PoissonSolver::rest_positions() const { return impl_->V0; }
 const JacobianStack& PoissonSolver::rest_jacobians() const { return impl_->J0; }
@@ -719,6 +741,8 @@ namespace detail {
 void set_poisson_avx2_allowed(bool allowed) { g_avx2_allowed = allowed; }
 
 int set_split_solve_min_vertices(int vertices) { return g_split_solve_min_vertices.exchange(vertices); }
+
+int set_nested_dissection_min_vertices(int vertices) { return g_nested_dissection_min_vertices.exchange(vertices); }
 
 }  // namespace detail
 

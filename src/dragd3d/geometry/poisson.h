@@ -66,6 +66,11 @@ class PoissonSolver {
   /// zero). For benchmarks: the floor one iteration is compared against.
   Eigen::MatrixXd solve_raw(const Eigen::MatrixXd& b) const;
 
+  /// Nonzeros of the reduced factor (what each triangular solve reads), and whether its fill-reducing
+  /// ordering is METIS's nested dissection (large systems) rather than AMD.
+  double factor_nonzeros() const;
+  bool nested_dissection() const;
+
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
@@ -82,6 +87,11 @@ void set_poisson_avx2_allowed(bool allowed);
 /// result is bit-equal to the three-column solve). For tests and benchmarks; the default is the
 /// measured break-even (BENCHMARKS.md "Large meshes"). Returns the previous value.
 int set_split_solve_min_vertices(int vertices);
+
+/// Solvers constructed from now on with at least this many free vertices order the factor by
+/// METIS's nested dissection instead of AMD (where CHOLMOD has METIS). For tests and benchmarks;
+/// the default is measured (BENCHMARKS.md "Large meshes"). Returns the previous value.
+int set_nested_dissection_min_vertices(int vertices);
 
 }  // namespace detail
 
