@@ -4,12 +4,15 @@
 //
 //   diffusion_bench [--device=cpu|cuda] [--dtype=float32|bfloat16|float16] [--threads=N]
 //                   [--attention=classic|sdpa|auto] [--channels-last=0|1] [--iters=N]
-//                   [--attention-block=N] [--onednn-products=0|1] [--op-times=N] [benchmark flags]
+//                   [--attention-block=N] [--onednn-products=0|1] [--winograd=0|1] [--op-times=N]
+//                   [benchmark flags]
 //
 // --attention-block=N: scores per block of the classic attention's blocked CPU inference path
 // (default 2^22; 0 turns blocking off: one [B·H, L, S] score tensor per call, as before).
 // --onednn-products=0: the Linear layers and the blocked attention's products as LibTorch's linear
 // and mm (OpenBLAS sgemm) instead of the default oneDNN 1×1 convolutions (CPU float32 inference).
+// --winograd=0: the 3×3 convolutions of ≥ 128² pixels as LibTorch's direct oneDNN convolution
+// instead of the default Winograd F(4×4, 3×3) (CPU float32 inference, where oneDNN has it).
 // --op-times=N: after the summary, the N operators with the largest self time of each case.
 //
 // Each case does one warm-up call, one FLOP-counting call, then --iters timed calls (default 2);
@@ -21,7 +24,8 @@
 // FLOPs are counted, not estimated: a RecordFunction observer sees every aten::convolution,
 // convolution_backward, mm, addmm, bmm, baddbmm and fused-attention call of one (untimed) pass
 // with its input shapes, and adds 2·M·N·K per GEMM-like product (multiply and add counted
-// separately). Elementwise ops, norms and softmax are not counted (they are the overhead the ratio
+// separately); the Winograd 3×3 convolutions count as the direct ones they replace. Elementwise
+// ops, norms and softmax are not counted (they are the overhead the ratio
 // to GEMM exposes).
 #if !defined(DRAGD3D_HAVE_GBENCH)
 #define DRAGD3D_HAVE_GBENCH __has_include(<benchmark/benchmark.h>)
@@ -119,6 +123,11 @@ std::unique_ptr<at::ObserverContext> count_op(const at::RecordFunction& fn) {
     auto out = conv_out_shape(sizes_of(in[0]), sizes_of(in[1]), in[3].toIntVector(), in[4].toIntVector(),
                               in[5].toIntVector());
     f = conv_flops(out, sizes_of(in[1]), in[8].toInt());
+  } else if (is("dragd3d::winograd_conv3x3") && in.size() >= 2) {
+    // Counted as the direct convolution it replaces (3×3, stride 1, padding 1: output = input size),
+    // so its GFLOP/s is the direct-equivalent rate and the rows stay comparable.
+    auto x = sizes_of(in[0]), w = sizes_of(in[1]);
+    if (x.size() == 4 && w.size() == 4) f = conv_flops({x[0], w[0], x[2], x[3]}, w, 1);
   } else if (is("aten::convolution_backward") && in.size() >= 11) {
     const auto mask = in[10].toBoolList();
     const int64_t base = conv_flops(sizes_of(in[0]), sizes_of(in[2]), in[9].toInt());
@@ -495,6 +504,12 @@ int main(int argc, char** argv) {
         return 2;
       }
       dragd3d::set_onednn_products(v == "1");
+    } else if (take_flag(argv[i], "--winograd", v)) {
+      if (v != "0" && v != "1") {
+        std::fprintf(stderr, "diffusion_bench: --winograd must be 0 or 1\n");
+        return 2;
+      }
+      dragd3d::set_winograd_convolutions(v == "1");
     } else if (take_flag(argv[i], "--op-times", v)) {
       g.op_times = std::stoi(v);
     } else {
@@ -558,6 +573,7 @@ int main(int argc, char** argv) {
   benchmark::AddCustomContext("device", g.device.str());
   benchmark::AddCustomContext("intra_op_threads", std::to_string(at::get_num_threads()));
   benchmark::AddCustomContext("mkldnn", at::hasMKLDNN() ? "yes" : "no");
+  benchmark::AddCustomContext("winograd", dragd3d::winograd_convolutions() ? "yes" : "no");
   benchmark::Initialize(&rest_argc, rest.data());
   if (benchmark::ReportUnrecognizedArguments(rest_argc, rest.data())) return 1;
   benchmark::RunSpecifiedBenchmarks();

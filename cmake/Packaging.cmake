@@ -51,7 +51,7 @@ set(CPACK_DEBIAN_RUNTIME_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_RUNTIME_PACKAGE_SUGGESTS libcgal-demo)
 set(CPACK_DEBIAN_DEV_PACKAGE_NAME dragd3d-dev)
 set(CPACK_DEBIAN_DEV_PACKAGE_DEPENDS
-  "libtorch-dev, libeigen3-dev, libsuitesparse-dev, libcgal-dev, libtinyobjloader-dev, nlohmann-json3-dev, libspdlog-dev, libstb-dev")
+  "libtorch-dev, libdnnl-dev, libeigen3-dev, libsuitesparse-dev, libcgal-dev, libtinyobjloader-dev, nlohmann-json3-dev, libspdlog-dev, libstb-dev")
 set(CPACK_DEBIAN_DEV_PACKAGE_SECTION libdevel)
 # python3-dragd3d: the Python module (python/CMakeLists.txt), when it is built. Depends: what the
 # extension links (dpkg-shlibdeps), the CLI's package of the same version and python3-torch,

@@ -50,3 +50,20 @@ endif()
 
 # CGAL for the ARAP baseline and the self-intersection metric (header-only on Debian 12, with GMP/MPFR).
 find_package(CGAL REQUIRED)
+
+# oneDNN (libdnnl-dev), the library Debian's LibTorch runs its CPU convolutions with, called directly
+# for the Winograd 3×3 convolutions of CPU inference (diffusion/conv2d.cpp). Only beside Debian's
+# own LibTorch, which links this very libdnnl.so.2: a LibTorch that bundles its own oneDNN (the
+# CUDA builds) keeps its convolutions, and so does a build without the headers.
+if(NOT TARGET dragd3d_dnnl AND Torch_DIR MATCHES "^/usr/(lib|share)/")
+  find_path(DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.hpp)
+  find_library(DNNL_LIBRARY dnnl)
+  if(DNNL_INCLUDE_DIR AND DNNL_LIBRARY)
+    add_library(dragd3d_dnnl UNKNOWN IMPORTED)
+    set_target_properties(dragd3d_dnnl PROPERTIES
+      IMPORTED_LOCATION "${DNNL_LIBRARY}"
+      INTERFACE_INCLUDE_DIRECTORIES "${DNNL_INCLUDE_DIR}"
+      INTERFACE_SYSTEM_INCLUDE_DIRECTORIES "${DNNL_INCLUDE_DIR}"
+      INTERFACE_COMPILE_DEFINITIONS DRAGD3D_HAVE_DNNL=1)
+  endif()
+endif()

@@ -24,6 +24,7 @@ done
 packages=(
   build-essential cmake ninja-build pkg-config git
   libtorch-dev libopenblas0-openmp            # LibTorch; OpenBLAS instead of the reference BLAS (~30x matmul)
+  libdnnl-dev                                 # oneDNN headers: LibTorch's own oneDNN, for Winograd convolutions
   libeigen3-dev libsuitesparse-dev            # Eigen + CHOLMOD
   libcgal-dev libcgal-demo                    # ARAP baseline; real test meshes in its data.tar.gz
   libtinyobjloader-dev libtinygltf-dev libstb-dev nlohmann-json3-dev

@@ -6,6 +6,7 @@
 #include <cstring>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/diffusion/conv2d.h"
 #include "dragd3d/diffusion/modeling_utils.h"
 #include "dragd3d/diffusion/unet_2d_blocks.h"
 
@@ -135,7 +136,7 @@ class EncoderImpl : public torch::nn::Module {
 
   at::Tensor forward(const at::Tensor& x, TensorMap* inter) {
     // 1. in                                                     // [B, C0, H, W]
-    auto h = conv_in(x);
+    auto h = conv2d(conv_in, x);
     if (inter) (*inter)["encoder.conv_in"] = h;
     // 2. down                                                   // [B, C_last, H/f, W/f]
     for (size_t i = 0; i < down_blocks->size(); ++i) {
@@ -146,7 +147,7 @@ class EncoderImpl : public torch::nn::Module {
     h = mid_block(h);
     if (inter) (*inter)["encoder.mid_block"] = h;
     // 4. post-process                                           // [B, 2·latent, H/f, W/f]
-    return conv_out(torch::silu(conv_norm_out(h)));
+    return conv2d(conv_out, torch::silu(conv_norm_out(h)));
   }
 
   torch::nn::Conv2d conv_in{nullptr}, conv_out{nullptr};
@@ -182,7 +183,7 @@ class DecoderImpl : public torch::nn::Module {
 
   at::Tensor forward(const at::Tensor& z, TensorMap* inter) {
     // 1. in                                                     // [B, C_last, h, w]
-    auto h = conv_in(z);
+    auto h = conv2d(conv_in, z);
     if (inter) (*inter)["decoder.conv_in"] = h;
     // 2. mid
     h = mid_block(h);
@@ -193,7 +194,7 @@ class DecoderImpl : public torch::nn::Module {
       if (inter) (*inter)["decoder.up_blocks." + std::to_string(i)] = h;
     }
     // 4. post-process                                           // [B, out, H, W]
-    return conv_out(torch::silu(conv_norm_out(h)));
+    return conv2d(conv_out, torch::silu(conv_norm_out(h)));
   }
 
   torch::nn::Conv2d conv_in{nullptr}, conv_out{nullptr};

@@ -3,6 +3,7 @@
 
 #include <torch/torch.h>
 
+#include "dragd3d/diffusion/conv2d.h"
 #include "dragd3d/diffusion/linear.h"
 
 namespace dragd3d::diffusers {
@@ -26,14 +27,14 @@ ResnetBlock2DImpl::ResnetBlock2DImpl(int64_t in_channels, int64_t out_channels, 
 
 at::Tensor ResnetBlock2DImpl::forward(const at::Tensor& x, const at::Tensor& temb) {
   // 1. norm1 → SiLU → conv1                                    // [B, Cout, H, W]
-  auto h = conv1(torch::silu(norm1(x)));
+  auto h = conv2d(conv1, torch::silu(norm1(x)));
   // 2. time embedding added per channel ("default" time_embedding_norm)
   if (time_emb_proj && temb.defined()) {
     auto t = linear(time_emb_proj, torch::silu(temb));                // [B, Cout]
     h = h + t.unsqueeze(-1).unsqueeze(-1);
   }
   // 3. norm2 → SiLU → (dropout 0) → conv2
-  h = conv2(torch::silu(norm2(h)));
+  h = conv2d(conv2, torch::silu(norm2(h)));
   // 4. shortcut and residual
   auto shortcut = conv_shortcut ? conv_shortcut(x) : x;
   auto out = shortcut + h;
@@ -69,7 +70,7 @@ at::Tensor Upsample2DImpl::forward(const at::Tensor& x, std::optional<std::vecto
     opts.scale_factor(std::vector<double>{2.0, 2.0});
   h = F::interpolate(h, opts);                                 // [B, C, 2H, 2W]
   if (x.scalar_type() == torch::kBFloat16) h = h.to(torch::kBFloat16);
-  return conv(h);
+  return conv2d(conv, h);
 }
 
 }  // namespace dragd3d::diffusers

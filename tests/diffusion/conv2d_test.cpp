@@ -1,0 +1,112 @@
+// diffusers::conv2d: the Winograd path gives the 3×3 convolution's values in both layouts the
+// models pass, is taken exactly when it should be, and leaves the VAE's latents as they were.
+#include "dragd3d/diffusion/conv2d.h"
+
+#include <gtest/gtest.h>
+
+#include <torch/torch.h>
+
+#include <tuple>
+
+#include "dragd3d/diffusion/attention_backend.h"
+#include "dragd3d/diffusion/autoencoder_kl.h"
+
+namespace dragd3d::diffusers {
+namespace {
+
+double rel(const at::Tensor& a, const at::Tensor& b) {
+  return ((a.to(at::kDouble) - b.to(at::kDouble)).abs().max() / b.abs().max()).item<double>();
+}
+
+struct Winograd {  // a scoped set_winograd_convolutions
+  explicit Winograd(bool on) : saved(winograd_convolutions()) { set_winograd_convolutions(on); }
+  ~Winograd() { set_winograd_convolutions(saved); }
+  Winograd(const Winograd&) = delete;
+  Winograd& operator=(const Winograd&) = delete;
+  bool saved;
+};
+
+#define SKIP_WITHOUT_WINOGRAD()                                                                   \
+  if (!detail::winograd_available())                                                              \
+  GTEST_SKIP() << "no oneDNN Winograd kernel on this build or CPU (it needs libdnnl-dev and "      \
+                  "AVX-512): conv2d() is the module's forward"
+
+TEST(Conv2d, WinogradPathEqualsTheConvolutionInBothLayouts) {
+  SKIP_WITHOUT_WINOGRAD();
+  torch::manual_seed(7);
+  torch::NoGradGuard no_grad;
+  // Sizes of the VAE at 128² and up, odd sizes (partial 4×4 tiles), no bias, a batch of 2.
+  for (auto [B, C, O, H, W, bias] : {std::tuple{1, 32, 48, 128, 128, true}, {2, 16, 32, 131, 127, true},
+                                     {1, 64, 16, 128, 160, false}}) {
+    torch::nn::Conv2d layer(torch::nn::Conv2dOptions(C, O, 3).padding(1).bias(bias));
+    const auto x = torch::randn({B, C, H, W});
+    auto layer64 = torch::nn::Conv2d(torch::nn::Conv2dOptions(C, O, 3).padding(1).bias(bias));
+    layer64->weight.set_data(layer->weight.to(at::kDouble));
+    if (bias) layer64->bias.set_data(layer->bias.to(at::kDouble));
+    const auto reference = layer64->forward(x.to(at::kDouble));
+    const auto y = conv2d(layer, x);
+    EXPECT_EQ(y.sizes(), reference.sizes());
+    EXPECT_LT(rel(y, reference), 2e-5) << x.sizes();
+    EXPECT_GT(rel(y, reference), 0.0) << "bit-equal to float64: not the float32 Winograd path?";
+    // The dispatcher took the Winograd path: bit-equal to it, and not LibTorch's direct kernel.
+    EXPECT_TRUE(torch::equal(y, detail::winograd_conv3x3(x, layer->weight, layer->bias)));
+    EXPECT_FALSE(torch::equal(y, layer->forward(x)));
+    // A channels-last input (set_channels_last models) gives a channels-last output, same values.
+    const auto xl = x.contiguous(at::MemoryFormat::ChannelsLast);
+    const auto yl = conv2d(layer, xl);
+    EXPECT_TRUE(yl.is_contiguous(at::MemoryFormat::ChannelsLast));
+    EXPECT_LT(rel(yl, reference), 2e-5);
+  }
+}
+
+TEST(Conv2d, EverythingElseIsTheModuleForward) {
+  torch::manual_seed(8);
+  const auto x = torch::randn({1, 16, 128, 128});
+  const auto same = [&](torch::nn::Conv2d layer, const at::Tensor& in) {
+    torch::NoGradGuard no_grad;
+    return torch::equal(conv2d(layer, in), layer->forward(in));
+  };
+  using O = torch::nn::Conv2dOptions;
+  EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 3).padding(1).stride(2)), x));            // the down-samplers
+  EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 1)), x));                                 // shortcuts
+  EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 3).padding(1)), x.narrow(2, 0, 64)));     // under 128² pixels
+  EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 3).padding(1).padding_mode(torch::kReflect)), x));
+  torch::nn::Conv2d layer(O(16, 16, 3).padding(1));
+  {
+    Winograd off(false);
+    EXPECT_TRUE(same(layer, x));
+  }
+  // A gradient needed: autograd records the module's forward, and the input gradient flows.
+  auto xg = x.clone().requires_grad_(true);
+  auto y = conv2d(layer, xg);
+  ASSERT_TRUE(y.requires_grad());
+  EXPECT_TRUE(torch::equal(y.detach(), layer->forward(x).detach()));
+  y.sum().backward();
+  EXPECT_TRUE(xg.grad().defined());
+}
+
+// A small VAE at 128² (every resnet of its first level on the Winograd path): the posterior's mean
+// agrees with the direct convolutions' to float32 rounding.
+TEST(Conv2d, VaeLatentsAgreeWithTheDirectConvolutions) {
+  SKIP_WITHOUT_WINOGRAD();
+  AutoencoderKLConfig config;
+  config.down_block_types = {"DownEncoderBlock2D", "DownEncoderBlock2D"};
+  config.up_block_types = {"UpDecoderBlock2D", "UpDecoderBlock2D"};
+  config.block_out_channels = {32, 64};
+  config.layers_per_block = 2;
+  const auto vae = AutoencoderKL::from_config(config, 3);
+  torch::manual_seed(9);
+  const auto x = torch::rand({1, 3, 128, 128}) * 2 - 1;
+  torch::NoGradGuard no_grad;
+  const auto winograd = vae.encode(x).mean;
+  at::Tensor direct;
+  {
+    Winograd off(false);
+    direct = vae.encode(x).mean;
+  }
+  EXPECT_FALSE(torch::equal(winograd, direct));
+  EXPECT_LT(rel(winograd, direct), 1e-4);
+}
+
+}  // namespace
+}  // namespace dragd3d::diffusers
