@@ -125,23 +125,35 @@ TEST(Poisson, SoftKeepsTheAnchorBoundingBoxCentre) {
   EXPECT_LE(((lo + hi) - (lo0 + hi0)).norm(), 1e-12);
 }
 
+// A sphere of test::sphere_mesh(subdivisions), its bottom cap (Dirichlet vertices for the hard
+// mode, anchors for the soft one), and the three boundary modes over it.
+struct CappedSphere {
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  std::vector<int> cap;
+  explicit CappedSphere(int subdivisions) {
+    test::sphere_mesh(subdivisions, V, F);
+    for (int v = 0; v < V.rows(); ++v)
+      if (V(v, 2) < -0.8 * V.col(2).cwiseAbs().maxCoeff()) cap.push_back(v);
+  }
+  std::vector<PoissonOptions> every_boundary_mode() const {
+    return {PoissonOptions{BoundaryMode::Soft, {}}, PoissonOptions{BoundaryMode::Soft, cap},
+            PoissonOptions{BoundaryMode::Hard, cap}};
+  }
+};
+
 // From 2048 faces on the face loops run as two face ranges (two threads when available). The
 // solve is affine in M within one arg-max pattern of the re-centring and positively homogeneous
 // about S(0), so the adjoint must satisfy ⟨dℓ/dM, M⟩ = ⟨dV, S(M) − S(0)⟩; and one or two
 // threads must give bit-identical results.
 TEST(Poisson, SplitFaceLoopsAreAdjointAndThreadIndependent) {
-  Eigen::MatrixXd V;
-  Eigen::MatrixXi F;
-  test::sphere_mesh(6, V, F);
+  const CappedSphere sphere(6);
+  const Eigen::MatrixXd& V = sphere.V;
+  const Eigen::MatrixXi& F = sphere.F;
   ASSERT_GE(F.rows(), 32768);  // kSplitFaces in poisson.cpp: the face loops run as two ranges
-  std::vector<int> cap;  // Dirichlet vertices for the hard mode
-  for (int v = 0; v < V.rows(); ++v)
-    if (V(v, 2) < -0.8 * V.col(2).cwiseAbs().maxCoeff()) cap.push_back(v);
-  ASSERT_FALSE(cap.empty());
+  ASSERT_FALSE(sphere.cap.empty());
   const int threads_before = at::get_num_threads();
-  for (const PoissonOptions& options :
-       {PoissonOptions{BoundaryMode::Soft, {}}, PoissonOptions{BoundaryMode::Soft, cap},
-        PoissonOptions{BoundaryMode::Hard, cap}}) {
+  for (const PoissonOptions& options : sphere.every_boundary_mode()) {
     const PoissonSolver solver(V, F, options);
     const JacobianStack M = solver.rest_jacobians() + 0.3 * JacobianStack::Random(3 * F.rows(), 3);
     const Eigen::MatrixXd dV = Eigen::MatrixXd::Random(V.rows(), 3);
@@ -167,16 +179,11 @@ TEST(Poisson, SplitFaceLoopsAreAdjointAndThreadIndependent) {
 // the three-column solve: against one thread, and against a solver built without it, forward and
 // adjoint, every boundary mode.
 TEST(Poisson, SplitSolveIsBitEqualToTheThreeColumnSolve) {
-  Eigen::MatrixXd V;
-  Eigen::MatrixXi F;
-  test::sphere_mesh(5, V, F);
-  std::vector<int> cap;
-  for (int v = 0; v < V.rows(); ++v)
-    if (V(v, 2) < -0.8 * V.col(2).cwiseAbs().maxCoeff()) cap.push_back(v);
+  const CappedSphere sphere(5);
+  const Eigen::MatrixXd& V = sphere.V;
+  const Eigen::MatrixXi& F = sphere.F;
   const int threads_before = at::get_num_threads();
-  for (const PoissonOptions& options :
-       {PoissonOptions{BoundaryMode::Soft, {}}, PoissonOptions{BoundaryMode::Soft, cap},
-        PoissonOptions{BoundaryMode::Hard, cap}}) {
+  for (const PoissonOptions& options : sphere.every_boundary_mode()) {
     const int before = detail::set_split_solve_min_vertices(1000000000);
     const PoissonSolver whole(V, F, options);
     detail::set_split_solve_min_vertices(100);
@@ -202,15 +209,10 @@ TEST(Poisson, SplitSolveIsBitEqualToTheThreeColumnSolve) {
 // Large systems are ordered by METIS's nested dissection: a sparser factor of the same system, so
 // forward and adjoint solves agree with the AMD-ordered solver to rounding, in every boundary mode.
 TEST(Poisson, NestedDissectionSolvesTheSameSystemWithASparserFactor) {
-  Eigen::MatrixXd V;
-  Eigen::MatrixXi F;
-  test::sphere_mesh(5, V, F);
-  std::vector<int> cap;
-  for (int v = 0; v < V.rows(); ++v)
-    if (V(v, 2) < -0.8 * V.col(2).cwiseAbs().maxCoeff()) cap.push_back(v);
-  for (const PoissonOptions& options :
-       {PoissonOptions{BoundaryMode::Soft, {}}, PoissonOptions{BoundaryMode::Soft, cap},
-        PoissonOptions{BoundaryMode::Hard, cap}}) {
+  const CappedSphere sphere(5);
+  const Eigen::MatrixXd& V = sphere.V;
+  const Eigen::MatrixXi& F = sphere.F;
+  for (const PoissonOptions& options : sphere.every_boundary_mode()) {
     const int before = detail::set_nested_dissection_min_vertices(1000000000);
     const PoissonSolver amd(V, F, options);
     detail::set_nested_dissection_min_vertices(100);
@@ -232,15 +234,10 @@ TEST(Poisson, NestedDissectionSolvesTheSameSystemWithASparserFactor) {
 // The AVX2 + FMA face loops (picked at run time) and the portable ones agree to rounding, on a
 // mesh large enough for the split face ranges and with every boundary mode.
 TEST(Poisson, PortableAndAvx2FaceLoopsAgree) {
-  Eigen::MatrixXd V;
-  Eigen::MatrixXi F;
-  test::sphere_mesh(6, V, F);
-  std::vector<int> cap;
-  for (int v = 0; v < V.rows(); ++v)
-    if (V(v, 2) < -0.8 * V.col(2).cwiseAbs().maxCoeff()) cap.push_back(v);
-  for (const PoissonOptions& options :
-       {PoissonOptions{BoundaryMode::Soft, {}}, PoissonOptions{BoundaryMode::Soft, cap},
-        PoissonOptions{BoundaryMode::Hard, cap}}) {
+  const CappedSphere sphere(6);
+  const Eigen::MatrixXd& V = sphere.V;
+  const Eigen::MatrixXi& F = sphere.F;
+  for (const PoissonOptions& options : sphere.every_boundary_mode()) {
     detail::set_poisson_avx2_allowed(false);
     const PoissonSolver portable(V, F, options);
     detail::set_poisson_avx2_allowed(true);
