@@ -1,10 +1,11 @@
 // DRAGD3D_THREADS overrides the hardware thread count; a bad value is a clear error. Adaptive
 // threads: /proc/stat's per-CPU lines are summed over the affinity mask, a core counts as free
 // from 0.6, and the count stays fixed where the user fixed it. (Under a real competing process:
-// tests/load.)
+// tests/load.) The allocator keeps the free heap until release_free_memory().
 #include "dragd3d/core/threads.h"
 
 #include <gtest/gtest.h>
+#include <malloc.h>
 #include <sched.h>
 
 #include <cstdlib>
@@ -23,6 +24,25 @@ struct EnvGuard {
   }
   ~EnvGuard() { had ? setenv(name.c_str(), saved.c_str(), 1) : unsetenv(name.c_str()); }
 };
+
+// Two 700 MB blocks (below the 1 GiB mmap threshold: from the heap) freed together leave 1.4 GB
+// free at the top of the heap: kept (before, over the 1 GiB trim threshold, returned and faulted in
+// again by the next call that needed it), then returned by release_free_memory(). Untouched
+// memory: no page is faulted in.
+TEST(Allocator, KeepsTheFreeHeapUntilReleased) {
+  configure_allocator();  // as test_main does; again here so the test states what it relies on
+  const size_t block = size_t{700} << 20;
+  const size_t before = mallinfo2().arena;
+  void* a = std::malloc(block);
+  void* b = std::malloc(block);
+  ASSERT_TRUE(a && b);
+  ASSERT_GE(mallinfo2().arena, before + 2 * block) << "the blocks were not taken from the heap";
+  std::free(b);
+  std::free(a);
+  EXPECT_GE(mallinfo2().arena, before + 2 * block) << "free() trimmed the heap";
+  release_free_memory();
+  EXPECT_LT(mallinfo2().arena, before + block);
+}
 
 TEST(Threads, DefaultIsHardwareConcurrency) {
   EnvGuard g;

@@ -187,10 +187,17 @@ void adapt_threads() {
 
 void configure_allocator() {
   // Blocks up to 1 GiB come from the heap and are reused; glibc (2.36) accepts thresholds above
-  // its adaptive 32 MiB maximum when they are set explicitly. Up to 1 GiB of free heap is kept.
+  // its adaptive 32 MiB maximum when they are set explicitly. The top of the heap is never
+  // trimmed by free(): with a 1 GiB threshold, whether a call's freed activations left more than
+  // that at the top depended on the heap's layout (a 1 KiB allocation made at start-up changed
+  // it), and when they did they were returned and faulted in again on the next call: the VAE
+  // encoder at 512² then took 2.4-3.5 s instead of 1.8-2.0 s (430k more page faults).
+  // release_free_memory() returns the free heap when a program is done with it.
   mallopt(M_MMAP_THRESHOLD, 1 << 30);
-  mallopt(M_TRIM_THRESHOLD, 1 << 30);
+  mallopt(M_TRIM_THRESHOLD, -1);
 }
+
+void release_free_memory() { malloc_trim(0); }
 
 namespace detail {
 

@@ -61,9 +61,14 @@ namespace dragd3d {
 /// every allocation above 128 KiB (adaptively up to 32 MiB) with mmap, and the page faults of
 /// re-mapping per-iteration tensors were measured to cost more than rendering itself here, and
 /// two thirds of the SD VAE encoder's forward + backward at 512² (its activations are 134 MB).
-/// Blocks up to 1 GiB are then reused from the heap, and up to 1 GiB of free heap is kept.
-/// Call once at the start of main.
+/// Blocks up to 1 GiB are then reused from the heap, and the free heap is kept (free() never
+/// trims it: a call's freed activations would otherwise be returned and faulted in again by the
+/// next call whenever they happened to lie at the top). Call once at the start of main.
 void configure_allocator();
+
+/// Returns the free heap to the OS (malloc_trim): for long-running programs between pieces of work
+/// (the server after each job), since configure_allocator() keeps it.
+void release_free_memory();
 
 }  // namespace dragd3d
 
