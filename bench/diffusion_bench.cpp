@@ -237,6 +237,7 @@ double device_peak_gib() {
 struct Result {
   std::string name;
   double gflop = 0, seconds = 0, gflops = 0, of_gemm = 0, peak_rss = 0, peak_dev = 0, params_m = 0;
+  int threads_min = 0, threads_max = 0;  ///< the intra-op thread counts of the timed calls (adaptive threads)
   struct Op {
     std::string name;
     double seconds = 0;  ///< self time per call of the case
@@ -271,8 +272,13 @@ Result measure(const std::string& name, const std::function<void()>& fn) {
     g_op_self.clear();
     op_handle = at::addGlobalCallback(at::RecordFunctionCallback(op_enter, op_exit).scopes({at::RecordScope::FUNCTION}));
   }
+  r.threads_min = r.threads_max = torch::get_num_threads();  // the counting call's (--iters=0)
   for (int i = 0; i < g.iters; ++i) {
     dragd3d::adapt_threads();
+    const int threads = torch::get_num_threads();
+    if (i == 0) r.threads_min = r.threads_max = threads;
+    r.threads_min = std::min(r.threads_min, threads);
+    r.threads_max = std::max(r.threads_max, threads);
     const auto t0 = std::chrono::steady_clock::now();
     fn();
     sync();
@@ -563,6 +569,8 @@ int main(int argc, char** argv) {
       state.counters["GFLOP/s"] = r.gflops;
       state.counters["of_GEMM"] = r.of_gemm;
       state.counters["peak_rss_GiB"] = r.peak_rss;
+      state.counters["threads_min"] = r.threads_min;  // below --threads: the adaptive count cut it
+      state.counters["threads_max"] = r.threads_max;
       if (g.device.is_cuda()) state.counters["peak_dev_GiB"] = r.peak_dev;
       if (r.params_m > 0) state.counters["params_M"] = r.params_m;
       g_results.push_back(r);

@@ -13,7 +13,7 @@ set -euo pipefail
 build=${1:-build}
 reps=${2:-3}
 policies=${POLICIES:-spin bounded default passive}  # POLICIES="spin bounded default" to skip one
-# ONLY=deform_chair|prior_64|diffusion runs one case
+# ONLY=deform_chair|prior_64|diffusion|diffusion_all runs one case (diffusion_all: only when named)
 out=$(mktemp -d)
 trap 'rm -rf "$out"; [[ -n ${busy:-} ]] && kill "$busy" 2>/dev/null || true' EXIT
 
@@ -23,6 +23,8 @@ cases=(
   "deform_chair|$build/bench/deform_bench|--benchmark_filter=BM_EditStep_Chair --benchmark_format=json"
   "prior_64|$build/bench/prior_bench|--benchmark_filter=BM_PriorIteration/res:64/ckpt:0 --benchmark_format=json"
   "diffusion|$build/bench/diffusion_bench|--threads=2 --iters=1 --benchmark_filter=GEMM/|VAE_encoder_forward/256 --benchmark_format=json"
+  # ONLY=diffusion_all: every diffusion_bench workload but the UNet at batch 2 (issue 30's table).
+  "diffusion_all|$build/bench/diffusion_bench|--threads=2 --iters=1 --benchmark_filter=GEMM/|UNet_forward/64x64/batch:1|VAE_|Prior_step --benchmark_format=json"
 )
 
 run_one() {  # load policy rep
@@ -36,6 +38,7 @@ run_one() {  # load policy rep
   for c in "${cases[@]}"; do
     IFS='|' read -r name bin args <<<"$c"
     [[ -n ${ONLY:-} && $name != "$ONLY" ]] && continue
+    [[ -z ${ONLY:-} && $name == diffusion_all ]] && continue
     local f="$out/$load.$policy.$name.$rep.json"
     # shellcheck disable=SC2086
     env -u OMP_WAIT_POLICY -u GOMP_SPINCOUNT -u DRAGD3D_THREADS -u DRAGD3D_ADAPTIVE_THREADS $env "$bin" $args >"$f" 2>/dev/null
