@@ -43,9 +43,12 @@ CpuTicks parse_proc_stat(std::string_view text, const std::vector<int>& cpus) {
     const std::string_view line = text.substr(pos, end - pos);
     pos = end + 1;
     if (line.size() < 4 || line.compare(0, 3, "cpu") != 0 || line[3] < '0' || line[3] > '9') continue;
-    const std::string s(line);
+    char s[256];  // on the stack: the governor leaves the heap as it found it (configure_allocator)
+    const size_t n = std::min(line.size(), sizeof s - 1);
+    std::memcpy(s, line.data(), n);
+    s[n] = '\0';
     char* p = nullptr;
-    const long cpu = std::strtol(s.c_str() + 3, &p, 10);
+    const long cpu = std::strtol(s + 3, &p, 10);
     if (std::find(cpus.begin(), cpus.end(), cpu) == cpus.end()) continue;
     // user nice system idle iowait irq softirq steal (guest and guest_nice are inside user, nice)
     double v[8] = {};
@@ -76,8 +79,13 @@ struct Governor {
   CpuTicks last;
   double last_own = 0;  // this process's CPU time, in ticks
   bool told = false;    // the first reduction is said at info level, later changes at debug
-  std::string buffer;
 };
+
+// /proc/stat is read into static storage, not the heap: even a small lasting heap allocation made
+// at start-up changed the heap's layout enough to change the VAE encoder's page faults and time
+// by 20-30 % (BENCHMARKS.md "OpenMP wait policy"). Its per-CPU lines come first; 256 KiB holds
+// them for 2000 CPUs, and only whole lines are parsed.
+char g_stat_buffer[256 * 1024];
 
 Governor& governor() {
   static Governor g;
@@ -93,14 +101,16 @@ int64_t steady_ns() {
       .count();
 }
 
-bool read_file(const char* path, std::string& out) {
+/// The first `capacity` bytes of `path` at most, cut after its last whole line.
+std::string_view read_lines(const char* path, char* buffer, size_t capacity) {
   const int fd = ::open(path, O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return false;
-  out.clear();
-  char chunk[8192];
-  for (ssize_t n; (n = ::read(fd, chunk, sizeof chunk)) > 0;) out.append(chunk, static_cast<size_t>(n));
+  if (fd < 0) return {};
+  size_t size = 0;
+  for (ssize_t n; size < capacity && (n = ::read(fd, buffer + size, capacity - size)) > 0;) size += static_cast<size_t>(n);
   ::close(fd);
-  return !out.empty();
+  const std::string_view text(buffer, size);
+  const size_t last = text.rfind('\n');
+  return size < capacity ? text : text.substr(0, last == std::string_view::npos ? 0 : last + 1);
 }
 
 double own_cpu_seconds() {
@@ -110,8 +120,9 @@ double own_cpu_seconds() {
 }
 
 bool sample(Governor& g, CpuTicks& ticks, double& own) {
-  if (!read_file("/proc/stat", g.buffer)) return false;
-  ticks = parse_proc_stat(g.buffer, g.cpus);
+  const std::string_view text = read_lines("/proc/stat", g_stat_buffer, sizeof g_stat_buffer);
+  if (text.empty()) return false;
+  ticks = parse_proc_stat(text, g.cpus);
   own = own_cpu_seconds() * g.ticks_per_second;
   return ticks.total > 0;
 }
