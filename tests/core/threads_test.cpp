@@ -30,6 +30,9 @@ struct EnvGuard {
 // again by the next call that needed it), then returned by release_free_memory(). Untouched
 // memory: no page is faulted in.
 TEST(Allocator, KeepsTheFreeHeapUntilReleased) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "AddressSanitizer replaces glibc's malloc: its heap is not the one configured";
+#endif
   configure_allocator();  // as test_main does; again here so the test states what it relies on
   const size_t block = size_t{700} << 20;
   const size_t before = mallinfo2().arena;

@@ -71,7 +71,11 @@ std::shared_ptr<const Primitive> primitive_for(const Shape& shape) {
   try {
     const dnnl::convolution_forward::desc d(dnnl::prop_kind::forward_inference, dnnl::algorithm::convolution_winograd,
                                             src, weights, bias, dst, {1, 1}, {1, 1}, {1, 1});
-    dnnl::convolution_forward::primitive_desc pd(d, cpu_engine());
+    // A scratchpad per call (from LibTorch's allocator, below): calls of one primitive from two
+    // threads (two server jobs) never share one.
+    dnnl::primitive_attr attr;
+    attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
+    dnnl::convolution_forward::primitive_desc pd(d, attr, cpu_engine());
     p = std::make_shared<const Primitive>(Primitive{pd, dnnl::convolution_forward(pd)});
   } catch (const dnnl::error&) {
     // No Winograd kernel for this CPU or shape: remembered, so the caller falls back at once.
@@ -110,8 +114,9 @@ bool winograd_available() {
 at::Tensor winograd_conv3x3(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias) {
 #if DRAGD3D_HAVE_DNNL
   TORCH_CHECK(x.dim() == 4 && x.device().is_cpu() && x.scalar_type() == at::kFloat, "winograd_conv3x3: x must be [B, C, H, W] float32 on the CPU");
-  TORCH_CHECK(weight.dim() == 4 && weight.size(1) == x.size(1) && weight.size(2) == 3 && weight.size(3) == 3,
-              "winograd_conv3x3: weight must be [O, C, 3, 3] with C = ", x.size(1));
+  TORCH_CHECK(weight.dim() == 4 && weight.size(1) == x.size(1) && weight.size(2) == 3 && weight.size(3) == 3 &&
+                  weight.scalar_type() == at::kFloat && (!bias.defined() || bias.scalar_type() == at::kFloat),
+              "winograd_conv3x3: weight must be [O, C, 3, 3] float32 with C = ", x.size(1), ", bias float32");
   // Seen by profilers and by diffusion_bench's FLOP counter (which counts the direct convolution's).
   RECORD_FUNCTION("dragd3d::winograd_conv3x3", std::vector<c10::IValue>({x, weight}));
   const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3), O = weight.size(0);
@@ -141,6 +146,8 @@ at::Tensor winograd_conv3x3(const at::Tensor& x, const at::Tensor& weight, const
     bc = bias.contiguous();
     args.emplace(DNNL_ARG_BIAS, memory({{O}, memory::data_type::f32, memory::format_tag::x}, cpu_engine(), bc.data_ptr()));
   }
+  at::Tensor scratchpad_buf;
+  args.emplace(DNNL_ARG_SCRATCHPAD, scratch(p->pd.scratchpad_desc(), scratchpad_buf));
   p->conv.execute(stream, args);
   if (dst != out_mem) dnnl::reorder(dst, out_mem).execute(stream, dst, out_mem);
   stream.wait();
