@@ -35,9 +35,9 @@ TEST(Conv2d, WinogradPathEqualsTheConvolutionInBothLayouts) {
   SKIP_WITHOUT_WINOGRAD();
   torch::manual_seed(7);
   torch::NoGradGuard no_grad;
-  // Sizes of the VAE at 128² and up, odd sizes (partial 4×4 tiles), no bias, a batch of 2.
+  // Sizes of the VAE and UNet at 64² and up, odd sizes (partial 4×4 tiles), no bias, a batch of 2.
   for (auto [B, C, O, H, W, bias] : {std::tuple{1, 32, 48, 128, 128, true}, {2, 16, 32, 131, 127, true},
-                                     {1, 64, 16, 128, 160, false}}) {
+                                     {1, 64, 16, 128, 160, false}, {2, 32, 32, 64, 64, true}}) {
     torch::nn::Conv2d layer(torch::nn::Conv2dOptions(C, O, 3).padding(1).bias(bias));
     const auto x = torch::randn({B, C, H, W});
     auto layer64 = torch::nn::Conv2d(torch::nn::Conv2dOptions(C, O, 3).padding(1).bias(bias));
@@ -69,7 +69,7 @@ TEST(Conv2d, EverythingElseIsTheModuleForward) {
   using O = torch::nn::Conv2dOptions;
   EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 3).padding(1).stride(2)), x));            // the down-samplers
   EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 1)), x));                                 // shortcuts
-  EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 3).padding(1)), x.narrow(2, 0, 64)));     // under 128² pixels
+  EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 3).padding(1)), x.narrow(2, 0, 31)));     // under 64² pixels
   EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 3).padding(1).padding_mode(torch::kReflect)), x));
   torch::nn::Conv2d layer(O(16, 16, 3).padding(1));
   {
@@ -83,6 +83,67 @@ TEST(Conv2d, EverythingElseIsTheModuleForward) {
   EXPECT_TRUE(torch::equal(y.detach(), layer->forward(x).detach()));
   y.sum().backward();
   EXPECT_TRUE(xg.grad().defined());
+}
+
+// The transformed weights are kept for the next call, and never outlive a change of the weights:
+// an in-place change (version), new storage (set_data) or a new layer transforms them again.
+TEST(Conv2d, TransformedWeightsAreReusedUntilTheWeightsChange) {
+  SKIP_WITHOUT_WINOGRAD();
+  torch::manual_seed(10);
+  torch::NoGradGuard no_grad;
+  const auto x = torch::randn({1, 16, 128, 128});
+  const auto direct = [&](torch::nn::Conv2d layer) { return layer->forward(x); };
+  // Each transform drops the entries of layers that are gone (the other tests'), so from the first
+  // call on the cache holds this test's live layer only.
+  int64_t one_layer = 0;
+  {
+    torch::nn::Conv2d layer(torch::nn::Conv2dOptions(16, 24, 3).padding(1));
+    const auto y1 = conv2d(layer, x);
+    one_layer = detail::winograd_weight_cache_bytes();
+    EXPECT_GT(one_layer, static_cast<int64_t>(layer->weight.nbytes())) << "4×4 or 6×6 tiles of the 3×3 weights";
+    const auto y2 = conv2d(layer, x);
+    EXPECT_TRUE(torch::equal(y1, y2));
+    EXPECT_EQ(detail::winograd_weight_cache_bytes(), one_layer) << "the second call transforms nothing";
+    EXPECT_LT(rel(y1, direct(layer)), 2e-5);
+
+    layer->weight.mul_(-3);  // in place: the version changes, the storage does not
+    const auto y3 = conv2d(layer, x);
+    EXPECT_LT(rel(y3, direct(layer)), 2e-5) << "stale transformed weights after an in-place change";
+    EXPECT_EQ(detail::winograd_weight_cache_bytes(), one_layer) << "the old entry is replaced";
+
+    layer->weight.set_data(torch::randn({24, 16, 3, 3}));  // new storage
+    EXPECT_LT(rel(conv2d(layer, x), direct(layer)), 2e-5) << "stale transformed weights after set_data";
+
+    // Another input size of the same layer shares the transformed weights.
+    const auto x2 = torch::randn({1, 16, 160, 128});
+    EXPECT_LT(rel(conv2d(layer, x2), layer->forward(x2)), 2e-5);
+    EXPECT_EQ(detail::winograd_weight_cache_bytes(), one_layer);
+  }
+  // The layer is gone: its entry is dropped when the next layer's weights are transformed.
+  torch::nn::Conv2d other(torch::nn::Conv2dOptions(16, 24, 3).padding(1));
+  EXPECT_LT(rel(conv2d(other, x), other->forward(x)), 2e-5);
+  EXPECT_EQ(detail::winograd_weight_cache_bytes(), one_layer);
+}
+
+// With no room for more transformed weights, convolutions under 128² pixels stay direct (a transform
+// per call would cost more than Winograd saves there) and larger ones still take Winograd.
+TEST(Conv2d, AFullWeightCacheKeepsSmallConvolutionsDirect) {
+  SKIP_WITHOUT_WINOGRAD();
+  torch::manual_seed(11);
+  torch::NoGradGuard no_grad;
+  struct Limit {  // scoped set_winograd_weight_cache_limit(0)
+    Limit() { detail::set_winograd_weight_cache_limit(0); }
+    ~Limit() { detail::set_winograd_weight_cache_limit(int64_t{1} << 30); }
+    Limit(const Limit&) = delete;
+    Limit& operator=(const Limit&) = delete;
+  } full;
+  torch::nn::Conv2d layer(torch::nn::Conv2dOptions(16, 16, 3).padding(1));
+  const auto small = torch::randn({1, 16, 64, 64}), large = torch::randn({1, 16, 128, 128});
+  EXPECT_TRUE(torch::equal(conv2d(layer, small), layer->forward(small))) << "64²: direct while the cache is full";
+  const auto y = conv2d(layer, large);
+  EXPECT_FALSE(torch::equal(y, layer->forward(large))) << "128²: still the Winograd path";
+  EXPECT_LT(rel(y, layer->forward(large)), 2e-5);
+  EXPECT_EQ(detail::winograd_weight_cache_bytes(), 0) << "nothing kept past the limit";
 }
 
 // A small VAE at 128² (every resnet of its first level on the Winograd path): the posterior's mean

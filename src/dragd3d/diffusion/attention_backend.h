@@ -37,9 +37,9 @@ int64_t attention_block_scores();
 void set_onednn_products(bool on);
 bool onednn_products();
 
-/// Whether CPU inference in float32 runs the 3×3 convolutions of at least 128² output pixels (the
-/// VAE at 512²) as oneDNN's Winograd F(4×4, 3×3) where this build and CPU have it (oneDNN linked,
-/// AVX-512): diffusers::conv2d in conv2d.h. Initially on; winograd_convolutions() is false where
+/// Whether CPU inference in float32 runs the 3×3 convolutions of at least 64² output pixels (the
+/// VAE at 256² and up, the UNet's 64×64 level) as oneDNN's Winograd F(4×4, 3×3) where this build
+/// and CPU have it (oneDNN linked, AVX-512): diffusers::conv2d in conv2d.h. Initially on; winograd_convolutions() is false where
 /// the kernel is missing.
 void set_winograd_convolutions(bool on);
 bool winograd_convolutions();

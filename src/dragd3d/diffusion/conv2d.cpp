@@ -33,12 +33,15 @@ namespace dragd3d::diffusers {
 
 namespace {
 
-// Below this many output pixels the direct convolution stays: the per-call weight transform and
-// the layout reorders eat what the Winograd arithmetic saves. Measured with diffusion_bench: the VAE
-// encoder at 512² took 1.92-1.95 s with this bound, 1.99-2.01 s with 64² (its 512-channel
-// convolutions at 64² too) and 2.72-2.78 s without Winograd; the SD 2.1 UNet at 64×64 latents
-// gained nothing from 64², and lost a third from 32².
-constexpr int64_t kWinogradMinPixels = 128 * 128;
+// Below these many output pixels the direct convolution stays: the layout reorders (and, where the
+// weights are not kept, their transform) eat what the Winograd arithmetic saves. Measured with
+// diffusion_bench (BENCHMARKS.md, "Winograd weights kept"): with the weights kept, a bound of 64²
+// against 128² made the VAE encoder at 512² 0.85× and at 256² 0.78× as long, the SD 2.1 UNet at
+// 64×64 latents 0.90-0.97×; 32² was slower than 64² (the UNet's 1280-channel weights fill the
+// cache). Transformed on every call, 64² had been slower than 128² (1.99-2.01 s against 1.92-1.95 s
+// for the encoder at 512²).
+constexpr int64_t kWinogradMinPixels = 64 * 64;          // weights kept (or room to keep them)
+constexpr int64_t kWinogradUncachedMinPixels = 128 * 128;  // weights transformed on each call
 
 #if DRAGD3D_HAVE_DNNL
 using dnnl::memory;
@@ -96,11 +99,100 @@ memory scratch(const memory::desc& desc, at::Tensor& owner) {
   owner = at::empty({static_cast<int64_t>((desc.get_size() + 3) / 4)}, at::kFloat);
   return memory(desc, cpu_engine(), owner.data_ptr());
 }
+
+// The weights of a convolution in its primitive's Winograd format (transformed tiles: 6×6 of F(4×4,
+// 3×3), 4× the weights' size; oneDNN takes F(2×2, 3×3) with 4×4 for some small shapes), kept while
+// the weight tensor lives unchanged. The models' weights are frozen
+// (the VAE's in the prior), so every call would otherwise transform the same weights again.
+struct CachedWeights {
+  c10::weak_intrusive_ptr<c10::TensorImpl> owner;  // does not keep the weights alive; while it is
+                                                   // held, no other tensor gets this key's address
+  const void* data = nullptr;                      // the weight's storage (set_data changes it)
+  int64_t version = 0;                             // the weight's version (in-place changes bump it)
+  memory::desc format;                             // the Winograd format (alike for all input sizes)
+  at::Tensor buffer;
+};
+
+// At most this much is kept (detail::set_winograd_weight_cache_limit): the SD 2.1 UNet's
+// convolutions at 64² and up take 253 MiB, the VAE encoder's at 512² 456 MiB. Past it, the weights
+// of further convolutions of ≥ 128² pixels are transformed on each call; smaller ones stay direct.
+std::atomic<int64_t> g_weight_cache_limit{int64_t{1} << 30};
+
+std::mutex g_weights_mutex;
+std::unordered_map<const c10::TensorImpl*, CachedWeights> g_weights;
+int64_t g_weights_bytes = 0;
+
+/// Whether `weight` in p's format is kept, or would be (room left once dead entries are dropped).
+bool weights_kept_or_fit(const Primitive& p, const at::Tensor& weight) {
+  std::lock_guard lock(g_weights_mutex);
+  const auto* key = weight.unsafeGetTensorImpl();
+  int64_t live = 0;
+  for (const auto& [k, c] : g_weights) {
+    if (c.owner.expired()) continue;
+    if (k == key && c.format == p.pd.weights_desc() && c.data == weight.data_ptr() && c.version == weight._version())
+      return true;
+    if (k != key) live += static_cast<int64_t>(c.buffer.nbytes());
+  }
+  return live + static_cast<int64_t>(p.pd.weights_desc().get_size()) <= g_weight_cache_limit.load();
+}
+
+/// The buffer of `weight` in p's weights format: the cached one, or transformed now (and cached).
+at::Tensor weights_for(const Primitive& p, const at::Tensor& weight, dnnl::stream& stream) {
+  const auto* key = weight.unsafeGetTensorImpl();
+  const auto version = weight._version();
+  const auto fresh = [&](const CachedWeights& c) {
+    return c.format == p.pd.weights_desc() && c.data == weight.data_ptr() && c.version == version && !c.owner.expired();
+  };
+  {
+    std::lock_guard lock(g_weights_mutex);
+    if (const auto it = g_weights.find(key); it != g_weights.end() && fresh(it->second))
+      return it->second.buffer;
+  }
+  const auto wc = weight.contiguous();  // OIHW
+  memory w_mem({{weight.size(0), weight.size(1), 3, 3}, memory::data_type::f32, memory::format_tag::oihw},
+               cpu_engine(), wc.data_ptr());
+  at::Tensor buffer;
+  memory w = scratch(p.pd.weights_desc(), buffer);
+  dnnl::reorder(w_mem, w).execute(stream, w_mem, w);
+  stream.wait();
+  std::lock_guard lock(g_weights_mutex);
+  for (auto it = g_weights.begin(); it != g_weights.end();) {  // weights that died or changed
+    if (it->second.owner.expired() || it->first == key) {
+      g_weights_bytes -= it->second.buffer.nbytes();
+      it = g_weights.erase(it);
+    } else {
+      ++it;
+    }
+  }
+  if (g_weights_bytes + static_cast<int64_t>(buffer.nbytes()) <= g_weight_cache_limit.load()) {
+    g_weights_bytes += buffer.nbytes();
+    g_weights.emplace(key, CachedWeights{c10::weak_intrusive_ptr<c10::TensorImpl>(weight.getIntrusivePtr()),
+                                         weight.data_ptr(), version, p.pd.weights_desc(), buffer});
+  }
+  return buffer;
+}
 #endif
 
 }  // namespace
 
 namespace detail {
+
+void set_winograd_weight_cache_limit(int64_t bytes) {
+#if DRAGD3D_HAVE_DNNL
+  g_weight_cache_limit.store(bytes);
+#else
+  (void)bytes;
+#endif
+}
+
+int64_t winograd_weight_cache_bytes() {
+#if DRAGD3D_HAVE_DNNL
+  std::lock_guard lock(g_weights_mutex);
+  return g_weights_bytes;
+#else
+  return 0;
+#endif
+}
 
 bool winograd_available() {
 #if DRAGD3D_HAVE_DNNL
@@ -124,21 +216,19 @@ at::Tensor winograd_conv3x3(const at::Tensor& x, const at::Tensor& weight, const
   if (!p) throw std::runtime_error("winograd_conv3x3: oneDNN has no Winograd kernel for this CPU and shape");
   const auto channels_last = x.is_contiguous(at::MemoryFormat::ChannelsLast) && !x.is_contiguous();
   const auto xc = channels_last ? x : x.contiguous();
-  const auto wc = weight.contiguous();  // OIHW
   auto out = at::empty({B, O, H, W}, x.options().memory_format(channels_last ? at::MemoryFormat::ChannelsLast
                                                                              : at::MemoryFormat::Contiguous));
   at::internal::lazy_init_num_threads();  // oneDNN's OpenMP team follows this thread's LibTorch count
   dnnl::stream stream(cpu_engine());
   memory x_mem = user_memory(xc), out_mem = user_memory(out);
-  memory w_mem({{O, C, 3, 3}, memory::data_type::f32, memory::format_tag::oihw}, cpu_engine(), wc.data_ptr());
-  at::Tensor src_buf, w_buf, dst_buf;
+  at::Tensor src_buf, dst_buf;
   memory src = x_mem, dst = out_mem;
   if (p->pd.src_desc() != x_mem.get_desc()) {
     src = scratch(p->pd.src_desc(), src_buf);
     dnnl::reorder(x_mem, src).execute(stream, x_mem, src);
   }
-  memory w = scratch(p->pd.weights_desc(), w_buf);
-  dnnl::reorder(w_mem, w).execute(stream, w_mem, w);
+  const auto w_buf = weights_for(*p, weight, stream);
+  const memory w(p->pd.weights_desc(), cpu_engine(), w_buf.data_ptr());
   if (p->pd.dst_desc() != out_mem.get_desc()) dst = scratch(p->pd.dst_desc(), dst_buf);
   std::unordered_map<int, memory> args{{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, w}, {DNNL_ARG_DST, dst}};
   at::Tensor bc;
@@ -173,7 +263,8 @@ at::Tensor conv2d(const torch::nn::Conv2d& layer, const at::Tensor& x) {
       is(o.stride(), 1) && is(o.dilation(), 1) && padding && is(*padding, 1) && o.groups() == 1 &&
       c10::holds_alternative<torch::enumtype::kZeros>(o.padding_mode()) && winograd_convolutions()) {
 #if DRAGD3D_HAVE_DNNL
-    if (primitive_for(Shape{x.size(0), x.size(1), x.size(2), x.size(3), w.size(0), b.defined()}))
+    const auto p = primitive_for(Shape{x.size(0), x.size(1), x.size(2), x.size(3), w.size(0), b.defined()});
+    if (p && (x.size(2) * x.size(3) >= kWinogradUncachedMinPixels || weights_kept_or_fit(*p, w)))
       return detail::winograd_conv3x3(x, w, b);
 #endif
   }

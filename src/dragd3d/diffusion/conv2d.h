@@ -7,16 +7,27 @@
 namespace dragd3d::diffusers {
 
 /// `layer->forward(x)`. On the CPU in float32 with no gradient needed, a 3×3 convolution with
-/// stride 1, padding 1 and one group whose output has at least winograd_min_pixels() pixels runs as
-/// oneDNN's Winograd F(4×4, 3×3) when this oneDNN has one for the CPU (AVX-512 on x86): 2.1–2.6×
-/// the speed of the direct convolution LibTorch calls, for 4× fewer multiplications, and equal to it
-/// within a few 1e-6 of the output's scale. Every other call (a gradient needed, another shape,
-/// device or dtype, no Winograd kernel, set_winograd_convolutions(false)) is the module's forward.
+/// stride 1, padding 1 and one group runs as oneDNN's Winograd convolution (F(4×4, 3×3) for the
+/// models' shapes) when this oneDNN has one for the CPU (AVX-512 on x86) and its output has at
+/// least 64² pixels: 2–3× the speed of the direct convolution LibTorch calls, for 4× fewer
+/// multiplications, and equal to it within a few 1e-6 of the output's scale. Its weights are
+/// transformed once and kept (detail::winograd_weight_cache_bytes); where the cache is full, only
+/// outputs of 128² pixels and more take the Winograd path (their weights then transformed on each
+/// call). Every other call (a gradient needed, another shape, device or dtype, no Winograd kernel,
+/// set_winograd_convolutions(false)) is the module's forward.
 at::Tensor conv2d(const torch::nn::Conv2d& layer, const at::Tensor& x);
 
 namespace detail {
 /// Whether this build and CPU have the Winograd path (oneDNN linked and its kernel available).
 bool winograd_available();
+/// Bytes of transformed weights the Winograd path keeps: each convolution's weights in oneDNN's
+/// Winograd format (4× their size for F(4×4, 3×3)), transformed on its first call and reused while
+/// the weight tensor lives with the same storage and version (an in-place change or set_data
+/// transforms them again). Bounded by 1 GiB; entries of weights that no longer exist are dropped
+/// at the next transform.
+int64_t winograd_weight_cache_bytes();
+/// Sets that bound (tests); entries already kept stay.
+void set_winograd_weight_cache_limit(int64_t bytes);
 /// The Winograd path of conv2d(), whatever the switch and size: x [B, C, H, W] float32 on the CPU,
 /// weight [O, C, 3, 3], bias [O] or undefined; stride 1, padding 1. \throw std::runtime_error
 /// where oneDNN has no such kernel.
