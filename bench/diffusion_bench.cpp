@@ -5,14 +5,18 @@
 //   diffusion_bench [--device=cpu|cuda] [--dtype=float32|bfloat16|float16] [--threads=N]
 //                   [--attention=classic|sdpa|auto] [--channels-last=0|1] [--iters=N]
 //                   [--attention-block=N] [--onednn-products=0|1] [--winograd=0|1] [--op-times=N]
-//                   [benchmark flags]
+//                   [--adaptive-ab=1] [benchmark flags]
 //
 // --attention-block=N: scores per block of the classic attention's blocked CPU inference path
 // (default 2^22; 0 turns blocking off: one [B·H, L, S] score tensor per call, as before).
 // --onednn-products=0: the Linear layers and the blocked attention's products as LibTorch's linear
 // and mm (OpenBLAS sgemm) instead of the default oneDNN 1×1 convolutions (CPU float32 inference).
-// --winograd=0: the 3×3 convolutions of ≥ 128² pixels as LibTorch's direct oneDNN convolution
+// --winograd=0: the 3×3 convolutions of ≥ 64² pixels as LibTorch's direct oneDNN convolution
 // instead of the default Winograd F(4×4, 3×3) (CPU float32 inference, where oneDNN has it).
+// --adaptive-ab=1: the timed calls alternate (A B B A ...) between adaptive threads and the fixed
+// count --threads in this one process, so that both see the same machine and heap; counters
+// adaptive_s and fixed_s are their means, adaptive_over_fixed the ratio (issue 30's "costs ≤ 2 %").
+// The wait policy is the process's for both (libgomp's spin unless GOMP_SPINCOUNT is set).
 // --op-times=N: after the summary, the N operators with the largest self time of each case.
 //
 // Each case does one warm-up call, one FLOP-counting call, then --iters timed calls (default 2);
@@ -59,6 +63,7 @@
 #include "dragd3d/core/threads.h"
 #include "dragd3d/diffusion/attention_backend.h"
 #include "dragd3d/diffusion/autoencoder_kl.h"
+#include "dragd3d/diffusion/conv2d.h"
 #include "dragd3d/diffusion/guidance.h"
 #include "dragd3d/diffusion/noise_schedule.h"
 #include "dragd3d/diffusion/unet_2d_condition.h"
@@ -79,6 +84,7 @@ struct Settings {
   bool channels_last = false;
   int iters = 2;
   int op_times = 0;  ///< print the N operators with the largest self time per case
+  bool adaptive_ab = false;  ///< --adaptive-ab=1: timed calls alternate adaptive / fixed threads
 };
 Settings g;
 double g_gemm_gflops = 0;  ///< the ceiling, from the GEMM benchmark of this run
@@ -237,6 +243,8 @@ double device_peak_gib() {
 struct Result {
   std::string name;
   double gflop = 0, seconds = 0, gflops = 0, of_gemm = 0, peak_rss = 0, peak_dev = 0, params_m = 0;
+  double winograd_weights_mib = 0;  ///< the Winograd path's transformed weights after the case (conv2d.h)
+  double adaptive_s = 0, fixed_s = 0;  ///< --adaptive-ab: mean seconds of the calls of each kind
   int threads_min = 0, threads_max = 0;  ///< the intra-op thread counts of the timed calls (adaptive threads)
   struct Op {
     std::string name;
@@ -273,8 +281,16 @@ Result measure(const std::string& name, const std::function<void()>& fn) {
     op_handle = at::addGlobalCallback(at::RecordFunctionCallback(op_enter, op_exit).scopes({at::RecordScope::FUNCTION}));
   }
   r.threads_min = r.threads_max = torch::get_num_threads();  // the counting call's (--iters=0)
+  int adaptive_calls = 0, fixed_calls = 0;
   for (int i = 0; i < g.iters; ++i) {
-    dragd3d::adapt_threads();
+    // --adaptive-ab: A B B A A B ... (i = 0, 3, 4, 7, 8, ... adaptive). The others run at --threads
+    // without asking the governor, which keeps measuring (it takes a count set by someone else as
+    // its new ceiling, which is --threads again).
+    const bool adaptive = !g.adaptive_ab || (i % 4 == 0 || i % 4 == 3);
+    if (adaptive)
+      dragd3d::adapt_threads();
+    else if (torch::get_num_threads() != g.threads)
+      torch::set_num_threads(g.threads);  // only when it changed: setting the count costs a GEMM's time
     const int threads = torch::get_num_threads();
     if (i == 0) r.threads_min = r.threads_max = threads;
     r.threads_min = std::min(r.threads_min, threads);
@@ -282,8 +298,13 @@ Result measure(const std::string& name, const std::function<void()>& fn) {
     const auto t0 = std::chrono::steady_clock::now();
     fn();
     sync();
-    total += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    total += dt;
+    (adaptive ? r.adaptive_s : r.fixed_s) += dt;
+    ++(adaptive ? adaptive_calls : fixed_calls);
   }
+  r.adaptive_s /= std::max(adaptive_calls, 1);
+  r.fixed_s /= std::max(fixed_calls, 1);
   if (op_handle) {
     at::removeCallback(*op_handle);
     // The profiled operators run inside the convolution/linear wrappers the counter sees: credit
@@ -306,6 +327,7 @@ Result measure(const std::string& name, const std::function<void()>& fn) {
   r.of_gemm = g_gemm_gflops > 0 ? r.gflops / g_gemm_gflops : 0;
   r.peak_rss = peak_rss_gib();
   r.peak_dev = device_peak_gib();
+  r.winograd_weights_mib = static_cast<double>(dragd3d::diffusers::detail::winograd_weight_cache_bytes()) / (1 << 20);
   return r;
 }
 
@@ -516,6 +538,12 @@ int main(int argc, char** argv) {
         return 2;
       }
       dragd3d::set_winograd_convolutions(v == "1");
+    } else if (take_flag(argv[i], "--adaptive-ab", v)) {
+      if (v != "0" && v != "1") {
+        std::fprintf(stderr, "diffusion_bench: --adaptive-ab must be 0 or 1\n");
+        return 2;
+      }
+      g.adaptive_ab = v == "1";
     } else if (take_flag(argv[i], "--op-times", v)) {
       g.op_times = std::stoi(v);
     } else {
@@ -529,7 +557,13 @@ int main(int argc, char** argv) {
   torch::set_num_threads(g.threads);
   // Adaptive threads up to --threads, as the CLI (DRAGD3D_ADAPTIVE_THREADS=0 keeps the count).
   spdlog::set_default_logger(spdlog::stderr_color_mt("dragd3d"));  // stdout holds the results
-  dragd3d::enable_adaptive_threads([] { return torch::get_num_threads(); }, [](int n) { torch::set_num_threads(n); });
+  const bool adaptive = dragd3d::enable_adaptive_threads([] { return torch::get_num_threads(); },
+                                                          [](int n) { torch::set_num_threads(n); });
+  if (g.adaptive_ab && !adaptive) {
+    std::fprintf(stderr, "diffusion_bench: --adaptive-ab=1 needs adaptive threads (DRAGD3D_ADAPTIVE_THREADS "
+                         "and DRAGD3D_THREADS unset, --threads of 2 or more)\n");
+    return 2;
+  }
   if (g.device.is_cuda()) {
     // TF32 off: the GEMM ceiling and the models then use the same arithmetic.
     at::globalContext().setAllowTF32CuBLAS(false);
@@ -571,6 +605,12 @@ int main(int argc, char** argv) {
       state.counters["peak_rss_GiB"] = r.peak_rss;
       state.counters["threads_min"] = r.threads_min;  // below --threads: the adaptive count cut it
       state.counters["threads_max"] = r.threads_max;
+      state.counters["winograd_weights_MiB"] = r.winograd_weights_mib;
+      if (g.adaptive_ab) {
+        state.counters["adaptive_s"] = r.adaptive_s;
+        state.counters["fixed_s"] = r.fixed_s;
+        state.counters["adaptive_over_fixed"] = r.fixed_s > 0 ? r.adaptive_s / r.fixed_s : 0;
+      }
       if (g.device.is_cuda()) state.counters["peak_dev_GiB"] = r.peak_dev;
       if (r.params_m > 0) state.counters["params_M"] = r.params_m;
       g_results.push_back(r);

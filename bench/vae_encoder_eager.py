@@ -4,10 +4,14 @@
 The SD VAE encoder (block_out 128, 256, 512, 512; 2 resnets per block; one single-head attention in
 the mid-block; double_z; then quant_conv and a sample of the diagonal Gaussian) in eager PyTorch,
 module for module and operator for operator as diffusers 0.24 runs it on torch 1.13: nn.Conv2d,
-nn.GroupNorm(32, eps 1e-6), F.silu, the down-samplers' (0, 1, 0, 1) pad before a stride-2 conv,
-and the classic AttnProcessor (GroupNorm, three nn.Linear, baddbmm with beta 0, a float32
-softmax, bmm, the output nn.Linear, the residual). diffusers itself is not installable here (not in
-Debian, no PyPI), so this stands in for it: the time of both is that of the same torch operators.
+nn.GroupNorm(32, eps 1e-6), F.silu, each resnet's sum divided by its output_scale_factor (1.0,
+still a division), the down-samplers' (0, 1, 0, 1) pad before a stride-2 conv, the classic
+AttnProcessor (GroupNorm, three nn.Linear, baddbmm with beta 0, a float32 softmax, bmm, the output
+nn.Linear, the residual, the division by rescale_output_factor), and DiagonalGaussianDistribution
+(clamp, std and var, a fresh normal sample). Checked against diffusers' ResnetBlock2D.forward,
+AttnProcessor.__call__ and DiagonalGaussianDistribution of that release. diffusers itself is not
+installable here (not in Debian, no PyPI), so this stands in for it: the time of both is that of
+the same torch operators.
 
     MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=2147483648 MALLOC_TOP_PAD_=268435456 \\
       python3 bench/vae_encoder_eager.py [--size 512] [--threads 2] [--iters 2] [--backward]
@@ -37,7 +41,7 @@ class Resnet(nn.Module):
         h = self.conv2(F.silu(self.norm2(h)))  # dropout 0: a no-op
         if self.conv_shortcut is not None:
             x = self.conv_shortcut(x)
-        return x + h
+        return (x + h) / 1.0  # ResnetBlock2D: (input + hidden) / output_scale_factor
 
 
 class Attention(nn.Module):
@@ -56,7 +60,7 @@ class Attention(nn.Module):
                                beta=0, alpha=self.scale)
         probs = scores.float().softmax(dim=-1).to(q.dtype)
         out = self.to_out(torch.bmm(probs, v))
-        return out.transpose(-1, -2).reshape(b, c, h, w) + x
+        return (out.transpose(-1, -2).reshape(b, c, h, w) + x) / 1.0  # / rescale_output_factor
 
 
 class Encoder(nn.Module):
@@ -76,7 +80,7 @@ class Encoder(nn.Module):
         self.conv_out = nn.Conv2d(cin, 8, 3, padding=1)
         self.quant_conv = nn.Conv2d(8, 8, 1)
 
-    def forward(self, x, eps):
+    def forward(self, x):
         h = self.conv_in(x)
         for block in self.blocks:
             for r in block.resnets:
@@ -87,8 +91,9 @@ class Encoder(nn.Module):
             h = m(h)
         moments = self.quant_conv(self.conv_out(F.silu(self.conv_norm_out(h))))
         mean, logvar = moments.chunk(2, dim=1)
-        std = torch.exp(0.5 * torch.clamp(logvar, -30.0, 20.0))
-        return mean + std * eps
+        logvar = torch.clamp(logvar, -30.0, 20.0)
+        std, var = torch.exp(0.5 * logvar), torch.exp(logvar)  # noqa: F841 (diffusers computes both)
+        return mean + std * torch.randn(mean.shape, dtype=mean.dtype)
 
 
 def main():
@@ -102,16 +107,15 @@ def main():
     torch.manual_seed(0)
     enc = Encoder().eval().requires_grad_(False)
     x = torch.rand(1, 3, a.size, a.size) * 2 - 1
-    eps = torch.randn(1, 4, a.size // 8, a.size // 8)
-    g = torch.randn_like(eps)
+    g = torch.randn(1, 4, a.size // 8, a.size // 8)
 
     def call():
         if a.backward:
             xi = x.detach().requires_grad_(True)
-            (enc(xi, eps) * 0.18215).backward(g)
+            (enc(xi) * 0.18215).backward(g)
         else:
             with torch.no_grad():
-                enc(x, eps)
+                enc(x)
 
     call()  # warm-up
     t0 = time.perf_counter()
