@@ -10,3 +10,5 @@ add_custom_command(OUTPUT ${DRAGD3D_BLENDER_ZIP}
   DEPENDS ${_addon_files}
   COMMENT "Zipping the Blender add-on (build/blender/dragd3d_blender.zip)")
 add_custom_target(dragd3d_blender_zip ALL DEPENDS ${DRAGD3D_BLENDER_ZIP})
+# `cmake --install` and the dragd3d .deb carry the zip: PREFIX/share/dragd3d/blender/.
+install(FILES ${DRAGD3D_BLENDER_ZIP} DESTINATION ${CMAKE_INSTALL_DATADIR}/dragd3d/blender COMPONENT runtime)

@@ -1,6 +1,7 @@
 # `cmake --install` and `cpack -G DEB`.
 #   PREFIX/bin/dragd3d                               the CLI               (component runtime)
 #   PREFIX/share/dragd3d/{schema,examples}           the spec schema, the example specs
+#   PREFIX/share/dragd3d/blender/dragd3d_blender.zip the Blender add-on (blender/CMakeLists.txt)
 #   PREFIX/share/doc/dragd3d/                        README, BENCHMARKS, docs/
 #   PREFIX/include/dragd3d/<module>/*.h              the library's headers (component dev)
 #   PREFIX/lib/libdragd3d_<module>.a                 one static library per module

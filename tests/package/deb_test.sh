@@ -33,6 +33,17 @@ ln -s "$data" "$work/edit/data"
 "$bin" edit "$work/edit/examples/elephant_trunk.json" --iterations 100 --out "$work/edit/out" --quiet
 test -f "$work/edit/out/elephant.off" || { ls "$work/edit/out"; exit 1; }
 echo "deb_test: example edit from the unpacked package OK"
+# The Blender add-on's zip, with the package folder at its top (what Blender's installer expects).
+zip="$work/root/usr/share/dragd3d/blender/dragd3d_blender.zip"
+test -f "$zip" || { echo "deb_test: the package lacks usr/share/dragd3d/blender/dragd3d_blender.zip"; exit 1; }
+/usr/bin/python3 - "$zip" <<'EOF'
+import sys, zipfile
+names = zipfile.ZipFile(sys.argv[1]).namelist()
+for want in ("dragd3d_blender/__init__.py", "dragd3d_blender/blender_manifest.toml"):
+    if want not in names:
+        sys.exit(f"deb_test: {sys.argv[1]} lacks {want} (has {names})")
+EOF
+echo "deb_test: the Blender add-on's zip is in the package"
 
 # python3-dragd3d (when the module is built): its Depends, and `import dragd3d` from the unpacked
 # package reporting the binary's version.
