@@ -11,7 +11,8 @@ nn.Linear, the residual, the division by rescale_output_factor), and DiagonalGau
 (clamp, std and var, a fresh normal sample). Checked against diffusers' ResnetBlock2D.forward,
 AttnProcessor.__call__ and DiagonalGaussianDistribution of that release. diffusers itself is not
 installable here (not in Debian, no PyPI), so this stands in for it: the time of both is that of
-the same torch operators.
+the same torch operators. bench/vae_encoder_diffusers.py times diffusers' own AutoencoderKL where
+it is installed.
 
     MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=2147483648 MALLOC_TOP_PAD_=268435456 \\
       python3 bench/vae_encoder_eager.py [--size 512] [--threads 2] [--iters 2] [--backward]
