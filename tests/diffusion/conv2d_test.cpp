@@ -123,6 +123,16 @@ TEST(Conv2d, TransformedWeightsAreReusedUntilTheWeightsChange) {
   torch::nn::Conv2d other(torch::nn::Conv2dOptions(16, 24, 3).padding(1));
   EXPECT_LT(rel(conv2d(other, x), other->forward(x)), 2e-5);
   EXPECT_EQ(detail::winograd_weight_cache_bytes(), one_layer);
+  // ... or at once by release_unused_winograd_weights(), which keeps the live ones.
+  release_unused_winograd_weights();
+  EXPECT_EQ(detail::winograd_weight_cache_bytes(), one_layer) << "a live layer's weights were dropped";
+  {
+    torch::nn::Conv2d gone(torch::nn::Conv2dOptions(16, 8, 3).padding(1));
+    conv2d(gone, x);
+    EXPECT_GT(detail::winograd_weight_cache_bytes(), one_layer);
+  }
+  release_unused_winograd_weights();
+  EXPECT_EQ(detail::winograd_weight_cache_bytes(), one_layer) << "a destroyed layer's weights were kept";
 }
 
 // With no room for more transformed weights, convolutions under 128² pixels stay direct (a transform

@@ -12,6 +12,7 @@
 
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/log.h"
+#include "dragd3d/diffusion/attention_backend.h"
 #include "dragd3d/diffusion/noise_schedule.h"
 #include "dragd3d/diffusion/pipeline.h"
 #include "dragd3d/mesh/mesh.h"
@@ -116,7 +117,10 @@ struct DiffusionPrior::Impl {
         generator(at::make_generator<at::CPUGeneratorImpl>(seed)) {}
 };
 
-DiffusionPrior::~DiffusionPrior() = default;
+DiffusionPrior::~DiffusionPrior() {
+  impl_.reset();
+  release_unused_winograd_weights();  // the models' transformed weights (diffusion/conv2d.h)
+}
 
 namespace {
 

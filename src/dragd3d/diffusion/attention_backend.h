@@ -44,6 +44,11 @@ bool onednn_products();
 void set_winograd_convolutions(bool on);
 bool winograd_convolutions();
 
+/// Frees the Winograd path's transformed weights (conv2d.h) of convolutions that no longer exist:
+/// a destroyed model's, which would otherwise be freed only at the next transform. Called when a
+/// DiffusionPrior is destroyed and after each server job.
+void release_unused_winograd_weights();
+
 /// Parses "classic" | "sdpa" | "auto". \throw InvalidInput naming the value.
 AttentionBackend parse_attention_backend(const char* name);
 

@@ -122,6 +122,18 @@ std::mutex g_weights_mutex;
 std::unordered_map<const c10::TensorImpl*, CachedWeights> g_weights;
 int64_t g_weights_bytes = 0;
 
+/// Drops the entries of weights that died (and `key`'s); the caller holds g_weights_mutex.
+void drop_dead_weights(const c10::TensorImpl* key) {
+  for (auto it = g_weights.begin(); it != g_weights.end();) {
+    if (it->second.owner.expired() || it->first == key) {
+      g_weights_bytes -= static_cast<int64_t>(it->second.buffer.nbytes());
+      it = g_weights.erase(it);
+    } else {
+      ++it;
+    }
+  }
+}
+
 /// Whether `weight` in p's format is kept, or would be (room left once dead entries are dropped).
 bool weights_kept_or_fit(const Primitive& p, const at::Tensor& weight) {
   std::lock_guard lock(g_weights_mutex);
@@ -156,14 +168,7 @@ at::Tensor weights_for(const Primitive& p, const at::Tensor& weight, dnnl::strea
   dnnl::reorder(w_mem, w).execute(stream, w_mem, w);
   stream.wait();
   std::lock_guard lock(g_weights_mutex);
-  for (auto it = g_weights.begin(); it != g_weights.end();) {  // weights that died or changed
-    if (it->second.owner.expired() || it->first == key) {
-      g_weights_bytes -= it->second.buffer.nbytes();
-      it = g_weights.erase(it);
-    } else {
-      ++it;
-    }
-  }
+  drop_dead_weights(key);  // and this weight's old entry (changed)
   if (g_weights_bytes + static_cast<int64_t>(buffer.nbytes()) <= g_weight_cache_limit.load()) {
     g_weights_bytes += buffer.nbytes();
     g_weights.emplace(key, CachedWeights{c10::weak_intrusive_ptr<c10::TensorImpl>(weight.getIntrusivePtr()),
@@ -272,3 +277,14 @@ at::Tensor conv2d(const torch::nn::Conv2d& layer, const at::Tensor& x) {
 }
 
 }  // namespace dragd3d::diffusers
+
+namespace dragd3d {
+
+void release_unused_winograd_weights() {
+#if DRAGD3D_HAVE_DNNL
+  std::lock_guard lock(diffusers::g_weights_mutex);
+  diffusers::drop_dead_weights(nullptr);
+#endif
+}
+
+}  // namespace dragd3d

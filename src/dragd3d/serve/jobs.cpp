@@ -9,6 +9,7 @@
 #include "dragd3d/core/error.h"
 #include "dragd3d/core/log.h"
 #include "dragd3d/core/threads.h"
+#include "dragd3d/diffusion/attention_backend.h"
 #include "dragd3d/job/arap_job.h"
 #include "dragd3d/job/edit_job.h"
 #include "dragd3d/mesh/mesh_io.h"
@@ -150,9 +151,13 @@ void ServerJob::publish_frame(const Eigen::MatrixXd& roi_positions, int64_t iter
 }
 
 void ServerJob::work(std::shared_ptr<ServerJob> resume_from) {
-  // Last of all, the memory the job freed goes back to the OS (the allocator keeps it meanwhile).
+  // Last of all, the memory the job freed goes back to the OS (the allocator keeps it meanwhile),
+  // with the transformed convolution weights of the models it loaded.
   struct Release {
-    ~Release() { release_free_memory(); }
+    ~Release() {
+      release_unused_winograd_weights();
+      release_free_memory();
+    }
   } const release;
   // The library's warnings (a region split in components, a render that failed) go to the
   // page too, through the job's status and events.
