@@ -14,11 +14,11 @@ the malloc tuning the issue names:
 Prints one line like bench/vae_encoder_eager.py, which stands in for this script where diffusers is
 not installed (it is neither in Debian nor reachable here); exits 2 with a message then.
 """
-import argparse
+import os
 import sys
-import time
 
-import torch
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from vae_encoder_eager import time_encoder  # noqa: E402 (the same flags and timing)
 
 try:
     import diffusers
@@ -38,34 +38,11 @@ def sd21_base_vae():
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--size", type=int, default=512)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--iters", type=int, default=2)
-    ap.add_argument("--backward", action="store_true", help="forward + backward to the image, as the prior")
-    a = ap.parse_args()
-    torch.set_num_threads(a.threads)
-    torch.manual_seed(0)
-    vae = sd21_base_vae().eval().requires_grad_(False)
-    x = torch.rand(1, 3, a.size, a.size) * 2 - 1
-    g = torch.randn(1, 4, a.size // 8, a.size // 8)
+    def make_encode():
+        vae = sd21_base_vae().eval().requires_grad_(False)
+        return lambda x: vae.encode(x).latent_dist.sample()
 
-    def call():
-        if a.backward:
-            xi = x.detach().requires_grad_(True)
-            (vae.encode(xi).latent_dist.sample() * 0.18215).backward(g)
-        else:
-            with torch.no_grad():
-                vae.encode(x).latent_dist.sample()
-
-    call()  # warm-up
-    t0 = time.perf_counter()
-    for _ in range(a.iters):
-        call()
-    s = (time.perf_counter() - t0) / a.iters
-    print(f"diffusers {diffusers.__version__} VAE encoder {a.size}² "
-          f"{'forward+backward' if a.backward else 'forward, no gradient'}: "
-          f"{s:.3f} s/call (torch {torch.__version__}, {torch.get_num_threads()} threads)")
+    time_encoder(__doc__.split("\n")[0], make_encode, f"diffusers {diffusers.__version__}")
 
 
 if __name__ == "__main__":

@@ -97,8 +97,10 @@ class Encoder(nn.Module):
         return mean + std * torch.randn(mean.shape, dtype=mean.dtype)
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def time_encoder(description, make_encode, label):
+    """The timing both VAE baselines share: parse the flags, build `make_encode()` (a function of
+    the image to the sampled latents) after seeding, time --iters calls after one warm-up, print."""
+    ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--iters", type=int, default=2)
@@ -106,25 +108,29 @@ def main():
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
-    enc = Encoder().eval().requires_grad_(False)
+    encode = make_encode()
     x = torch.rand(1, 3, a.size, a.size) * 2 - 1
     g = torch.randn(1, 4, a.size // 8, a.size // 8)
 
     def call():
         if a.backward:
             xi = x.detach().requires_grad_(True)
-            (enc(xi) * 0.18215).backward(g)
+            (encode(xi) * 0.18215).backward(g)
         else:
             with torch.no_grad():
-                enc(x)
+                encode(x)
 
     call()  # warm-up
     t0 = time.perf_counter()
     for _ in range(a.iters):
         call()
     s = (time.perf_counter() - t0) / a.iters
-    print(f"eager VAE encoder {a.size}² {'forward+backward' if a.backward else 'forward, no gradient'}: "
+    print(f"{label} VAE encoder {a.size}² {'forward+backward' if a.backward else 'forward, no gradient'}: "
           f"{s:.3f} s/call (torch {torch.__version__}, {torch.get_num_threads()} threads)")
+
+
+def main():
+    time_encoder(__doc__.split("\n")[0], lambda: Encoder().eval().requires_grad_(False), "eager")
 
 
 if __name__ == "__main__":
