@@ -198,7 +198,10 @@ class Readme : public ::testing::Test {
     std::set<std::string> known{"package"};
     std::string cm = read_text(src_ / "tests/CMakeLists.txt");
     for (const fs::directory_entry& e : fs::directory_iterator(src_ / "tests"))  // tests/blender/CMakeLists.txt, ...
-      if (fs::is_regular_file(e.path() / "CMakeLists.txt")) cm += "\n" + read_text(e.path() / "CMakeLists.txt");
+      if (fs::is_regular_file(e.path() / "CMakeLists.txt")) {
+        cm += '\n';  // two appends, not "\n" + text: GCC 12 warns (-Wrestrict) on that one falsely
+        cm += read_text(e.path() / "CMakeLists.txt");
+      }
     const std::regex re("\\ndragd3d_test_module\\(([a-z0-9_]+)");
     for (auto it = std::sregex_iterator(cm.begin(), cm.end(), re); it != std::sregex_iterator(); ++it)
       if (fs::is_directory(src_ / "tests" / (*it)[1].str())) known.insert((*it)[1].str());
