@@ -42,7 +42,7 @@ struct EditArgs {
   int iterations = 0, preview_every = 0, frame_every = 0, views = 0, res = 0;
   double guidance_scale = 0, grad_scale = 0, prior_weight = 0;
   std::vector<double> t_range;
-  bool vae_checkpointing = false, no_texture = false, no_regulariser = false;
+  bool vae_checkpointing = false, no_texture = false, no_regulariser = false, no_fold_guard = false;
   long long seed = 0;
   bool quiet = false;
   bool renders = true, report = true;
@@ -54,7 +54,7 @@ struct EditArgs {
               *o_vae_checkpointing = nullptr;
   CLI::Option *o_optimiser = nullptr, *o_render_backend = nullptr, *o_rasterizer = nullptr;
   CLI::Option *o_parameterisation = nullptr, *o_view_sampling = nullptr, *o_no_texture = nullptr,
-              *o_no_regulariser = nullptr;
+              *o_no_regulariser = nullptr, *o_no_fold_guard = nullptr;
 };
 
 // The flags given, as the specification's own keys (one JSON object merged into the spec).
@@ -115,6 +115,7 @@ json flag_overrides(const EditArgs& a) {
   }
   if (a.o_no_texture->count()) o["texture"] = false;
   if (a.o_no_regulariser->count()) o["regulariser"] = false;
+  if (a.o_no_fold_guard->count()) o["fold_guard"] = false;
   return o;
 }
 
@@ -274,6 +275,9 @@ const Registrar registrar(10, [](CLI::App& parent) {
                                      "ablation)");
   args->o_no_regulariser = sub->add_flag("--no-regulariser", args->no_regulariser,
                                          "No L_reg (the paper's regulariser ablation)");
+  args->o_no_fold_guard = sub->add_flag("--no-fold-guard", args->no_fold_guard,
+                                        "No fold guard (orientation barrier + fold-refusing step): the released "
+                                        "code's model; with --optimiser adan its dynamics (docs/edit.md \"Folds\")");
   sub->add_flag("-q,--quiet", args->quiet, "No progress output (errors only)");
   args->o_preview_every = sub->add_option("--preview-every", args->preview_every,
                                           "Write previews/iter_N.png and preview.png every N iterations, 0: none "

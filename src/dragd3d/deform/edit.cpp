@@ -2,9 +2,11 @@
 
 #include <torch/torch.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
 #include <numeric>
+#include <utility>
 
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/log.h"
@@ -138,15 +140,18 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   vertex_to_full_ = torch::empty({n}, kI64);
   for (int64_t i = 0; i < n; ++i) vertex_to_full_.data_ptr<int64_t>()[i] = roi_.vertex_to_full[i];
 
-  const bool whole = roi_.boundary_vertices.empty();
-  DRAGD3D_CHECK(!(whole && s.boundary == BoundaryMode::Hard),
+  // Pins: handles whose target is their own rest point. Their corners are held exactly by the
+  // solve (Dirichlet), so a pin neither moves nor adds a loss; they fix their component's
+  // translation instead of the re-centring.
+  pinned_.assign(s.handles.size(), 0);
+  for (size_t h = 0; h < s.handles.size(); ++h) pinned_[h] = is_pin(V, F, s.handles[h], diagonal_);
+  const bool pins = std::find(pinned_.begin(), pinned_.end(), 1) != pinned_.end();
+  const bool whole = roi_.boundary_vertices.empty() && !pins;
+  DRAGD3D_CHECK(!(roi_.boundary_vertices.empty() && !pins && s.boundary == BoundaryMode::Hard),
                 "boundary = \"hard\": the region has no boundary (it covers whole components); use \"soft\"");
   setup_times_.submesh = ms_since(t_stage);
   t_stage = std::chrono::steady_clock::now();
-  PoissonOptions po;
-  po.boundary = s.boundary;
-  po.anchor_vertices = roi_.boundary_vertices;
-  solver_ = std::make_shared<const PoissonSolver>(roi_.V, roi_.F, po);
+  solver_ = make_solver();
   {
     const JacobianStack& J = solver_->rest_jacobians();
     J_ = torch::empty({m, 3, 3}, kF64);
@@ -263,8 +268,17 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
     }
   }
 
-  rest_normals_ = face_normals(roi_.V, roi_.F);
   params_ = identity_parameters(vertex ? n : m, s.parameterisation, whole);
+  guard_ = s.fold_guard && s.parameterisation == Parameterisation::RotationStretch;
+  fold_ = fold_barrier(Vn, F);  // also what flipped_faces() counts, with the guard or without
+  if (guard_) {
+    DRAGD3D_CHECK(s.lambda_fold >= 0 && std::isfinite(s.lambda_fold), "weights.fold = {} must be >= 0 and finite",
+                  s.lambda_fold);
+    accepted_.kind = params_.kind;
+    accepted_.rotation = params_.rotation.detach().clone();
+    accepted_.stretch = params_.stretch.detach().clone();
+    if (whole) accepted_.translation = params_.translation.detach().clone();
+  }
   std::vector<torch::Tensor> list;
   if (vertex) {
     list.push_back(params_.displacement);
@@ -281,14 +295,20 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
 }
 
 Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, StageTimes* times) {
-  return losses(p, with_prior, times, false);
+  return losses(p, with_prior, times, false, false);
 }
 
-Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, StageTimes* times, bool proximal) {
+Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, StageTimes* times, bool proximal,
+                               bool accept) {
   const EditSettings& s = settings_;
   const auto t0 = std::chrono::steady_clock::now();
   LossTensors f;
-  f.V = vertices_of(p);
+  if (accept) {  // p is params_: the pending step is checked before anything else (the prior) runs
+    f.V = accepted_vertices(f.fold, f.fold_stats);
+  } else {
+    f.V = vertices_of(p);
+    f.fold = guard_ ? fold_.loss(f.V, &f.fold_stats) : torch::zeros({}, kF64);
+  }
   f.points = handle_points(f.V, handle_corners_, handle_bary_);
   f.user = user_loss(f.points, handle_targets_);
 
@@ -346,6 +366,8 @@ Edit::LossTensors Edit::losses(const DeformParameters& p, bool with_prior, Stage
     }
   }
   f.total = s.lambda_user * f.user + f.reg + s.lambda_boundary * f.boundary;
+  // Only where a face is inside the barrier, so an edit that never nears a fold keeps its bits.
+  if (f.fold_stats.active_faces > 0 || f.fold_stats.active_creases > 0) f.total = f.total + s.lambda_fold * f.fold;
   if (times) times->poisson = ms_since(t0);
   if (with_prior && s.prior) {
     PriorInput in;
@@ -371,11 +393,34 @@ LossTerms Edit::terms_of(const LossTensors& f) const {
   t.reg = f.reg.item<double>();
   t.boundary = f.boundary.item<double>();
   t.prior = f.prior.defined() ? f.prior.item<double>() : 0.0;
+  t.fold = f.fold.item<double>();
+  t.fold_active_faces = f.fold_stats.active_faces;
+  t.fold_active_creases = f.fold_stats.active_creases;
   const at::Tensor d = (f.points.detach() - handle_targets_).square().sum(1).sqrt();
   t.max_handle_error = d.max().item<double>() / settings_.normalisation.scale;
   t.max_handle_error_pct = 100.0 * t.max_handle_error / diagonal_;
   t.learning_rate = adan_learning_rate(settings_.learning_rate, iteration_, settings_.lr_decay);
   return t;
+}
+
+bool Edit::is_pin(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, const SurfaceHandle& h, double diagonal) {
+  Eigen::Vector3d rest = Eigen::Vector3d::Zero();
+  for (int c = 0; c < 3; ++c) rest += h.barycentric[c] * V.row(F(h.face, c)).transpose();
+  return (h.target - rest).norm() <= kPinTolerance * diagonal;
+}
+
+std::shared_ptr<const PoissonSolver> Edit::make_solver() const {
+  PoissonOptions po;
+  po.boundary = settings_.boundary;
+  po.anchor_vertices = roi_.boundary_vertices;
+  for (size_t h = 0; h < pinned_.size(); ++h) {
+    if (!pinned_[h]) continue;
+    const SurfaceHandle& hd = settings_.handles[h];
+    const int local = roi_.face_from_full[hd.face];
+    for (int c = 0; c < 3; ++c)
+      if (hd.barycentric[c] != 0) po.pinned_vertices.push_back(roi_.F(local, c));
+  }
+  return std::make_shared<const PoissonSolver>(roi_.V, roi_.F, po);
 }
 
 void Edit::set_targets(const std::vector<Eigen::Vector3d>& targets) {
@@ -386,11 +431,17 @@ void Edit::set_targets(const std::vector<Eigen::Vector3d>& targets) {
     DRAGD3D_CHECK(targets[k].allFinite(), "handles[{}].target is not finite", k);
   const Normalisation& n = settings_.normalisation;
   double* t = handle_targets_.data_ptr<double>();
+  bool released = false;
   for (int64_t k = 0; k < h; ++k) {
     settings_.handles[k].target = targets[k];
     const Eigen::Vector3d tn = (targets[k] - n.center) * n.scale;
     for (int c = 0; c < 3; ++c) t[3 * k + c] = tn[c];
+    if (pinned_[k] && !is_pin(V_input_, F_input_, settings_.handles[k], diagonal_)) {
+      pinned_[k] = 0;  // a pin that was given a target is a handle from now on
+      released = true;
+    }
   }
+  if (released) solver_ = make_solver();  // the same pose; the freed corners follow L_user now
 }
 
 void Edit::restore_parameters(const DeformParameters& from) {
@@ -406,6 +457,55 @@ void Edit::restore_parameters(const DeformParameters& from) {
   copy(params_.free, from.free, "free");
   copy(params_.displacement, from.displacement, "displacement");
   copy(params_.translation, from.translation, "translation");
+  // The restored pose is the new starting point: checked as a step from it would be.
+  if (guard_) {
+    step_pending_ = false;
+    accepted_.rotation.copy_(params_.rotation);
+    accepted_.stretch.copy_(params_.stretch);
+    if (accepted_.translation.defined()) accepted_.translation.copy_(params_.translation);
+  }
+}
+
+at::Tensor Edit::accepted_vertices(at::Tensor& fold, FoldStats& stats) {
+  at::Tensor V = vertices_of(params_);
+  if (!guard_) {
+    fold = torch::zeros({}, kF64);
+    stats = FoldStats{};
+    return V;
+  }
+  fold = fold_.loss(V, &stats);
+  if (!step_pending_) return V;
+  step_pending_ = false;
+  // Halve the step (θ ← θ_accepted + ½(θ − θ_accepted)) while it folds a face; after
+  // kMaxHalvings the step is dropped: the accepted iterate had no fold.
+  constexpr int kMaxHalvings = 12;
+  for (int k = 1; stats.folded_faces > 0 && k <= kMaxHalvings + 1; ++k) {
+    {
+      torch::NoGradGuard no_grad;
+      auto back = [&](at::Tensor& x, const at::Tensor& a) {
+        if (!x.defined()) return;
+        if (k > kMaxHalvings)
+          x.copy_(a);
+        else
+          x.sub_(a).mul_(0.5).add_(a);
+      };
+      back(params_.rotation, accepted_.rotation);
+      back(params_.stretch, accepted_.stretch);
+      back(params_.translation, accepted_.translation);
+    }
+    ++halvings_;
+    V = vertices_of(params_);
+    fold = fold_.loss(V, &stats);
+  }
+  return V;
+}
+
+void Edit::settle() {
+  if (!step_pending_) return;
+  torch::NoGradGuard no_grad;
+  at::Tensor fold;
+  FoldStats stats;
+  accepted_vertices(fold, stats);
 }
 
 LossTerms Edit::step() {
@@ -414,12 +514,20 @@ LossTerms Edit::step() {
   optimizer_->set_learning_rate(adan_learning_rate(settings_.learning_rate, iteration_, settings_.lr_decay));
   optimizer_->zero_grad();
   StageTimes stages;
-  LossTensors f = losses(params_, true, &stages, proximal_);
+  LossTensors f = losses(params_, true, &stages, proximal_, true);
   auto t1 = std::chrono::steady_clock::now();
   f.total.backward();
   stages.backward = ms_since(t1);
   LossTerms t = terms_of(f);
+  t.refused_halvings = std::exchange(halvings_, 0);
   t1 = std::chrono::steady_clock::now();
+  if (guard_) {
+    torch::NoGradGuard no_grad;
+    accepted_.rotation.copy_(params_.rotation);
+    accepted_.stretch.copy_(params_.stretch);
+    if (accepted_.translation.defined()) accepted_.translation.copy_(params_.translation);
+    step_pending_ = true;
+  }
   optimizer_->step();
   if (proximal_) proximal_step(t.learning_rate);
   stages.optimiser = ms_since(t1);
@@ -459,8 +567,10 @@ void Edit::proximal_step(double lr) {
 
 LossTerms Edit::evaluate() {
   torch::NoGradGuard no_grad;
-  const LossTensors f = losses(params_, true);
-  return terms_of(f);
+  const LossTensors f = losses(params_, true, nullptr, false, true);
+  LossTerms t = terms_of(f);
+  t.refused_halvings = std::exchange(halvings_, 0);
+  return t;
 }
 
 at::Tensor Edit::vertices_of(const DeformParameters& p) {
@@ -472,6 +582,7 @@ at::Tensor Edit::vertices_of(const DeformParameters& p) {
 }
 
 at::Tensor Edit::roi_vertices_normalised() {
+  settle();
   torch::NoGradGuard no_grad;
   return vertices_of(params_);
 }
@@ -495,21 +606,58 @@ Eigen::MatrixXd Edit::handle_positions() {
 }
 
 int Edit::flipped_faces() {
-  const Eigen::MatrixXd Vs = to_matrix(roi_vertices_normalised());
-  const Eigen::MatrixXd N = face_normals(Vs, roi_.F);
-  int flips = 0;
-  for (Eigen::Index i = 0; i < N.rows(); ++i)
-    if (N.row(i).dot(rest_normals_.row(i)) < 0) ++flips;
-  return flips;
+  torch::NoGradGuard no_grad;
+  FoldStats stats;
+  fold_.loss(roi_vertices_normalised(), &stats);
+  return stats.flipped_faces;
 }
 
-at::Tensor Edit::face_rotations() const {
+FoldBarrier Edit::fold_barrier(const Eigen::MatrixXd& Vn, const Eigen::MatrixXi& F) const {
+  // The collar: faces outside the region with a corner on it (the soft boundary moves them).
+  // Their outside corners are fixed points, numbered after the ROI's vertices.
+  std::vector<Eigen::RowVector3i> collar;
+  std::vector<Eigen::RowVector3d> fixed;
+  std::vector<int> fixed_index(Vn.rows(), -1);
+  const int n = static_cast<int>(roi_.V.rows());
+  for (Eigen::Index f = 0; f < F.rows(); ++f) {
+    if (roi_.face_from_full[f] >= 0) continue;
+    bool touches = false;
+    for (int c = 0; c < 3; ++c) touches = touches || roi_.vertex_from_full[F(f, c)] >= 0;
+    if (!touches) continue;
+    const Eigen::Vector3d p0 = Vn.row(F(f, 0)), p1 = Vn.row(F(f, 1)), p2 = Vn.row(F(f, 2));
+    if (!((p1 - p0).cross(p2 - p0).norm() > 0)) continue;  // no orientation to keep
+    Eigen::RowVector3i face;
+    for (int c = 0; c < 3; ++c) {
+      const int v = F(f, c), local = roi_.vertex_from_full[v];
+      if (local >= 0) {
+        face[c] = local;
+        continue;
+      }
+      if (fixed_index[v] < 0) {
+        fixed_index[v] = n + static_cast<int>(fixed.size());
+        fixed.push_back(Vn.row(v));
+      }
+      face[c] = fixed_index[v];
+    }
+    collar.push_back(face);
+  }
+  Eigen::MatrixXi C(static_cast<Eigen::Index>(collar.size()), 3);
+  for (size_t i = 0; i < collar.size(); ++i) C.row(static_cast<Eigen::Index>(i)) = collar[i];
+  Eigen::MatrixXd P(static_cast<Eigen::Index>(fixed.size()), 3);
+  for (size_t i = 0; i < fixed.size(); ++i) P.row(static_cast<Eigen::Index>(i)) = fixed[i];
+  return FoldBarrier(roi_.V, roi_.F, C, P, settings_.fold_epsilon,
+                     settings_.fold_crease_epsilon);
+}
+
+at::Tensor Edit::face_rotations() {
+  settle();
   DRAGD3D_CHECK(params_.rotation.defined(), "face_rotations: the {} parameterisation has no rotations",
                 to_string(params_.kind));
   return rotation_matrices(params_.rotation);
 }
 
-at::Tensor Edit::face_stretches() const {
+at::Tensor Edit::face_stretches() {
+  settle();
   DRAGD3D_CHECK(params_.stretch.defined(), "face_stretches: the {} parameterisation has no stretches",
                 to_string(params_.kind));
   return stretch_matrices(params_.stretch);

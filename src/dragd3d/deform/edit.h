@@ -26,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "dragd3d/deform/fold_barrier.h"
 #include "dragd3d/deform/losses.h"
 #include "dragd3d/deform/parameters.h"
 #include "dragd3d/deform/weights.h"
@@ -119,6 +120,14 @@ struct EditSettings {
   BoundaryMode boundary = BoundaryMode::Soft;
   double learning_rate = 0.005, lr_decay = 0.0002;  ///< lr·10^(−lr_decay·iteration)
   Optimiser optimiser = Optimiser::AdanProx;
+  /// The fold guard (docs/edit.md "Folds"): L_fold of eq. (fold_barrier) in L_total and a step
+  /// that would fold a face (c_i ≤ 0) halved towards the last accepted iterate. Rotation-stretch
+  /// only (the free and vertex ablations keep the reference's behaviour). false: the released
+  /// code's model (with `optimiser: adan`, its dynamics byte for byte).
+  bool fold_guard = true;
+  double lambda_fold = 20;          ///< λ_fold, the barrier's weight in L_total
+  double fold_epsilon = 0.5;        ///< ε of eq. (fold_barrier): where a face's barrier starts
+  double fold_crease_epsilon = 0.5; ///< ε_crease: where a crease's barrier starts (k_e = ½: a right angle)
   std::string device = "cpu";              ///< where the prior's tensors live; geometry stays on the CPU
   PriorTerm prior;                         ///< optional extra loss (none: geometry-only)
 };
@@ -127,6 +136,10 @@ struct EditSettings {
 struct LossTerms {
   int64_t iteration = 0;  ///< parameters' iteration count when evaluated
   double total = 0, user = 0, reg = 0, boundary = 0, prior = 0;  ///< unweighted (total is weighted)
+  double fold = 0;                  ///< L_fold, unweighted (0 without the fold guard)
+  int fold_active_faces = 0;        ///< faces inside the orientation barrier (c_i < ε)
+  int fold_active_creases = 0;      ///< edges inside the crease barrier (k_e < ε_e)
+  int refused_halvings = 0;         ///< times the step was halved before this evaluation (fold guard)
   double max_handle_error = 0;      ///< mesh units (input frame)
   double max_handle_error_pct = 0;  ///< % of the input's bounding-box diagonal
   double learning_rate = 0;
@@ -174,8 +187,13 @@ class Edit {
   /// start afresh. \throw InvalidInput when the shapes differ.
   void restore_parameters(const DeformParameters& from);
 
-  /// ROI faces whose normal points against its rest normal at the current parameters.
+  /// Faces whose normal points against its rest normal at the current parameters: the region's
+  /// and its collar's (faces outside it with a corner on it), i.e. every face that can move, so
+  /// the count is `dragd3d metrics`'s (flipped_faces.count).
   int flipped_faces();
+
+  /// Whether the fold guard is on (EditSettings::fold_guard and a rotation-stretch edit).
+  bool fold_guard() const { return guard_; }
 
   const SubMesh& roi() const { return roi_; }
   const FaceWeights& weights() const { return weights_; }
@@ -186,14 +204,15 @@ class Edit {
   bool has_translation() const { return params_.translation.defined(); }
 
   /// Per-face R_i and S_i [m, 3, 3] at the current parameters (rotation-stretch only).
-  at::Tensor face_rotations() const;
-  at::Tensor face_stretches() const;
+  at::Tensor face_rotations();
+  at::Tensor face_stretches();
 
   /// The differentiable chain parameters → M → Poisson → vertices → losses, for any parameter
   /// tensors shaped like parameters() (finite-difference tests, line searches). All 0-d except
   /// V [n_roi, 3] and points [h, 3], normalised frame.
   struct LossTensors {
-    at::Tensor V, points, user, reg, boundary, prior, total;
+    at::Tensor V, points, user, reg, boundary, fold, prior, total;
+    FoldStats fold_stats;
   };
   LossTensors losses(const DeformParameters& p, bool with_prior = true, StageTimes* times = nullptr);
 
@@ -201,12 +220,26 @@ class Edit {
   LossTerms terms_of(const LossTensors& f) const;
   // losses(); `proximal`: the identity terms enter value only (no gradient), as step() needs them
   // under Optimiser::AdanProx.
-  LossTensors losses(const DeformParameters& p, bool with_prior, StageTimes* times, bool proximal);
+  // `accept`: p is params_, and a step not yet checked goes through the fold guard's refusal.
+  LossTensors losses(const DeformParameters& p, bool with_prior, StageTimes* times, bool proximal, bool accept);
   // ROI vertices (normalised frame) of parameters `p`: the Poisson solve of their Jacobians, or
   // the rest positions plus the displacements (Parameterisation::Vertex).
   at::Tensor vertices_of(const DeformParameters& p);
   // The identity terms' proximal step after an Adan step at learning rate `lr`.
   void proximal_step(double lr);
+  // The fold guard's step refusal: the ROI vertices of params_ once the last step (if not yet
+  // checked) is accepted, halving it towards the last accepted parameters while it folds a face;
+  // `fold`, `stats`: L_fold and its stats at the accepted parameters.
+  at::Tensor accepted_vertices(at::Tensor& fold, FoldStats& stats);
+  // Checks a pending step outside step() (the accessors), so no caller sees a refused iterate.
+  void settle();
+  // A pin: a handle whose target is its rest point (within kPinTolerance of the diagonal).
+  static bool is_pin(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, const SurfaceHandle& h, double diagonal);
+  // The Poisson solver of the ROI with the current pins held.
+  std::shared_ptr<const PoissonSolver> make_solver() const;
+  static constexpr double kPinTolerance = 1e-9;
+  // The barrier over the ROI and its collar; `Vn` the full mesh in the normalised frame.
+  FoldBarrier fold_barrier(const Eigen::MatrixXd& Vn, const Eigen::MatrixXi& F) const;
 
   EditSettings settings_;
   SetupTimes setup_times_;
@@ -232,10 +265,15 @@ class Edit {
   };
   ProximalRows prox_rot_, prox_str_, prox_free_;
   at::Tensor handle_corners_, handle_bary_, handle_targets_;       // L_user data (normalised)
+  std::vector<char> pinned_;                                       // per handle: a pin (held by the solve)
   at::Tensor full_rest_n_;                                         // [n, 3] normalised full mesh
   at::Tensor vertex_to_full_;
-  Eigen::MatrixXd rest_normals_;
   DeformParameters params_;
+  bool guard_ = false;        // the fold guard is on
+  FoldBarrier fold_;
+  DeformParameters accepted_;  // the last accepted parameters (fold guard), copied before each step
+  bool step_pending_ = false;  // params_ hold a step not yet checked for folds
+  int halvings_ = 0;           // halvings since the last evaluation reported them
   std::unique_ptr<Adan> optimizer_;
   int64_t iteration_ = 0;
 };

@@ -266,7 +266,7 @@ const std::map<std::string, std::vector<std::string>>& edit_spec_key_sets() {
   static const std::map<std::string, std::vector<std::string>> sets = {
       {"",
        {"$schema", "description", "mesh", "prompt", "negative_prompt", "handles", "reference_view", "normalisation",
-        "region", "rigid", "mode", "front_azimuth_deg", "weights", "reg_norm", "parameterisation", "regulariser",
+        "region", "rigid", "mode", "front_azimuth_deg", "weights", "reg_norm", "parameterisation", "regulariser", "fold_guard",
         "boundary", "prior", "view_sampling", "texture", "model", "views", "resolution", "guidance_scale", "grad_scale", "t_range", "dtype",
         "vae_checkpointing", "render_backend", "rasterizer", "iterations", "target_schedule", "seed", "device", "learning_rate", "lr_decay", "optimiser",
         "preview_every",
@@ -281,7 +281,7 @@ const std::map<std::string, std::vector<std::string>>& edit_spec_key_sets() {
       {"region.sphere", {"center", "radius"}},
       {"rigid", {"faces", "vertices", "sphere"}},
       {"rigid.sphere", {"center", "radius"}},
-      {"weights", {"user", "boundary", "prior", "a", "b", "c", "d", "rigid_b", "rigid_c", "overrides"}},
+      {"weights", {"user", "boundary", "prior", "fold", "a", "b", "c", "d", "rigid_b", "rigid_c", "overrides"}},
       {"weights.overrides[]", {"faces", "a", "b", "c", "d"}},
   };
   return sets;
@@ -383,6 +383,7 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
     if (w.contains("user")) s.weight_user = r.non_negative(w["user"], "weights.user");
     if (w.contains("boundary")) s.weight_boundary = r.non_negative(w["boundary"], "weights.boundary");
     if (w.contains("prior")) s.weight_prior = r.non_negative(w["prior"], "weights.prior");
+    if (w.contains("fold")) s.weight_fold = r.non_negative(w["fold"], "weights.fold");
     if (w.contains("a")) s.weights.a = r.non_negative(w["a"], "weights.a");
     if (w.contains("b")) s.weights.b = r.non_negative(w["b"], "weights.b");
     if (w.contains("c")) s.weights.c = r.non_negative(w["c"], "weights.c");
@@ -416,6 +417,7 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
     return j[key].get<bool>();
   };
   if (j.contains("regulariser")) s.regulariser = boolean("regulariser");
+  if (j.contains("fold_guard")) s.fold_guard = boolean("fold_guard");
   if (j.contains("boundary")) s.boundary = parse_boundary(r, r.string(j["boundary"], "boundary"));
   if (j.contains("view_sampling")) {
     const std::string v = r.string(j["view_sampling"], "view_sampling");
@@ -684,6 +686,8 @@ ResolvedEdit resolve_edit_spec(const EditSpec& spec, const Mesh& mesh) {
   s.reg_norm = spec.reg_norm;
   s.parameterisation = spec.parameterisation;
   s.regulariser = spec.regulariser;
+  s.fold_guard = spec.fold_guard;
+  s.lambda_fold = spec.weight_fold;
   s.boundary = spec.boundary;
   s.learning_rate = spec.learning_rate;
   s.lr_decay = spec.lr_decay;
@@ -729,12 +733,13 @@ json resolved_spec_json(const EditSpec& spec, const ResolvedEdit& res) {
     if (o.d) x["d"] = *o.d;
     overrides.push_back(x);
   }
-  j["weights"] = {{"user", spec.weight_user}, {"boundary", spec.weight_boundary}, {"prior", spec.weight_prior}, {"a", g.a}, {"b", g.b}, {"c", g.c},
+  j["weights"] = {{"user", spec.weight_user}, {"boundary", spec.weight_boundary}, {"prior", spec.weight_prior}, {"fold", spec.weight_fold}, {"a", g.a}, {"b", g.b}, {"c", g.c},
                   {"d", g.d}, {"rigid_b", spec.weights.rigid_b}, {"rigid_c", spec.weights.rigid_c},
                   {"overrides", overrides}};
   j["reg_norm"] = to_string(spec.reg_norm);
   j["parameterisation"] = to_string(spec.parameterisation);
   j["regulariser"] = spec.regulariser;
+  j["fold_guard"] = spec.fold_guard;
   j["boundary"] = spec.boundary == BoundaryMode::Hard ? "hard" : "soft";
   j["prior"] = spec.prior;
   j["view_sampling"] = spec.fixed_views ? "fixed" : "random";

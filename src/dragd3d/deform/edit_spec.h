@@ -90,6 +90,8 @@ struct EditSpec {
   RegNorm reg_norm = RegNorm::L2;
   Parameterisation parameterisation = Parameterisation::RotationStretch;  ///< "vertex": the paper's "w/o Jacobian"
   bool regulariser = true;  ///< false: L_reg off, the paper's Fig. ablation_reg
+  bool fold_guard = true;   ///< false: no L_fold and no step refusal (the released code's model)
+  double weight_fold = 20;  ///< weights.fold: λ_fold
   BoundaryMode boundary = BoundaryMode::Soft;
   double weight_prior = 1;    ///< weights.prior: scales the prior's gradient (0: geometry-only result)
   std::string prior = "dds";  ///< "dds", "sds" or "none"

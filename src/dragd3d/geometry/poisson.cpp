@@ -293,12 +293,24 @@ struct PoissonSolver::Impl {
   bool avx2 = false;
   int face_ranges = 1;
   Eigen::Index face_range_begin(int c) const { return F.rows() * c / face_ranges; }
-  bool anchors_all = false;        // Soft with every vertex as an anchor (the re-centring loops
-                                   // then run over the solution's columns directly)
-  Eigen::MatrixXd X_fixed;         // positions of the fixed vertices (Hard)
-  Eigen::MatrixXd hard_bias;       // −L_fb·X_fixed, added to the free right-hand side (Hard)
-  std::vector<int> anchors;        // vertices whose bounding box centre is kept (Soft)
-  Eigen::RowVector3d anchor_centre;
+  bool anchors_all = false;        // one Soft group of every vertex (the re-centring loops then
+                                   // run over the solution's columns directly)
+  Eigen::MatrixXd X_fixed;         // fixed vertices: Dirichlet ones at their rest positions, the
+                                   // Soft groups' pinned vertex at 0 (it solves to 0 before the shift)
+  Eigen::MatrixXd hard_bias;       // −L_fb·X_fixed, added to the free right-hand side
+  bool dirichlet = false;          // some vertex is held at its rest position (Hard anchors, pins)
+  std::vector<char> is_dirichlet;  // per fixed_list entry
+  // Soft translation groups: one per connected component without a Dirichlet vertex, translated
+  // so that the bounding-box centre of its anchors (its ROI boundary vertices; all its vertices
+  // when it has none) is the rest one.
+  struct SoftGroup {
+    std::vector<int> anchors;
+    Eigen::RowVector3d centre;
+  };
+  std::vector<SoftGroup> groups;
+  std::vector<int> vertex_group;   // per vertex: its Soft group, −1 in a Dirichlet component
+  bool one_group = false;          // a single Soft group holds every vertex (one uniform shift)
+  std::vector<double> shifts;      // scratch: 3 per group (the forward's shifts, the adjoint's sums)
 
   cholmod_common common{};
   cholmod_factor* factor = nullptr;
@@ -397,60 +409,80 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   for (int a : s.options.anchor_vertices)
     DRAGD3D_CHECK(a >= 0 && a < n, "PoissonSolver: anchor vertex {} is out of range (mesh has {} vertices)", a, n);
 
-  if (s.options.boundary == BoundaryMode::Hard)
-    DRAGD3D_CHECK(!s.options.anchor_vertices.empty(),
+  for (int a : s.options.pinned_vertices)
+    DRAGD3D_CHECK(a >= 0 && a < n, "PoissonSolver: pinned vertex {} is out of range (mesh has {} vertices)", a, n);
+  const bool hard_mode = s.options.boundary == BoundaryMode::Hard;
+  if (hard_mode)
+    DRAGD3D_CHECK(!s.options.anchor_vertices.empty() || !s.options.pinned_vertices.empty(),
                   "PoissonSolver: boundary \"hard\" needs ROI boundary vertices, and this region has "
                   "none (it is a whole component); use boundary \"soft\"");
-  // A singular system would still factor (with a tiny pivot) and give garbage: check first.
+  // A singular system would still factor (with a tiny pivot) and give garbage: every component
+  // gets its translation fixed, by Dirichlet vertices or by its own Soft group.
   const std::vector<int> component = vertex_components(F, n);
   const int components = *std::max_element(component.begin(), component.end()) + 1;
-  if (s.options.boundary == BoundaryMode::Soft) {
-    DRAGD3D_CHECK_AS(SolverError, components == 1,
-                     "Laplacian not positive definite: the region has {} connected components; "
-                     "dragd3d keeps the one with the handles — pass --keep-components to override",
-                     components);
-  } else {
-    std::vector<char> anchored(components, 0);
-    for (int a : s.options.anchor_vertices) anchored[component[a]] = 1;
+  std::vector<char> fixed(n, 0), held(components, 0);
+  auto hold = [&](int v) {
+    fixed[v] = 2;  // Dirichlet
+    held[component[v]] = 1;
+  };
+  for (int a : s.options.pinned_vertices) hold(a);
+  if (hard_mode) {
+    for (int a : s.options.anchor_vertices) hold(a);
     for (int c = 0; c < components; ++c)
-      DRAGD3D_CHECK_AS(SolverError, anchored[c],
+      DRAGD3D_CHECK_AS(SolverError, held[c],
                        "Laplacian not positive definite: {} of the region's {} connected components "
                        "touch no boundary vertex, so boundary \"hard\" cannot fix them; use "
-                       "boundary \"soft\" or a region that is one component",
-                       std::count(anchored.begin(), anchored.end(), 0), components);
+                       "boundary \"soft\"",
+                       std::count(held.begin(), held.end(), 0), components);
   }
-
-  std::vector<char> fixed(n, 0);
-  if (s.options.boundary == BoundaryMode::Hard) {
-    for (int a : s.options.anchor_vertices) fixed[a] = 1;
-  } else {
-    fixed[0] = 1;  // Pin one vertex; the re-centring below removes its arbitrariness.
-    s.anchors = s.options.anchor_vertices;
-    if (s.anchors.empty()) {
-      s.anchors.resize(n);
-      std::iota(s.anchors.begin(), s.anchors.end(), 0);
+  std::vector<int> group_of(components, -1);
+  for (int c = 0; c < components; ++c)
+    if (!held[c]) {
+      group_of[c] = static_cast<int>(s.groups.size());
+      s.groups.emplace_back();
     }
-    std::sort(s.anchors.begin(), s.anchors.end());
-    s.anchors.erase(std::unique(s.anchors.begin(), s.anchors.end()), s.anchors.end());
-    Eigen::RowVector3d lo = V.row(s.anchors[0]), hi = lo;
-    for (int a : s.anchors) {
+  s.vertex_group.assign(n, -1);
+  for (int v = 0; v < n; ++v) s.vertex_group[v] = group_of[component[v]];
+  for (int a : s.options.anchor_vertices)
+    if (s.vertex_group[a] >= 0) s.groups[s.vertex_group[a]].anchors.push_back(a);
+  std::vector<char> pinned_group(s.groups.size(), 0);
+  for (int v = 0; v < n; ++v) {
+    const int g = s.vertex_group[v];
+    if (g < 0) continue;
+    if (!pinned_group[g]) {  // pin one vertex; the re-centring removes its arbitrariness
+      pinned_group[g] = 1;
+      fixed[v] = 1;
+    }
+  }
+  for (size_t g = 0; g < s.groups.size(); ++g) {
+    std::vector<int>& anchors = s.groups[g].anchors;
+    if (anchors.empty())
+      for (int v = 0; v < n; ++v)
+        if (s.vertex_group[v] == static_cast<int>(g)) anchors.push_back(v);
+    std::sort(anchors.begin(), anchors.end());
+    anchors.erase(std::unique(anchors.begin(), anchors.end()), anchors.end());
+    Eigen::RowVector3d lo = V.row(anchors[0]), hi = lo;
+    for (int a : anchors) {
       lo = lo.cwiseMin(V.row(a));
       hi = hi.cwiseMax(V.row(a));
     }
-    s.anchor_centre = 0.5 * (lo + hi);
+    s.groups[g].centre = 0.5 * (lo + hi);
   }
+  s.one_group = s.groups.size() == 1 && components == 1;
   s.full_to_free.assign(n, -1);
   std::vector<int>& fixed_list = s.fixed_list;
   for (int v = 0; v < n; ++v) {
     if (fixed[v]) {
       fixed_list.push_back(v);
+      s.is_dirichlet.push_back(fixed[v] == 2);
+      s.dirichlet = s.dirichlet || fixed[v] == 2;
     } else {
       s.full_to_free[v] = static_cast<int>(s.free_to_full.size());
       s.free_to_full.push_back(v);
     }
   }
   DRAGD3D_CHECK(s.n_free() > 0, "PoissonSolver: every vertex is fixed; nothing to solve");
-  s.anchors_all = s.options.boundary == BoundaryMode::Soft && static_cast<int>(s.anchors.size()) == n;
+  s.anchors_all = s.one_group && static_cast<int>(s.groups[0].anchors.size()) == n;
   s.face_ranges = F.rows() >= kSplitFaces ? kFaceRanges : 1;
   DRAGD3D_CHECK(s.n_free() < (1 << 30), "PoissonSolver: {} vertices is more than this solver indexes", n);
   const size_t rows = static_cast<size_t>(s.n_free()) + 1;
@@ -482,7 +514,9 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   SparseMatrixd L_fb(s.n_free(), static_cast<Eigen::Index>(fixed_list.size()));
   L_fb.setFromTriplets(fb.begin(), fb.end());
   s.X_fixed.resize(static_cast<Eigen::Index>(fixed_list.size()), 3);
-  for (size_t i = 0; i < fixed_list.size(); ++i) s.X_fixed.row(static_cast<Eigen::Index>(i)) = V.row(fixed_list[i]);
+  for (size_t i = 0; i < fixed_list.size(); ++i)
+    s.X_fixed.row(static_cast<Eigen::Index>(i)) =
+        s.is_dirichlet[i] ? Eigen::RowVector3d(V.row(fixed_list[i])) : Eigen::RowVector3d::Zero();
   s.hard_bias = -(L_fb * s.X_fixed);
 
   cholmod_start(&s.common);
@@ -547,7 +581,6 @@ const JacobianStack& PoissonSolver::rest_jacobians() const { return impl_->J0; }
 void PoissonSolver::solve(const double* M, double* V_out) const {
   Impl& s = *impl_;
   const int nf = s.n_free();
-  const bool hard = s.options.boundary == BoundaryMode::Hard;
   std::lock_guard<std::mutex> lock(s.mutex);
   // Right-hand side ∇ᵀA·M (+ the Dirichlet bias): vertex v_i of face f gets M_f · (A_f∇φ_i),
   // accumulated vertex-major per face range into the accumulators (zero on entry: the transpose
@@ -594,17 +627,18 @@ void PoissonSolver::solve(const double* M, double* V_out) const {
     }
   }
   for (int c = 0; c < s.face_ranges; ++c) std::fill_n(acc + c * stride + 4 * static_cast<size_t>(nf), 4, 0.0);
-  if (hard)
+  if (s.dirichlet)
     for (int r = 0; r < 3; ++r) {
       const double* h = s.hard_bias.data() + static_cast<size_t>(r) * nf;
       double* br = b + static_cast<size_t>(r) * nf;
       for (int i = 0; i < nf; ++i) br[i] += h[i];
     }
   const double* x = s.reduced_solve();
-  // Soft: translate so that the anchors' bounding-box centre is the rest one. The pinned
-  // vertices solve to 0 before the shift.
-  double shift[3] = {0, 0, 0};
-  if (!hard) {
+  // Each Soft group is translated so that its anchors' bounding-box centre is the rest one. Its
+  // pinned vertex solves to 0 before the shift.
+  s.shifts.assign(3 * s.groups.size(), 0.0);
+  for (size_t g = 0; g < s.groups.size(); ++g) {
+    const Impl::SoftGroup& group = s.groups[g];
     double lo[3], hi[3];
     if (s.anchors_all) {
       for (int r = 0; r < 3; ++r) {
@@ -613,10 +647,10 @@ void PoissonSolver::solve(const double* M, double* V_out) const {
       }
     } else {
       for (int r = 0; r < 3; ++r) {
-        const int fi = s.full_to_free[s.anchors[0]];
+        const int fi = s.full_to_free[group.anchors[0]];
         lo[r] = hi[r] = fi >= 0 ? x[r * nf + fi] : 0.0;
       }
-      for (int a : s.anchors) {
+      for (int a : group.anchors) {
         const int fi = s.full_to_free[a];
         for (int r = 0; r < 3; ++r) {
           const double v = fi >= 0 ? x[r * nf + fi] : 0.0;
@@ -625,24 +659,51 @@ void PoissonSolver::solve(const double* M, double* V_out) const {
         }
       }
     }
-    for (int r = 0; r < 3; ++r) shift[r] = s.anchor_centre[r] - 0.5 * (lo[r] + hi[r]);
+    for (int r = 0; r < 3; ++r) s.shifts[3 * g + r] = group.centre[r] - 0.5 * (lo[r] + hi[r]);
   }
-  for (int i = 0; i < nf; ++i) {
-    double* out = V_out + 3 * s.free_to_full[i];
-    for (int r = 0; r < 3; ++r) out[r] = x[r * nf + i] + shift[r];
+  static const double kNoShift[3] = {0, 0, 0};
+  auto shift_of = [&](int v) {
+    const int g = s.vertex_group[v];
+    return g >= 0 ? s.shifts.data() + 3 * g : kNoShift;
+  };
+  if (s.one_group) {
+    const double* shift = s.shifts.data();
+    for (int i = 0; i < nf; ++i) {
+      double* out = V_out + 3 * s.free_to_full[i];
+      for (int r = 0; r < 3; ++r) out[r] = x[r * nf + i] + shift[r];
+    }
+  } else {
+    for (int i = 0; i < nf; ++i) {
+      const int v = s.free_to_full[i];
+      const double* shift = shift_of(v);
+      double* out = V_out + 3 * v;
+      for (int r = 0; r < 3; ++r) out[r] = x[r * nf + i] + shift[r];
+    }
   }
-  for (size_t j = 0; j < s.fixed_list.size(); ++j)
+  for (size_t j = 0; j < s.fixed_list.size(); ++j) {
+    const int v = s.fixed_list[j];
+    const double* shift = shift_of(v);
     for (int r = 0; r < 3; ++r)
-      V_out[3 * s.fixed_list[j] + r] = hard ? s.X_fixed(static_cast<Eigen::Index>(j), r) : shift[r];
+      V_out[3 * v + r] = s.is_dirichlet[j] ? s.X_fixed(static_cast<Eigen::Index>(j), r) : shift[r];
+  }
 }
 
 void PoissonSolver::solve_adjoint(const double* dV, const double* V_solved, double* dM) const {
   Impl& s = *impl_;
   const int nf = s.n_free(), n = s.n();
   std::lock_guard<std::mutex> lock(s.mutex);
-  const bool soft = s.options.boundary == BoundaryMode::Soft;
-  double total[3] = {0, 0, 0};  // Σ_v dV
-  if (soft) column_sums(dV, n, total);
+  // Σ_v dV over each Soft group's vertices (the gradient its shift collects).
+  std::vector<double>& total = s.shifts;
+  total.assign(3 * s.groups.size(), 0.0);
+  if (s.one_group) {
+    column_sums(dV, n, total.data());
+  } else {
+    for (int v = 0; v < n; ++v) {
+      const int g = s.vertex_group[v];
+      if (g < 0) continue;
+      for (int r = 0; r < 3; ++r) total[3 * g + r] += dV[3 * v + r];
+    }
+  }
   double* b = s.rhs_buffer();
   for (int i = 0; i < nf; ++i) {
     const double* g = dV + 3 * s.free_to_full[i];
@@ -650,14 +711,15 @@ void PoissonSolver::solve_adjoint(const double* dV, const double* V_solved, doub
     b[nf + i] = g[1];
     b[2 * nf + i] = g[2];
   }
-  if (soft) {
+  for (size_t gi = 0; gi < s.groups.size(); ++gi) {
+    const std::vector<int>& anchors = s.groups[gi].anchors;
     // Re-centring V = x − (max_a x + min_a x)/2 + c₀: the first arg-max / arg-min anchor of each
-    // coordinate carries −½ of the total gradient (a subgradient at ties).
+    // coordinate carries −½ of the group's total gradient (a subgradient at ties).
     double vmax[3], vmin[3];
     int amax[3], amin[3];
     for (int r = 0; r < 3; ++r) {
-      amax[r] = amin[r] = s.anchors[0];
-      vmax[r] = vmin[r] = V_solved[3 * s.anchors[0] + r];
+      amax[r] = amin[r] = anchors[0];
+      vmax[r] = vmin[r] = V_solved[3 * anchors[0] + r];
     }
     if (s.anchors_all) {
 #if DRAGD3D_POISSON_AVX2
@@ -671,7 +733,7 @@ void PoissonSolver::solve_adjoint(const double* dV, const double* V_solved, doub
           if (x < vmin[r]) vmin[r] = x, amin[r] = v;
         }
     } else {
-      for (int a : s.anchors)
+      for (int a : anchors)
         for (int r = 0; r < 3; ++r) {
           const double x = V_solved[3 * a + r];
           if (x > vmax[r]) vmax[r] = x, amax[r] = a;
@@ -680,7 +742,7 @@ void PoissonSolver::solve_adjoint(const double* dV, const double* V_solved, doub
     }
     for (int r = 0; r < 3; ++r)
       for (int a : {amax[r], amin[r]})
-        if (s.full_to_free[a] >= 0) b[r * nf + s.full_to_free[a]] -= 0.5 * total[r];
+        if (s.full_to_free[a] >= 0) b[r * nf + s.full_to_free[a]] -= 0.5 * total[3 * gi + r];
   }
   const double* y = s.reduced_solve();  // L symmetric: the adjoint is one more solve
   double* yv = s.yv.data();              // vertex-major copy; the spare (fixed) row stays 0

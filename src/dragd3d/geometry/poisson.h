@@ -12,12 +12,15 @@
 
 namespace dragd3d {
 
-/// How the translation (L's null space) is fixed.
+/// How the translation (L's null space, one per connected component) is fixed.
 enum class BoundaryMode {
   /// The reference: pin one vertex, solve, then translate so that the centre of the bounding box
   /// of the anchor vertices (the ROI boundary; all vertices if it has none) matches the original.
+  /// Per connected component: each component without a pinned vertex is pinned and re-centred on
+  /// its own anchors (all its vertices when none of them is an anchor).
   Soft,
   /// The anchor (ROI boundary) vertices are Dirichlet constraints at their original positions.
+  /// Every component needs an anchor or a pinned vertex.
   Hard,
 };
 
@@ -26,14 +29,18 @@ struct PoissonOptions {
   /// Vertex indices the translation is fixed by (see BoundaryMode). Empty with Soft: all
   /// vertices. Hard needs at least one.
   std::vector<int> anchor_vertices;
+  /// Vertices held exactly at their rest positions in either mode (Dirichlet): the corners of
+  /// zero-offset handles ("pins"). A component holding one is not re-centred.
+  std::vector<int> pinned_vertices;
 };
 
 class PoissonSolver {
  public:
   /// Builds ∇, A, L of (V, F) and factors L (reduced by the pinned / Dirichlet vertices).
-  /// `V` #V×3 rest positions (also the positions anchors keep), `F` #F×3, single component.
+  /// `V` #V×3 rest positions (also the positions anchors and pins keep), `F` #F×3, one or more
+  /// connected components (each has its translation fixed as BoundaryMode says).
   /// \throw InvalidInput on bad input; \throw SolverError when the factorisation fails, with
-  /// what to do (several components, degenerate faces).
+  /// what to do (a Hard component without an anchor, degenerate faces).
   PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, PoissonOptions options = {});
   ~PoissonSolver();
   PoissonSolver(PoissonSolver&&) noexcept;
