@@ -198,7 +198,7 @@ EditJob::EditJob(EditSpec spec, EditJobOptions options)
     : spec_(std::move(spec)), options_(std::move(options)) {
   validate_edit_spec(spec_);
   if (options_.write_outputs) check_output_folder(spec_.output);
-  mesh_ = read_mesh(spec_.mesh);
+  mesh_ = read_mesh(spec_.mesh, options_.reference_check);
   resolved_ = resolve_edit_spec(spec_, mesh_);
   resolved_json_ = resolved_spec_json(spec_, resolved_);
   EditSettings settings = resolved_.settings;

@@ -23,6 +23,7 @@
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh.h"
+#include "dragd3d/mesh/reference_check.h"
 
 namespace dragd3d {
 
@@ -50,6 +51,8 @@ struct EditJobOptions {
   bool quiet = false;         ///< no info lines from the outputs
   /// Where the job's own info lines go (model loading); unset: nowhere.
   std::function<void(const std::string&)> info;
+  /// Asked before the mesh's material libraries and textures are opened (the server's root).
+  ReferenceCheck reference_check;
 };
 
 /// What the loop asks its front end, each optional.

@@ -19,7 +19,7 @@ namespace fs = std::filesystem;
 #ifndef DRAGD3D_HAVE_TINYGLTF
 
 bool gltf_supported() { return false; }
-Mesh read_gltf(const fs::path& path) {
+Mesh read_gltf(const fs::path& path, const ReferenceCheck&) {
   throw IoError(fmt::format("{}: this dragd3d was built without tinygltf (install libtinygltf-dev)", path.string()));
 }
 void write_gltf(const Mesh&, const fs::path& path) {
@@ -31,6 +31,30 @@ void write_gltf(const Mesh&, const fs::path& path) {
 bool gltf_supported() { return true; }
 
 namespace {
+
+// tinygltf's file access with `check` asked first about every file but the glTF itself, before
+// it looks for it (tinygltf also looks in the current folder).
+struct CheckedFs {
+  const ReferenceCheck* check;
+  std::string main;
+  fs::path folder;
+
+  void ask(const std::string& file) const {
+    if (*check && file != main) {
+      const fs::path p(file);
+      const fs::path rel = p.lexically_relative(folder);
+      (*check)(fs::absolute(p).lexically_normal(), rel.empty() || *rel.begin() == ".." ? file : rel.generic_string());
+    }
+  }
+  static bool exists(const std::string& file, void* self) {
+    static_cast<CheckedFs*>(self)->ask(file);
+    return tinygltf::FileExists(file, nullptr);
+  }
+  static bool read(std::vector<unsigned char>* out, std::string* err, const std::string& file, void* self) {
+    static_cast<CheckedFs*>(self)->ask(file);
+    return tinygltf::ReadWholeFile(out, err, file, nullptr);
+  }
+};
 
 bool keep_image_uri(tinygltf::Image*, const int, std::string*, std::string*, int, int,
                     const unsigned char*, int, void*) {
@@ -92,7 +116,7 @@ std::vector<double> read_accessor(const fs::path& path, const tinygltf::Model& m
 
 }  // namespace
 
-Mesh read_gltf(const fs::path& path) {
+Mesh read_gltf(const fs::path& path, const ReferenceCheck& check) {
   const std::string p = path.string();
   {
     std::error_code ec;
@@ -102,6 +126,9 @@ Mesh read_gltf(const fs::path& path) {
   tinygltf::Model model;
   tinygltf::TinyGLTF loader;
   loader.SetImageLoader(keep_image_uri, nullptr);
+  CheckedFs checked{&check, p, path.parent_path()};
+  loader.SetFsCallbacks(tinygltf::FsCallbacks{&CheckedFs::exists, &tinygltf::ExpandFilePath, &CheckedFs::read,
+                                              &tinygltf::WriteWholeFile, &checked});
   std::string err, warn;
   const bool glb = mesh_format_from_path(path) == MeshFormat::Glb;
   const bool ok = glb ? loader.LoadBinaryFromFile(&model, &err, &warn, p)

@@ -9,14 +9,16 @@
 #include <filesystem>
 
 #include "dragd3d/mesh/mesh.h"
+#include "dragd3d/mesh/reference_check.h"
 
 namespace dragd3d {
 
 /// True when dragd3d was built with tinygltf (otherwise the two functions below throw).
 bool gltf_supported();
 
-/// Reads a .gltf or .glb file. \throw IoError naming the file.
-Mesh read_gltf(const std::filesystem::path& path);
+/// Reads a .gltf or .glb file. \throw IoError naming the file. `check` is asked before each
+/// external buffer or image is looked for (reference_check.h).
+Mesh read_gltf(const std::filesystem::path& path, const ReferenceCheck& check = {});
 
 /// Writes .gltf (buffers embedded as data URIs) or .glb, positions as float32 (glTF's type).
 /// Corners whose UV/normal indices differ from the vertex index are split into extra glTF

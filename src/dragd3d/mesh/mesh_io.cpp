@@ -37,13 +37,15 @@ const char* mesh_format_name(MeshFormat format) {
   return "unknown";
 }
 
-Mesh read_mesh(const fs::path& path) {
+Mesh read_mesh(const fs::path& path) { return read_mesh(path, ReferenceCheck{}); }
+
+Mesh read_mesh(const fs::path& path, const ReferenceCheck& check) {
   switch (mesh_format_from_path(path)) {
-    case MeshFormat::Obj: return read_obj(path);
+    case MeshFormat::Obj: return read_obj(path, check);
     case MeshFormat::Ply: return read_ply(path);
     case MeshFormat::Off: return read_off(path);
     case MeshFormat::Gltf:
-    case MeshFormat::Glb: return read_gltf(path);
+    case MeshFormat::Glb: return read_gltf(path, check);
     case MeshFormat::Unknown: break;
   }
   throw IoError(fmt::format("{}: unknown mesh format '{}' (expected .obj, .ply, .off, .gltf or .glb)",

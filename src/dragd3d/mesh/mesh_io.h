@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "dragd3d/mesh/mesh.h"
+#include "dragd3d/mesh/reference_check.h"
 
 namespace dragd3d {
 
@@ -19,6 +20,10 @@ const char* mesh_format_name(MeshFormat format);
 /// source_format. \throw IoError (unreadable, corrupt, unknown extension), each message
 /// starting with the file name.
 Mesh read_mesh(const std::filesystem::path& path);
+
+/// The same, asking `check` before opening any file the mesh names (material libraries,
+/// textures, glTF buffers); what `check` throws propagates.
+Mesh read_mesh(const std::filesystem::path& path, const ReferenceCheck& check);
 
 /// Writes `mesh` to `path` in the format its extension names, atomically.
 /// \throw IoError when `path` is the mesh's source file (inputs are never overwritten), the

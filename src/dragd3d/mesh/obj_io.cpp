@@ -59,8 +59,21 @@ bool parse_vec3(const std::vector<std::string_view>& tok, Eigen::Vector3d& out) 
   return true;
 }
 
+// Asks `check` about `name` as the file writes it, before resolve_relative looks into its folder,
+// and again about the entry that lookup chose.
+fs::path resolve_checked(const fs::path& folder, const std::string& name, const ReferenceCheck& check) {
+  if (!check) return resolve_relative(folder, name);
+  std::string slashed = name;
+  std::replace(slashed.begin(), slashed.end(), '\\', '/');
+  const fs::path p(slashed);
+  check((p.is_absolute() ? p : folder / p).lexically_normal(), name);
+  const fs::path out = resolve_relative(folder, name);
+  check(out, name);
+  return out;
+}
+
 /// Parses one MTL file into dragd3d materials (statements it does not interpret are kept).
-std::vector<Material> parse_mtl(const fs::path& mtl_path, const std::string& text) {
+std::vector<Material> parse_mtl(const fs::path& mtl_path, const std::string& text, const ReferenceCheck& check) {
   std::vector<Material> out;
   std::vector<std::string_view> tok;
   const fs::path folder = mtl_path.parent_path();
@@ -92,7 +105,7 @@ std::vector<Material> parse_mtl(const fs::path& mtl_path, const std::string& tex
     } else if (key == "map_Kd" && tok.size() >= 2 && tok[1][0] != '-') {
       // The file name may contain spaces: everything after the keyword.
       m.map_Kd = trim(std::string_view(t).substr(key.size()));
-      m.map_Kd_path = resolve_relative(folder, m.map_Kd);
+      m.map_Kd_path = resolve_checked(folder, m.map_Kd, check);
     } else {
       // Options on map_Kd (-s, -o, ...), Tr (whose meaning exporters disagree on), Ke, Ni,
       // other maps: kept verbatim, never reinterpreted.
@@ -106,20 +119,20 @@ std::vector<Material> parse_mtl(const fs::path& mtl_path, const std::string& tex
 /// material ids equal to indices into `materials`.
 class MtlReader : public tinyobj::MaterialReader {
  public:
-  MtlReader(fs::path folder, std::vector<Material>& materials, std::string& first_lib)
-      : folder_(std::move(folder)), materials_(materials), first_lib_(first_lib) {}
+  MtlReader(fs::path folder, std::vector<Material>& materials, std::string& first_lib, const ReferenceCheck& check)
+      : folder_(std::move(folder)), materials_(materials), first_lib_(first_lib), check_(check) {}
 
   bool operator()(const std::string& name, std::vector<tinyobj::material_t>* tm,
                   std::map<std::string, int>* map, std::string* warn, std::string*) override {
     if (first_lib_.empty()) first_lib_ = name;
-    const fs::path p = resolve_relative(folder_, name);
+    const fs::path p = resolve_checked(folder_, name, check_);
     std::error_code ec;
     if (!fs::is_regular_file(p, ec)) {
       log::warn("{}: material library not found; faces using its materials get none",
                 p.string());
       return false;
     }
-    for (Material& m : parse_mtl(p, mesh_detail::read_file_bytes(p))) {
+    for (Material& m : parse_mtl(p, mesh_detail::read_file_bytes(p), check_)) {
       tinyobj::material_t t{};  // value-initialised: tinyobjloader leaves texture options uninitialised
       t.name = m.name;
       (*map)[m.name] = static_cast<int>(tm->size());
@@ -134,6 +147,7 @@ class MtlReader : public tinyobj::MaterialReader {
   fs::path folder_;
   std::vector<Material>& materials_;
   std::string& first_lib_;
+  const ReferenceCheck& check_;
 };
 
 struct RawNumbers {
@@ -197,7 +211,7 @@ std::string first_line(const std::string& s) {
 
 }  // namespace
 
-Mesh read_obj(const fs::path& path) {
+Mesh read_obj(const fs::path& path, const ReferenceCheck& check) {
   const std::string bytes = mesh_detail::read_file_bytes(path);
   DRAGD3D_CHECK_AS(IoError, !bytes.empty(), "{}: empty file", path.string());
   const size_t nul = bytes.find('\0');
@@ -207,7 +221,7 @@ Mesh read_obj(const fs::path& path) {
 
   Mesh mesh;
   std::string first_lib;
-  MtlReader mtl_reader(path.parent_path(), mesh.materials, first_lib);
+  MtlReader mtl_reader(path.parent_path(), mesh.materials, first_lib, check);
   tinyobj::attrib_t attrib;
   std::vector<tinyobj::shape_t> shapes;
   std::vector<tinyobj::material_t> tmaterials;

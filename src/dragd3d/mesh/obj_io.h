@@ -11,6 +11,7 @@
 #include <filesystem>
 
 #include "dragd3d/mesh/mesh.h"
+#include "dragd3d/mesh/reference_check.h"
 
 namespace dragd3d {
 
@@ -18,7 +19,8 @@ namespace dragd3d {
 /// `map_Kd` resolved relative to the MTL's folder into Material::map_Kd_path).
 /// \throw IoError naming the file (and line where known): unreadable file, face index out of
 /// range or zero, a `v` line with fewer than 3 numbers, a face with fewer than 3 corners.
-Mesh read_obj(const std::filesystem::path& path);
+/// `check` is asked before each material library and texture is looked for (reference_check.h).
+Mesh read_obj(const std::filesystem::path& path, const ReferenceCheck& check = {});
 
 /// Writes an OBJ (and, when the mesh has materials, `<stem>.mtl` next to it). Polygons are
 /// written back as the file's polygons when the triangles still form the same fans; otherwise
