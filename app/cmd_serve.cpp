@@ -11,6 +11,7 @@
 #include <memory>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "command.h"
 #include "dragd3d/core/check.h"
@@ -26,6 +27,7 @@ namespace fs = std::filesystem;
 
 struct ServeArgs {
   std::string path, root, host = "127.0.0.1", web_dir, token_file;
+  std::vector<std::string> allowed_hosts;
   int port = 8080, orphan_timeout = 30;
   bool open = false, generate_token = false;
 };
@@ -67,11 +69,15 @@ int run_serve(const ServeArgs& a) {
   DRAGD3D_CHECK(a.port >= 0 && a.port <= 65535, "--port = {}: expected 0 to 65535 (0: any free port)", a.port);
   DRAGD3D_CHECK(a.orphan_timeout >= 1, "--orphan-timeout = {} must be >= 1 second", a.orphan_timeout);
   o.host = a.host;
+  o.allowed_hosts = a.allowed_hosts;
   o.port = a.port;
   o.orphan_timeout = std::chrono::seconds(a.orphan_timeout);
   if (!a.web_dir.empty()) o.web_dir = a.web_dir;
   DRAGD3D_CHECK(a.token_file.empty() || !a.generate_token, "--token-file and --generate-token: give one of them");
-  if (!a.token_file.empty()) o.token = serve::read_token_file(a.token_file);
+  if (!a.token_file.empty()) {
+    o.token = serve::read_token_file(a.token_file);
+    if (const std::string w = serve::token_file_warning(a.token_file); !w.empty()) log::warn("{}", w);
+  }
   if (a.generate_token) o.token = serve::generate_token();
   // Off this machine, the token is what stands between the port and the meshes.
   DRAGD3D_CHECK(serve::is_loopback(o.host) || !o.token.empty(),
@@ -84,7 +90,8 @@ int run_serve(const ServeArgs& a) {
   const std::string shown = o.host.find(':') != std::string::npos ? "[" + o.host + "]" : o.host;
   const std::string url = fmt::format("http://{}:{}/", shown == "0.0.0.0" ? "127.0.0.1" : shown, port);
   // With a token the page's address carries it once (percent-encoded: a base64 token has + / =);
-  // the server trades it for a cookie (auth.h).
+  // the server trades it for a cookie (auth.h). A token from a file is never printed: the line
+  // says where to put it.
   std::string page = url;
   if (!o.token.empty()) {
     page += "?token=";
@@ -92,8 +99,9 @@ int run_serve(const ServeArgs& a) {
       page += std::isalnum(c) || c == '-' || c == '_' || c == '.' || c == '~' ? std::string(1, static_cast<char>(c))
                                                                             : fmt::format("%{:02X}", c);
   }
+  const std::string shown_page = a.token_file.empty() ? page : url + "?token=<the token in " + a.token_file + ">";
   std::printf("dragd3d serve: %s (files under %s); Ctrl-C stops\nopen %s\n", url.c_str(),
-              files.root().string().c_str(), page.c_str());
+              files.root().string().c_str(), shown_page.c_str());
   if (a.generate_token) std::printf("token: %s\n", o.token.c_str());
   std::fflush(stdout);
   g_server = &server;
@@ -121,6 +129,10 @@ const Registrar registrar(60, [](CLI::App& parent) {
   sub->add_option("--host", args->host,
                   "Address to listen on (default 127.0.0.1: this machine only; any other address needs "
                   "--token-file or --generate-token)");
+  sub->add_option("--allowed-host", args->allowed_hosts,
+                  "A host name the browser may reach this server by, besides localhost, loopback addresses and "
+                  "--host (repeatable): requests naming any other Host are refused, against DNS rebinding")
+      ->allow_extra_args(false);
   sub->add_option("--token-file", args->token_file,
                   "A file whose first line is the API token (at least 16 characters): every /api/ request must "
                   "send `Authorization: Bearer <token>`");

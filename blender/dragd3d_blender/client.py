@@ -52,7 +52,8 @@ class Connection:
         return cls(self.host, self.port, timeout=timeout)
 
     def _headers(self, content_type=None):
-        h = {}
+        # The server refuses state changes without it (pages of other origins cannot send it).
+        h = {"X-DragD3D": "1"}
         if self.token:
             h["Authorization"] = "Bearer " + self.token
         if content_type:

@@ -2,7 +2,9 @@
 // with a client for it. Stopped and joined when it goes.
 #pragma once
 
+#include <filesystem>
 #include <memory>
+#include <string>
 #include <thread>
 
 #include "dragd3d/serve/server.h"
@@ -11,6 +13,15 @@
 #include <httplib.h>
 
 namespace dragd3d::test {
+
+/// Options for a server over `root` on any free loopback port, with `token` ("" for none).
+inline serve::ServerOptions loopback_options(const std::filesystem::path& root, const std::string& token = "") {
+  serve::ServerOptions o;
+  o.root = root;
+  o.port = 0;
+  o.token = token;
+  return o;
+}
 
 class RunningServer {
  public:
@@ -21,6 +32,7 @@ class RunningServer {
     thread_ = std::thread([this] { server_->run(); });
     client_ = std::make_unique<httplib::Client>("127.0.0.1", port_);
     client_->set_read_timeout(read_timeout_s, 0);
+    client_->set_default_headers({{"X-DragD3D", "1"}});  // as the page and the add-on send (request_guard.h)
   }
   ~RunningServer() {
     server_->stop();

@@ -132,7 +132,14 @@ TEST(FileAccess, ResolvesOnlyUnderTheRoot) {
   const serve::FileAccess fa(d / "root");
   EXPECT_TRUE(fa.resolve("a/f.txt"));
   EXPECT_TRUE(fa.resolve("a/./f.txt"));
-  EXPECT_FALSE(fa.resolve("a/../a/f.txt"));  // no ".." at all
+  EXPECT_TRUE(fa.resolve("a/../a/f.txt"));  // ".." that stays under the root
+  EXPECT_FALSE(fa.resolve("a/../../out.txt"));
+  EXPECT_FALSE(fa.resolve("ln/../out.txt"));  // ".." after a link goes up from where the link leads
+  EXPECT_FALSE(fa.resolve("ln", false));
+  EXPECT_FALSE(fa.locate("a/f.txt", d));  // relative to a base outside the root
+  fs::create_symlink(d / "nowhere", d / "root" / "dangling");  // a dangling link out: refused alike
+  EXPECT_FALSE(fa.resolve("dangling", false));
+  EXPECT_FALSE(fa.resolve("dangling/x", false));
   EXPECT_FALSE(fa.resolve("../out.txt"));
   EXPECT_FALSE(fa.resolve((d / "out.txt").string()));
   EXPECT_FALSE(fa.resolve("ln"));

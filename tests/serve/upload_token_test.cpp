@@ -58,10 +58,7 @@ class UploadServer : public ::testing::Test {
     test::grid_mesh(6, 6, m.V, m.F);
     write_mesh(m, base_ / "grid.obj");
     obj_ = slurp(base_ / "grid.obj");
-    serve::ServerOptions o;
-    o.root = root_;
-    o.port = 0;
-    o.token = token;
+    serve::ServerOptions o = test::loopback_options(root_, token);
     o.max_body = max_body;
     running_ = std::make_unique<test::RunningServer>(o);
     client_ = &running_->client();
@@ -156,7 +153,7 @@ TEST_F(UploadServer, NamesThatLeaveTheFolderOrAreNotMeshesAreRefusedAndWriteNoth
   r = upload("mat.obj", "mtllib ../../outside/x.mtl\n" + obj_);
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 400) << r->body;
-  EXPECT_NE(error_of(r).find("mtllib"), std::string::npos) << r->body;
+  EXPECT_NE(error_of(r).find("in another folder"), std::string::npos) << r->body;
   EXPECT_TRUE(files_under(root_).empty());
 }
 
@@ -235,7 +232,8 @@ TEST_F(UploadServer, ThePageTradesTheTokenForACookieThatTheAPIAccepts) {
   EXPECT_EQ(r->status, 303);
   EXPECT_EQ(r->get_header_value("Location"), "/");
   const std::string cookie = r->get_header_value("Set-Cookie");
-  EXPECT_EQ(cookie, std::string(serve::kTokenCookie) + "=" + kToken + "; Path=/; HttpOnly; SameSite=Strict");
+  const std::string name = serve::token_cookie_name(port_);
+  EXPECT_EQ(cookie, name + "=" + kToken + "; Path=/; HttpOnly; SameSite=Strict");
   const std::string pair = cookie.substr(0, cookie.find(';'));
   r = client_->Get("/api/files", {{"Cookie", "theme=dark; " + pair}});
   ASSERT_TRUE(r);
@@ -243,16 +241,17 @@ TEST_F(UploadServer, ThePageTradesTheTokenForACookieThatTheAPIAccepts) {
   r = client_->Get("/api/jobs/1/events", {{"Cookie", pair}});  // the EventSource's request
   ASSERT_TRUE(r);
   EXPECT_NE(r->status, 401);
-  for (const std::string& bad : {std::string(serve::kTokenCookie) + "=0123456789abcdef-test-tokem",
-                                std::string(serve::kTokenCookie) + "=", std::string("x") + pair}) {
+  for (const std::string& bad : {name + "=0123456789abcdef-test-tokem", name + "=", std::string("x") + pair,
+                                std::string("dragd3d_token=") + kToken}) {
     r = client_->Get("/api/files", {{"Cookie", bad}});
     ASSERT_TRUE(r) << bad;
     EXPECT_EQ(r->status, 401) << bad;
   }
-  EXPECT_EQ(serve::token_cookie("a=1; dragd3d_token=xyz; b=2"), "xyz");
-  EXPECT_EQ(serve::token_cookie("a=1;dragd3d_token=xyz"), "xyz");
-  EXPECT_EQ(serve::token_cookie("xdragd3d_token=xyz"), "");
-  EXPECT_EQ(serve::token_cookie(""), "");
+  EXPECT_EQ(serve::token_cookie("a=1; dragd3d_token_80=xyz; b=2", "dragd3d_token_80"), "xyz");
+  EXPECT_EQ(serve::token_cookie("a=1;dragd3d_token_80=xyz", "dragd3d_token_80"), "xyz");
+  EXPECT_EQ(serve::token_cookie("xdragd3d_token_80=xyz", "dragd3d_token_80"), "");
+  EXPECT_EQ(serve::token_cookie("dragd3d_token_8080=xyz", "dragd3d_token_80"), "");
+  EXPECT_EQ(serve::token_cookie("", "dragd3d_token_80"), "");
 }
 
 TEST_F(UploadServer, OnLoopbackWithoutATokenTheAPIAnswers) {
@@ -269,7 +268,10 @@ TEST(ServeToken, BearerMatchingAndTokenFiles) {
   EXPECT_TRUE(serve::bearer_token_matches("Bearer abc", "abc"));
   EXPECT_FALSE(serve::bearer_token_matches("Bearer abd", "abc"));
   EXPECT_FALSE(serve::bearer_token_matches("Bearer abc ", "abc"));
-  EXPECT_FALSE(serve::bearer_token_matches("bearer abc", "abc"));
+  EXPECT_TRUE(serve::bearer_token_matches("bearer abc", "abc"));  // RFC 7235: the scheme in any case
+  EXPECT_TRUE(serve::bearer_token_matches("BEARER  abc", "abc"));
+  EXPECT_FALSE(serve::bearer_token_matches("Bearerabc", "abc"));
+  EXPECT_FALSE(serve::bearer_token_matches("Bearer    ", "abc"));
   EXPECT_FALSE(serve::bearer_token_matches("Bearer ", ""));
   EXPECT_FALSE(serve::bearer_token_matches("", ""));
   const std::string a = serve::generate_token(), b = serve::generate_token();
@@ -375,6 +377,7 @@ TEST(ServeCommand, AGeneratedTokenIsPrintedAndRequired) {
 TEST(ServeCommand, ATokenFileIsRequiredAndLoopbackWithoutOneStillWorks) {
   const fs::path d = test::temp_dir("serve_token_file");
   std::ofstream(d / "token") << kToken << "\n";
+  fs::permissions(d / "token", fs::perms::owner_read | fs::perms::owner_write);  // else a warning comes first
   {
     ServeProcess p("--root " + quote(d) + " --port 0 --token-file " + quote(d / "token"));
     const int port = port_of(p.line());
@@ -387,22 +390,22 @@ TEST(ServeCommand, ATokenFileIsRequiredAndLoopbackWithoutOneStillWorks) {
     ASSERT_TRUE(r);
     EXPECT_EQ(r->status, 200);
   }
-  {  // A base64 token (+ / =): the printed page address encodes it, and opening it sets the cookie.
+  {  // A base64 token (+ / =): a token from a file is never printed; the page's address, with the
+     // token percent-encoded, sets the cookie.
     const std::string b64 = "AbC+dEf/GhI+jKl/mNo=";
     std::ofstream(d / "token64") << b64 << "\n";
+    fs::permissions(d / "token64", fs::perms::owner_read | fs::perms::owner_write);
     ServeProcess p("--root " + quote(d) + " --port 0 --token-file " + quote(d / "token64"));
     const int port = port_of(p.line());
     ASSERT_GT(port, 0);
-    std::string open = p.line();
-    const auto at = open.find("/?token=");
-    ASSERT_NE(at, std::string::npos) << open;
-    open = open.substr(at, open.find_last_not_of("\r\n") + 1 - at);
-    EXPECT_EQ(open, "/?token=AbC%2BdEf%2FGhI%2BjKl%2FmNo%3D");
+    const std::string open = p.line();
+    EXPECT_EQ(open.find(b64), std::string::npos) << open;
+    EXPECT_NE(open.find("/?token=<the token in "), std::string::npos) << open;
     httplib::Client c("127.0.0.1", port);
-    auto r = c.Get(open);
+    auto r = c.Get("/?token=AbC%2BdEf%2FGhI%2BjKl%2FmNo%3D");
     ASSERT_TRUE(r);
     EXPECT_EQ(r->status, 303);
-    EXPECT_EQ(r->get_header_value("Set-Cookie").rfind(std::string(serve::kTokenCookie) + "=" + b64 + ";", 0), 0u);
+    EXPECT_EQ(r->get_header_value("Set-Cookie").rfind(serve::token_cookie_name(port) + "=" + b64 + ";", 0), 0u);
   }
   ServeProcess p("--root " + quote(d) + " --port 0");
   const int port = port_of(p.line());

@@ -37,10 +37,14 @@ export async function getJSON(url) {
   return answer(await request(url, { cache: 'no-store' }));
 }
 
+/** The header the server requires on every state-changing request: a page of another origin
+ *  cannot send it without a CORS preflight, which the server never grants. */
+export const CLIENT_HEADERS = { 'Content-Type': 'application/json', 'X-DragD3D': '1' };
+
 export async function postJSON(url, body) {
   return answer(await request(url, {
     method: 'POST',
-    headers: { 'Content-Type': 'application/json' },
+    headers: CLIENT_HEADERS,
     body: JSON.stringify(body ?? {}),
   }));
 }

@@ -557,7 +557,7 @@ CASES.p10_import_checked = async (ctx) => {
     check(await P.page.evaluate(() => document.getElementById('status').classList.contains('err')), `${name}: "${msg}" is not shown as an error`);
     check(!msg.includes('\n'), `${name}: the message is not one line: "${msg}"`);
     // The server's own parser says the same (POST /api/spec/resolve).
-    const res = await fetch(`${ctx.url}api/spec/resolve`, { method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify({ spec, name }) });
+    const res = await fetch(`${ctx.url}api/spec/resolve`, { method: 'POST', headers: { 'Content-Type': 'application/json', 'X-DragD3D': '1' }, body: JSON.stringify({ spec, name }) });
     const body = await res.json().catch(() => ({}));
     check(res.status === 400 && body.error, `POST /api/spec/resolve of ${name}: ${res.status} ${JSON.stringify(body)}`);
     const want = body.error.startsWith(`${name}:`) ? body.error : `${name}: ${body.error}`;

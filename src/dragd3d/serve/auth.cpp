@@ -1,5 +1,8 @@
 #include "dragd3d/serve/auth.h"
 
+#include <sys/stat.h>
+
+#include <cctype>
 #include <fstream>
 #include <random>
 
@@ -43,13 +46,25 @@ bool token_matches(const std::string& candidate, const std::string& token) {
 }
 
 bool bearer_token_matches(const std::string& authorization, const std::string& token) {
-  static const std::string kScheme = "Bearer ";
-  if (authorization.compare(0, kScheme.size(), kScheme) != 0) return false;
-  return token_matches(authorization.substr(kScheme.size()), token);
+  static const std::string kScheme = "bearer";
+  if (authorization.size() <= kScheme.size() || authorization[kScheme.size()] != ' ') return false;
+  for (size_t i = 0; i < kScheme.size(); ++i)
+    if (std::tolower(static_cast<unsigned char>(authorization[i])) != kScheme[i]) return false;
+  const size_t start = authorization.find_first_not_of(' ', kScheme.size());
+  return start != std::string::npos && token_matches(authorization.substr(start), token);
 }
 
-std::string token_cookie(const std::string& cookie_header) {
-  const std::string name = std::string(kTokenCookie) + "=";
+std::string token_file_warning(const std::filesystem::path& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0 || (st.st_mode & (S_IRWXG | S_IRWXO)) == 0) return "";
+  return fmt::format("--token-file = {}: readable by group or others (mode {:04o}); chmod 600 {}", path.string(),
+                     st.st_mode & 07777, path.string());
+}
+
+std::string token_cookie_name(int port) { return fmt::format("dragd3d_token_{}", port); }
+
+std::string token_cookie(const std::string& cookie_header, const std::string& cookie_name) {
+  const std::string name = cookie_name + "=";
   size_t pos = 0;
   while (pos < cookie_header.size()) {
     size_t end = cookie_header.find(';', pos);

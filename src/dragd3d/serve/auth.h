@@ -15,18 +15,25 @@ namespace dragd3d::serve {
 /// holds characters other than printable ASCII.
 std::string read_token_file(const std::filesystem::path& path);
 
+/// The one-line warning for a token file that users other than its owner may read ("" when only
+/// the owner can): "--token-file = F: readable by group or others (mode 0644); chmod 600 F".
+std::string token_file_warning(const std::filesystem::path& path);
+
 /// A fresh random token: 32 lowercase hex digits (128 bits from std::random_device).
 std::string generate_token();
 
-/// True when `authorization` (the header's value) is exactly "Bearer <token>". Compares in time
+/// True when `authorization` (the header's value) is "Bearer <token>", the scheme in any case
+/// (RFC 7235), then one or more spaces. Compares in time
 /// independent of where the strings first differ, so the token cannot be guessed byte by byte.
 bool bearer_token_matches(const std::string& authorization, const std::string& token);
 
-/// The cookie that carries the token for the page.
-inline constexpr const char* kTokenCookie = "dragd3d_token";
+/// The cookie that carries the token for the page of the server on `port`: "dragd3d_token_<port>".
+/// Cookies are per host, not per port: a name of its own keeps it from the pages and servers on
+/// the host's other ports.
+std::string token_cookie_name(int port);
 
-/// The value of the kTokenCookie cookie in a Cookie header ("a=1; dragd3d_token=…"), or "".
-std::string token_cookie(const std::string& cookie_header);
+/// The value of the cookie `name` in a Cookie header ("a=1; dragd3d_token_8080=…"), or "".
+std::string token_cookie(const std::string& cookie_header, const std::string& name);
 
 /// True when `candidate` is exactly `token` (non-empty), compared as bearer_token_matches does.
 bool token_matches(const std::string& candidate, const std::string& token);

@@ -1,11 +1,16 @@
 #include "dragd3d/serve/file_access.h"
 
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <cctype>
+#include <deque>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/serve/json_body.h"
 
 namespace dragd3d::serve {
 
@@ -18,32 +23,80 @@ FileAccess::FileAccess(const fs::path& root) {
   DRAGD3D_CHECK(!ec, "--root = {}: {}", root.string(), ec.message());
 }
 
+namespace {
+
+constexpr int kMaxLinks = 40;  // as the kernel's ELOOP limit
+
+// `path` with every symlink followed, as the kernel would, except that a missing component (or a
+// dangling link's missing target) is taken as written: the result is where an open would land.
+// nullopt after kMaxLinks links (a loop).
+std::optional<fs::path> follow_links(const fs::path& path) {
+  std::deque<fs::path> todo(path.begin(), path.end());
+  fs::path real = "/";
+  int links = 0;
+  while (!todo.empty()) {
+    const fs::path part = todo.front();
+    todo.pop_front();
+    if (part.empty() || part == "." || part == "/") continue;
+    if (part == "..") {
+      real = real.parent_path();
+      continue;
+    }
+    const fs::path next = real / part;
+    struct stat st {};
+    if (::lstat(next.c_str(), &st) == 0 && S_ISLNK(st.st_mode)) {
+      if (++links > kMaxLinks) return std::nullopt;
+      std::error_code ec;
+      const fs::path target = fs::read_symlink(next, ec);
+      if (ec) return std::nullopt;
+      if (target.is_absolute()) real = "/";
+      todo.insert(todo.begin(), target.begin(), target.end());
+      continue;
+    }
+    real = next;
+  }
+  return real;
+}
+
+}  // namespace
+
 bool FileAccess::contains(const fs::path& path) const {
-  std::error_code ec;
-  const fs::path real = fs::weakly_canonical(path, ec);
-  if (ec) return false;
-  auto r = root_.begin(), p = real.begin();
-  for (; r != root_.end(); ++r, ++p)
-    if (p == real.end() || *p != *r) return false;
-  return true;
+  return locate(path.string(), root_).has_value();
+}
+
+std::optional<fs::path> FileAccess::locate(const std::string& path, const fs::path& base) const {
+  if (path.find('\0') != std::string::npos || path.find('\\') != std::string::npos) return std::nullopt;
+  const fs::path p(path);
+  const std::optional<fs::path> real = follow_links(p.is_absolute() ? p : base / p);
+  if (!real) return std::nullopt;
+  auto r = root_.begin(), q = real->begin();
+  for (; r != root_.end(); ++r, ++q)
+    if (q == real->end() || *q != *r) return std::nullopt;
+  return real;
+}
+
+fs::path FileAccess::require(const std::string& path, const fs::path& base, const std::string& what) const {
+  std::optional<fs::path> p = locate(path, base);
+  if (!p) throw OutsideRoot(fmt::format("{} = \"{}\": outside the served folder", what, path));
+  return *p;
+}
+
+ReferenceCheck FileAccess::reference_check() const {
+  return [this](const fs::path& path, const std::string& as_written) {
+    if (!locate(path.string(), root_)) throw OutsideRoot(fmt::format("\"{}\", named by the mesh: outside the served folder", as_written));
+  };
 }
 
 std::optional<fs::path> FileAccess::resolve(const std::string& relative, bool must_exist) const {
-  if (relative.find('\0') != std::string::npos || relative.find('\\') != std::string::npos) return std::nullopt;
-  const fs::path rel(relative);
-  if (rel.is_absolute() || rel.has_root_name() || rel.has_root_directory()) return std::nullopt;
-  for (const fs::path& part : rel)
-    if (part == "..") return std::nullopt;
-  const fs::path full = root_ / rel;
+  std::optional<fs::path> p = locate(relative, root_);
   std::error_code ec;
-  if (must_exist && !fs::exists(full, ec)) return std::nullopt;
-  if (!contains(full)) return std::nullopt;  // a symlink on the way leads out
-  return fs::weakly_canonical(full, ec);
+  if (p && must_exist && !fs::exists(*p, ec)) return std::nullopt;
+  return p;
 }
 
 std::string FileAccess::relative(const fs::path& path) const {
-  std::error_code ec;
-  return fs::weakly_canonical(path, ec).lexically_relative(root_).generic_string();
+  const std::optional<fs::path> p = locate(path.string(), root_);
+  return (p ? *p : path).lexically_relative(root_).generic_string();
 }
 
 namespace {
@@ -59,8 +112,14 @@ bool is_spec(const fs::path& p) {
   std::error_code ec;
   if (fs::file_size(p, ec) > (4u << 20) || ec) return false;
   std::ifstream in(p, std::ios::binary);
-  const nlohmann::json j = nlohmann::json::parse(in, nullptr, /*allow_exceptions=*/false);
-  return j.is_object() && j.contains("mesh") && j.contains("handles");
+  std::stringstream text;
+  text << in.rdbuf();
+  try {
+    const nlohmann::json j = parse_json_bounded(text.str(), p.filename().string());
+    return j.is_object() && j.contains("mesh") && j.contains("handles");
+  } catch (const std::exception&) {
+    return false;
+  }
 }
 
 bool skipped_folder(const std::string& name) {

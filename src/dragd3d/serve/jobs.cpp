@@ -16,6 +16,7 @@
 #include "dragd3d/render/contact_sheet.h"
 #include "dragd3d/render/image_io.h"
 #include "dragd3d/render/renderer.h"
+#include "dragd3d/serve/file_access.h"
 #include "dragd3d/serve/job_warnings.h"
 
 namespace dragd3d::serve {
@@ -41,9 +42,9 @@ std::string preview_png(const RenderMesh& rest, const std::vector<Camera>& cams,
 }  // namespace
 
 ServerJob::ServerJob(std::string id, std::string method, EditSpec spec, fs::path mesh_path,
-                     std::shared_ptr<ServerJob> resume_from, std::chrono::seconds orphan_timeout)
+                     std::shared_ptr<ServerJob> resume_from, std::chrono::seconds orphan_timeout, ReferenceCheck check)
     : id_(std::move(id)), method_(std::move(method)), spec_(std::move(spec)), mesh_path_(std::move(mesh_path)),
-      orphan_timeout_(orphan_timeout) {
+      orphan_timeout_(orphan_timeout), check_(std::move(check)) {
   state_.status = "loading";
   worker_ = std::thread([this, resume_from] { work(resume_from); });
 }
@@ -178,7 +179,7 @@ void ServerJob::work(std::shared_ptr<ServerJob> resume_from) {
   };
   try {
     if (method_ == "arap") {
-      Mesh mesh = read_mesh(spec_.mesh);
+      Mesh mesh = read_mesh(spec_.mesh, check_);
       const ResolvedEdit resolved = resolve_edit_spec(spec_, mesh);
       {
         std::lock_guard<std::mutex> lock(m_);
@@ -204,6 +205,7 @@ void ServerJob::work(std::shared_ptr<ServerJob> resume_from) {
       EditJobOptions options;
       options.write_outputs = false;
       options.quiet = true;
+      options.reference_check = check_;
       auto job = std::make_unique<EditJob>(spec_, options);
       Edit& edit = job->edit();
       std::string resumed;
@@ -294,6 +296,13 @@ void ServerJob::work(std::shared_ptr<ServerJob> resume_from) {
       state_.iteration = r.iterations_done;
       state_.status = r.partial ? "stopped" : "done";
     }
+  } catch (const OutsideRoot& e) {
+    {
+      std::lock_guard<std::mutex> lock(m_);
+      state_.outside_root = true;
+    }
+    fail(e.what());
+    return;
   } catch (const std::exception& e) {
     fail(e.what());
     return;
@@ -322,7 +331,7 @@ std::shared_ptr<ServerJob> JobRegistry::start(const std::string& method, EditSpe
       throw Conflict(fmt::format("job {} is still running on {}: stop it first (POST /api/jobs/{}/cancel)", id,
                                  mesh_path.filename().string(), id));
   const std::string id = std::to_string(next_++);
-  auto job = std::make_shared<ServerJob>(id, method, std::move(spec), mesh_path, from, orphan_timeout_);
+  auto job = std::make_shared<ServerJob>(id, method, std::move(spec), mesh_path, from, orphan_timeout_, check_);
   jobs_[id] = job;
   order_.push_back(id);
   // Keep the 16 latest jobs (the finished ones among the older are dropped).

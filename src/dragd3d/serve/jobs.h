@@ -22,6 +22,7 @@
 
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh.h"
+#include "dragd3d/mesh/reference_check.h"
 
 namespace dragd3d {
 class EditJob;
@@ -45,15 +46,17 @@ struct JobSnapshot {
   int64_t preview_iteration = -1;
   std::string preview_png;
   std::vector<std::string> warnings;  ///< what the job logged as warnings (one line each, the first 50)
+  bool outside_root = false;    ///< failed because the mesh names a file outside the root (HTTP 403)
   bool finished() const { return status == "done" || status == "stopped" || status == "failed"; }
 };
 
 class ServerJob {
  public:
   /// Starts the worker. `method` "edit" or "arap"; `resume_from` (may be null) a finished job
-  /// whose parameters the edit starts from when the ROI is the same.
+  /// whose parameters the edit starts from when the ROI is the same; `check` is asked before the
+  /// mesh's material libraries and textures are opened.
   ServerJob(std::string id, std::string method, EditSpec spec, std::filesystem::path mesh_path,
-            std::shared_ptr<ServerJob> resume_from, std::chrono::seconds orphan_timeout);
+            std::shared_ptr<ServerJob> resume_from, std::chrono::seconds orphan_timeout, ReferenceCheck check);
   ~ServerJob();  ///< cancels and joins
   ServerJob(const ServerJob&) = delete;
   ServerJob& operator=(const ServerJob&) = delete;
@@ -108,6 +111,7 @@ class ServerJob {
   EditSpec spec_;
   std::filesystem::path mesh_path_;
   std::chrono::seconds orphan_timeout_;
+  ReferenceCheck check_;
   std::atomic<bool> cancel_{false};
 
   mutable std::mutex m_;
@@ -133,7 +137,9 @@ class ServerJob {
 /// The jobs of one server: ids, the one-job-per-mesh rule, the finished jobs kept for saving.
 class JobRegistry {
  public:
-  explicit JobRegistry(std::chrono::seconds orphan_timeout) : orphan_timeout_(orphan_timeout) {}
+  /// `check`: what every job asks before opening a file its mesh names.
+  JobRegistry(std::chrono::seconds orphan_timeout, ReferenceCheck check)
+      : orphan_timeout_(orphan_timeout), check_(std::move(check)) {}
   ~JobRegistry();
 
   /// \throw Conflict (409) when a job on the same mesh is loading or running.
@@ -144,6 +150,7 @@ class JobRegistry {
 
  private:
   std::chrono::seconds orphan_timeout_;
+  ReferenceCheck check_;
   mutable std::mutex m_;
   std::map<std::string, std::shared_ptr<ServerJob>> jobs_;
   std::vector<std::string> order_;

@@ -1,13 +1,17 @@
 #include "dragd3d/serve/server.h"
 
 
+#include <algorithm>
+#include <atomic>
 #include <cctype>
+#include <condition_variable>
 #include <fstream>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
+#include <thread>
 
-#include "dragd3d/core/atomic_file.h"
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/error.h"
 #include "dragd3d/core/log.h"
@@ -16,9 +20,15 @@
 #include "dragd3d/mesh/mesh_io.h"
 #include "dragd3d/serve/auth.h"
 #include "dragd3d/serve/file_access.h"
+#include "dragd3d/diffusion/model_dir.h"
 #include "dragd3d/serve/job_metrics.h"
 #include "dragd3d/serve/jobs.h"
+#include "dragd3d/serve/json_body.h"
 #include "dragd3d/serve/mesh_payload.h"
+#include "dragd3d/serve/redact.h"
+#include "dragd3d/serve/request_guard.h"
+#include "dragd3d/serve/save_files.h"
+#include "dragd3d/serve/spec_paths.h"
 #include "dragd3d/serve/spec_resolve.h"
 #include "dragd3d/serve/uploads.h"
 #include "dragd3d/serve/web_assets.h"
@@ -35,7 +45,11 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 constexpr auto kProgressInterval = std::chrono::milliseconds(50);  // ≤ 20 progress events a second
-constexpr int kServerThreads = 16;  // event streams hold a thread each
+constexpr int kMaxConnections = 256;  // each on its own thread; more wait in the listen backlog
+constexpr int kMaxEventStreams = 64;  // open at once, all jobs together
+// What is read and dropped of a body past the limit; httplib drops larger ones unread (a
+// Content-Length over it) or stops reading them (chunked).
+constexpr size_t kDrainLimit = 64u << 20;
 
 // An HTTP error with its status and one-line message.
 struct HttpError : std::runtime_error {
@@ -43,27 +57,45 @@ struct HttpError : std::runtime_error {
   HttpError(int s, const std::string& m) : std::runtime_error(m), status(s) {}
 };
 
-void send_json(httplib::Response& res, const json& j, int status = 200) {
-  res.status = status;
-  res.set_content(j.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");  // a path may not be UTF-8
+json parse_body(const std::string& body) {
+  if (body.empty()) return json::object();
+  json j = parse_json_bounded(body, "request body");
+  if (!j.is_object()) throw HttpError(400, "request body: expected a JSON object, got " + std::string(j.type_name()));
+  return j;
 }
 
-void send_error(httplib::Response& res, int status, const std::string& message) {
-  const std::string line = message.substr(0, message.find('\n'));
-  send_json(res, json{{"error", line}}, status);
-}
-
-json parse_body(const httplib::Request& req) {
-  if (req.body.empty()) return json::object();
-  try {
-    json j = json::parse(req.body);
-    if (!j.is_object()) throw HttpError(400, "request body: expected a JSON object, got " + std::string(j.type_name()));
-    return j;
-  } catch (const json::parse_error& e) {
-    std::string what = e.what();
-    const auto pos = what.find("syntax error");
-    throw HttpError(400, "request body: not valid JSON (" + (pos == std::string::npos ? what : what.substr(pos)) + ")");
+// One thread per connection, at most kMaxConnections at once: a slow or idle client, or an event
+// stream, holds a thread of its own, never one that other requests queue for.
+class ConnectionThreads : public httplib::TaskQueue {
+ public:
+  void enqueue(std::function<void()> fn) override {
+    std::unique_lock<std::mutex> lock(m_);
+    cv_.wait(lock, [this] { return active_ < kMaxConnections; });
+    ++active_;
+    std::thread([this, fn = std::move(fn)] {
+      fn();
+      std::lock_guard<std::mutex> l(m_);
+      --active_;
+      cv_.notify_all();
+    }).detach();
   }
+  void shutdown() override {
+    std::unique_lock<std::mutex> lock(m_);
+    cv_.wait(lock, [this] { return active_ == 0; });
+  }
+
+ private:
+  std::mutex m_;
+  std::condition_variable cv_;
+  int active_ = 0;
+};
+
+// A redirect target on this server: the path as it is when it is one ("/", "/index.html"),
+// else "/" (a "//host/…" path would send the browser to another host).
+std::string same_server_path(const std::string& path) {
+  const bool ok = !path.empty() && path[0] == '/' && (path.size() == 1 || (path[1] != '/' && path[1] != '\\')) &&
+                  path.find('\\') == std::string::npos;
+  return ok ? path : "/";
 }
 
 std::string string_field(const json& body, const char* key, const std::string& fallback = "") {
@@ -72,9 +104,6 @@ std::string string_field(const json& body, const char* key, const std::string& f
   return body[key].get<std::string>();
 }
 
-std::string sse(const std::string& event, const json& data) {
-  return "event: " + event + "\ndata: " + data.dump(-1, ' ', false, json::error_handler_t::replace) + "\n\n";
-}
 
 json status_json(const ServerJob& job) {
   const JobSnapshot s = job.snapshot();
@@ -111,38 +140,65 @@ bool valid_stem(const std::string& s) {
 
 }  // namespace
 
-bool is_loopback(const std::string& host) {
-  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
-}
+bool is_loopback(const std::string& host) { return is_loopback_host(host); }
 
 struct EditorServer::Impl {
   ServerOptions options;
   FileAccess files;
+  Redactor redact;
+  RequestGuard guard;
   JobRegistry jobs;
   httplib::Server http;
   std::unique_ptr<FileAccess> web;  // --web-dir
+  std::atomic<int> streams{0};
 
   explicit Impl(ServerOptions o)
-      : options(std::move(o)), files(options.root), jobs(options.orphan_timeout) {
+      : options(std::move(o)),
+        files(options.root),
+        redact(files.root(), hf_hub_cache_dirs()),
+        guard(options.host, options.allowed_hosts),
+        jobs(options.orphan_timeout, files.reference_check()) {
     if (options.web_dir) web = std::make_unique<FileAccess>(*options.web_dir);
-    http.new_task_queue = [] { return new httplib::ThreadPool(kServerThreads); };
-    http.set_payload_max_length(options.max_body);
-    http.set_read_timeout(10);
-    http.set_write_timeout(10);
+    http.new_task_queue = [] { return new ConnectionThreads(); };
+    http.set_payload_max_length(std::max(options.max_body, kDrainLimit));  // read_body() enforces max_body
+    http.set_read_timeout(options.read_timeout);
+    http.set_write_timeout(options.read_timeout);
+    http.set_keep_alive_timeout(options.read_timeout.count());
     http.set_keep_alive_max_count(1000);
-    require_token();
+    http.set_tcp_nodelay(true);  // Nagle + delayed ACK cost a kept-alive request ~40 ms
+    pre_routing();
     routes();
     upload_route();
+    // Last (routes match in order): any other POST, its body read within the limits like any.
+    post(".*", [](const httplib::Request& req, const std::string&, httplib::Response&) {
+      throw HttpError(404, "no such API endpoint: POST " + req.path);
+    });
+  }
+
+  void send_json(httplib::Response& res, const json& j, int status = 200) const {
+    res.status = status;
+    // error_handler_t::replace: a path may not be UTF-8.
+    res.set_content(redact(j.dump(-1, ' ', false, json::error_handler_t::replace)), "application/json");
+  }
+
+  void send_error(httplib::Response& res, int status, const std::string& message) const {
+    send_json(res, json{{"error", message.substr(0, message.find('\n'))}}, status);
+  }
+
+  std::string sse(const std::string& event, const json& data) const {
+    return "event: " + event + "\ndata: " + redact(data.dump(-1, ' ', false, json::error_handler_t::replace)) + "\n\n";
   }
 
   // Every handler's errors become {"error": one line} with the right status.
   template <typename F>
   httplib::Server::Handler guarded(F f) {
-    return [f](const httplib::Request& req, httplib::Response& res) {
+    return [this, f](const httplib::Request& req, httplib::Response& res) {
       try {
         f(req, res);
       } catch (const HttpError& e) {
         send_error(res, e.status, e.what());
+      } catch (const OutsideRoot& e) {
+        send_error(res, 403, e.what());
       } catch (const Conflict& e) {
         send_error(res, 409, e.what());
       } catch (const InvalidInput& e) {
@@ -157,20 +213,44 @@ struct EditorServer::Impl {
     };
   }
 
+  // POST `pattern`: the body read as it arrives, at most options.max_body bytes (chunked bodies
+  // included) within options.body_deadline, then `f(req, body, res)` guarded.
+  template <typename F>
+  void post(const std::string& pattern, F f) {
+    http.Post(pattern, [this, f](const httplib::Request& req, httplib::Response& res, const httplib::ContentReader& reader) {
+      guarded([&](const httplib::Request& r, httplib::Response& out) { f(r, read_body(r, reader), out); })(req, res);
+    });
+  }
+
+  std::string read_body(const httplib::Request& req, const httplib::ContentReader& reader) const {
+    const auto deadline = Clock::now() + options.body_deadline;
+    bool too_large = false, too_slow = false;
+    size_t received = 0;
+    std::string body;
+    // Past the limit the rest is read and dropped (up to kDrainLimit), so that the client reads
+    // the 413 instead of a reset connection.
+    const bool read = reader([&](const char* data, size_t n) {
+      received += n;
+      too_slow = Clock::now() > deadline;
+      too_large = too_large || received > options.max_body;
+      if (!too_large && !too_slow) body.append(data, n);
+      return !too_slow && received <= kDrainLimit;
+    });
+    if (too_large) throw HttpError(413, fmt::format("request body too large (the limit is {} MiB)", options.max_body >> 20));
+    if (too_slow)
+      throw HttpError(408, fmt::format("request body not received within {} s", options.body_deadline.count()));
+    if (!read) throw HttpError(400, "request body: ended before its length, or not valid chunked encoding");
+    return body;
+  }
+
+  // Outside the root (or behind a symlink that leaves it): 403, whether it exists or not.
+  // Under the root but missing: 404.
   fs::path under_root(const std::string& rel, const char* what, bool must_exist = true) const {
     if (rel.empty() && !must_exist) return files.root();
-    const std::optional<fs::path> p = files.resolve(rel, must_exist);
-    if (!p) {
-      // Outside the root (or hidden behind a symlink that leaves it): 403. Missing: 404.
-      const fs::path relp(rel);
-      bool escapes = relp.is_absolute() || rel.find('\0') != std::string::npos || rel.find('\\') != std::string::npos;
-      for (const fs::path& part : relp) escapes = escapes || part == "..";
-      std::error_code ec;
-      if (!escapes && fs::exists(files.root() / relp, ec)) escapes = true;  // exists, so a symlink led out
-      throw HttpError(escapes ? 403 : 404,
-                      fmt::format("{} = \"{}\": {}", what, rel, escapes ? "outside the served folder" : "not found"));
-    }
-    return *p;
+    const fs::path p = files.require(rel, files.root(), what);
+    std::error_code ec;
+    if (must_exist && !fs::exists(p, ec)) throw HttpError(404, fmt::format("{} = \"{}\": not found", what, rel));
+    return p;
   }
 
   std::shared_ptr<ServerJob> job_of(const httplib::Request& req) const {
@@ -190,22 +270,37 @@ struct EditorServer::Impl {
   // cookie; the page's own files stay public (they are the same in every copy of the binary).
   // `/?token=T` trades a right token for the cookie (HttpOnly: no script reads it; SameSite=Strict:
   // no other site's page sends it) and redirects to `/`, so the token leaves the address bar.
-  void require_token() {
-    if (options.token.empty()) return;
+  // Before any route: the request guard (request_guard.h), then the token.
+  void pre_routing() {
     http.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
+      RequestHead head{req.method, req.path, req.get_header_value("Host"), req.get_header_value("Origin"),
+                       req.get_header_value("Content-Type"), req.get_header_value("Content-Encoding"),
+                       req.has_header(kClientHeader)};
+      if (const std::optional<Refusal> r = guard.check(head)) {
+        res.set_header("Connection", "close");  // the body, if any, is never read
+        send_error(res, r->status, r->message);
+        return httplib::Server::HandlerResponse::Handled;
+      }
+      return check_token(req, res);
+    });
+  }
+
+  httplib::Server::HandlerResponse check_token(const httplib::Request& req, httplib::Response& res) {
+    if (options.token.empty()) return httplib::Server::HandlerResponse::Unhandled;
+    const std::string cookie = token_cookie_name(options.port);
+    {
       if (req.path.rfind("/api/", 0) != 0) {
         if (!req.has_param("token")) return httplib::Server::HandlerResponse::Unhandled;
         if (!token_matches(req.get_param_value("token"), options.token)) {
           send_error(res, 401, "wrong token in the address: open the URL dragd3d serve printed");
           return httplib::Server::HandlerResponse::Handled;
         }
-        res.set_header("Set-Cookie",
-                       fmt::format("{}={}; Path=/; HttpOnly; SameSite=Strict", kTokenCookie, options.token));
-        res.set_redirect(req.path, 303);
+        res.set_header("Set-Cookie", fmt::format("{}={}; Path=/; HttpOnly; SameSite=Strict", cookie, options.token));
+        res.set_redirect(same_server_path(req.path), 303);
         return httplib::Server::HandlerResponse::Handled;
       }
       if (bearer_token_matches(req.get_header_value("Authorization"), options.token) ||
-          token_matches(token_cookie(req.get_header_value("Cookie")), options.token))
+          token_matches(token_cookie(req.get_header_value("Cookie"), cookie), options.token))
         return httplib::Server::HandlerResponse::Unhandled;
       res.set_header("WWW-Authenticate", "Bearer");
       send_error(res, 401,
@@ -213,25 +308,21 @@ struct EditorServer::Impl {
                      ? "wrong token: send the server's token (dragd3d serve --token-file) as Authorization: Bearer <token>"
                      : "this server needs a token: send Authorization: Bearer <token> (dragd3d serve --token-file)");
       return httplib::Server::HandlerResponse::Handled;
-    });
+    }
   }
 
   // POST /api/meshes?name=N, the mesh file's bytes as the body (uploads.h).
   void upload_route() {
-    http.Post("/api/meshes", guarded([this](const httplib::Request& req, httplib::Response& res) {
-      try {
-        const StoredUpload u = store_upload(files, req.get_param_value("name"), req.body);
-        send_json(res, json{{"path", u.path}, {"vertex_count", u.vertex_count}, {"face_count", u.face_count}}, 201);
-      } catch (const UploadOutsideRoot& e) {
-        throw HttpError(403, e.what());
-      }
-    }));
+    post("/api/meshes", [this](const httplib::Request& req, const std::string& body, httplib::Response& res) {
+      const StoredUpload u = store_upload(files, req.get_param_value("name"), body);
+      send_json(res, json{{"path", u.path}, {"vertex_count", u.vertex_count}, {"face_count", u.face_count}}, 201);
+    });
   }
 
   void routes() {
     http.Get("/api/files", guarded([this](const httplib::Request&, httplib::Response& res) {
       const FileAccess::Listing l = files.list();
-      send_json(res, json{{"root", files.root().string()},
+      send_json(res, json{{"root", files.root().filename().string()},  // its name: never where it is
                           {"meshes", l.meshes},
                           {"specs", l.specs},
                           {"truncated", l.truncated},
@@ -240,7 +331,7 @@ struct EditorServer::Impl {
 
     http.Get("/api/mesh", guarded([this](const httplib::Request& req, httplib::Response& res) {
       const fs::path p = under_root(req.get_param_value("path"), "path");
-      const Mesh mesh = read_mesh(p);
+      const Mesh mesh = read_mesh(p, files.reference_check());
       send_json(res, mesh_payload(mesh, files.relative(p), [this](const fs::path& t) { return file_url(t); }));
     }));
 
@@ -256,39 +347,42 @@ struct EditorServer::Impl {
 
     http.Get("/api/spec", guarded([this](const httplib::Request& req, httplib::Response& res) {
       const fs::path p = under_root(req.get_param_value("path"), "path");
-      const EditSpec spec = load_edit_spec(p);
-      if (!files.contains(spec.mesh)) throw HttpError(403, fmt::format("{}: mesh {} is outside the served folder", spec.name, spec.mesh.string()));
-      const Mesh mesh = read_mesh(spec.mesh);
-      const ResolvedEdit r = resolve_edit_spec(spec, mesh);
       std::ifstream in(p, std::ios::binary);
+      std::stringstream text;
+      text << in.rdbuf();
+      const std::string name = p.filename().string();
+      const json original = parse_json_bounded(text.str(), name);
+      json checked = original, no_overrides = json::object();
+      confine_spec_paths(files, p.parent_path(), checked, no_overrides);
+      const EditSpec spec = load_edit_spec_json(checked, p.parent_path(), name);
+      const Mesh mesh = read_mesh(spec.mesh, files.reference_check());
+      const ResolvedEdit r = resolve_edit_spec(spec, mesh);
       send_json(res, json{{"path", files.relative(p)},
-                          {"spec", json::parse(in)},
+                          {"spec", original},
                           {"mesh", files.relative(spec.mesh)},
                           {"resolved", resolved_edit_json(spec, r)}});
     }));
 
     // A specification checked and resolved by the parser `dragd3d edit` uses, without running
     // it: the page's import shows the parser's own one-line message (issue 29, point 10).
-    http.Post("/api/spec/resolve", guarded([this](const httplib::Request& req, httplib::Response& res) {
-      const json body = parse_body(req);
-      if (!body.contains("spec") || !body["spec"].is_object())
-        throw HttpError(400, "spec: expected the edit specification (a JSON object)");
-      const fs::path base = under_root(string_field(body, "base"), "base", false);
+    post("/api/spec/resolve", [this](const httplib::Request&, const std::string& text, httplib::Response& res) {
+      json body = parse_body(text);
+      const fs::path base = spec_base(body);
+      json no_overrides = json::object();
+      confine_spec_paths(files, base, body["spec"], no_overrides);
       const std::string name = string_field(body, "name", "spec");
       const EditSpec spec = load_edit_spec_json(body["spec"], base, name, json::object());
-      if (!files.contains(spec.mesh))
-        throw HttpError(403, fmt::format("{}: mesh = \"{}\": outside the served folder", name, spec.mesh.string()));
-      const Mesh mesh = read_mesh(spec.mesh);
+      const Mesh mesh = read_mesh(spec.mesh, files.reference_check());
       const ResolvedEdit r = resolve_edit_spec(spec, mesh);
       send_json(res, json{{"mesh", files.relative(spec.mesh)}, {"resolved", resolved_edit_json(spec, r)}});
-    }));
+    });
 
     http.Get(R"(/api/jobs/(\d+)/metrics)", guarded([this](const httplib::Request& req, httplib::Response& res) {
       const bool si = !(req.has_param("self_intersections") && req.get_param_value("self_intersections") == "0");
       send_json(res, job_metrics_json(*job_of(req), si));
     }));
 
-    http.Post("/api/jobs", guarded([this](const httplib::Request& req, httplib::Response& res) { start_job(req, res); }));
+    post("/api/jobs", [this](const httplib::Request&, const std::string& body, httplib::Response& res) { start_job(body, res); });
 
     http.Get("/api/jobs", guarded([this](const httplib::Request&, httplib::Response& res) {
       json list = json::array();
@@ -323,9 +417,9 @@ struct EditorServer::Impl {
       res.set_content(bytes, "application/octet-stream");
     }));
 
-    http.Post(R"(/api/jobs/(\d+)/targets)", guarded([this](const httplib::Request& req, httplib::Response& res) {
+    post(R"(/api/jobs/(\d+)/targets)", [this](const httplib::Request& req, const std::string& text, httplib::Response& res) {
       const auto job = job_of(req);
-      const json body = parse_body(req);
+      const json body = parse_body(text);
       if (!body.contains("targets") || !body["targets"].is_array())
         throw HttpError(400, "targets: expected [[x, y, z], ...], one per handle");
       std::vector<Eigen::Vector3d> t;
@@ -337,19 +431,24 @@ struct EditorServer::Impl {
       }
       job->set_targets(t);
       send_json(res, json{{"iteration", job->snapshot().iteration}});
-    }));
+    });
 
-    http.Post(R"(/api/jobs/(\d+)/cancel)", guarded([this](const httplib::Request& req, httplib::Response& res) {
+    post(R"(/api/jobs/(\d+)/cancel)", [this](const httplib::Request& req, const std::string&, httplib::Response& res) {
       const auto job = job_of(req);
       job->cancel();
       send_json(res, json{{"id", job->id()}, {"status", job->snapshot().status}});
-    }));
+    });
 
-    http.Post(R"(/api/jobs/(\d+)/save)", guarded([this](const httplib::Request& req, httplib::Response& res) { save(req, res); }));
+    post(R"(/api/jobs/(\d+)/save)", [this](const httplib::Request& req, const std::string& body, httplib::Response& res) {
+      save(req, body, res);
+    });
+
 
     http.Get(R"(/api/jobs/(\d+)/events)", [this](const httplib::Request& req, httplib::Response& res) {
       const std::shared_ptr<ServerJob> job = jobs.find(req.matches[1]);
       if (!job) return send_error(res, 404, fmt::format("job {}: no such job", std::string(req.matches[1])));
+      if (streams.load() >= kMaxEventStreams)
+        return send_error(res, 503, fmt::format("{} event streams are open: close one first", kMaxEventStreams));
       // ?positions=0: frame events carry only their iteration; the page pulls the positions from
       // /frame when it is ready for them, so a slow page never queues a backlog of frames.
       events(job, res, !(req.has_param("positions") && req.get_param_value("positions") == "0"));
@@ -366,9 +465,10 @@ struct EditorServer::Impl {
     }));
 
     http.Get(".*", guarded([this](const httplib::Request& req, httplib::Response& res) { static_file(req, res); }));
-    http.set_error_handler([](const httplib::Request&, httplib::Response& res) {
+    http.set_error_handler([this](const httplib::Request&, httplib::Response& res) {
       if (res.body.empty()) {
-        const char* what = res.status == 413 ? "request body too large (the limit is 8 MiB)" : "request failed";
+        const std::string what = res.status == 413 ? fmt::format("request body too large (the limit is {} MiB)", options.max_body >> 20)
+                                                   : std::string("request failed");
         send_error(res, res.status, fmt::format("{} ({})", what, res.status));
       }
     });
@@ -394,58 +494,54 @@ struct EditorServer::Impl {
     res.set_content(std::string(a->data), content_type_for(std::string(a->path)).c_str());
   }
 
-  void start_job(const httplib::Request& req, httplib::Response& res) {
-    const json body = parse_body(req);
+  // The `spec` object of a request and its `base` folder (under the root, a folder).
+  fs::path spec_base(const json& body) const {
     if (!body.contains("spec") || !body["spec"].is_object())
       throw HttpError(400, "spec: expected the edit specification (a JSON object)");
-    const std::string method = string_field(body, "method", "edit");
-    if (method != "edit" && method != "arap")
-      throw HttpError(400, fmt::format("method = \"{}\": expected \"edit\" or \"arap\"", method));
     const fs::path base = under_root(string_field(body, "base"), "base", false);
     std::error_code ec;
     if (!fs::is_directory(base, ec)) throw HttpError(400, fmt::format("base = \"{}\": not a folder", string_field(body, "base")));
-    const json overrides = body.contains("overrides") ? body["overrides"] : json::object();
+    return base;
+  }
+
+  void start_job(const std::string& text, httplib::Response& res) {
+    json body = parse_body(text);
+    const fs::path base = spec_base(body);
+    const std::string method = string_field(body, "method", "edit");
+    if (method != "edit" && method != "arap")
+      throw HttpError(400, fmt::format("method = \"{}\": expected \"edit\" or \"arap\"", method));
+    json overrides = body.contains("overrides") ? body["overrides"] : json::object();
     if (!overrides.is_object()) throw HttpError(400, "overrides: expected a JSON object");
+    confine_spec_paths(files, base, body["spec"], overrides);
     const std::string name = string_field(body, "name", "editor spec");
     EditSpec spec = load_edit_spec_json(body["spec"], base, name, overrides);
-    if (!files.contains(spec.mesh))
-      throw HttpError(403, fmt::format("{}: mesh = \"{}\": outside the served folder", name, spec.mesh.string()));
-    const fs::path mesh = fs::weakly_canonical(spec.mesh, ec);
+    const fs::path mesh = files.require(spec.mesh.string(), base, "mesh");
     const std::shared_ptr<ServerJob> job = jobs.start(method, std::move(spec), mesh, string_field(body, "resume"));
     // A geometry-only edit starts in well under a second: answer with its ROI, or its error.
     job->wait_started(std::chrono::seconds(5));
     const JobSnapshot s = job->snapshot();
-    if (s.status == "failed") throw HttpError(400, s.error);
+    if (s.status == "failed") throw HttpError(s.outside_root ? 403 : 400, s.error);
     json out = status_json(*job);
     out["handles"] = job->handle_count();
     out["roi_vertices"] = base64_u32(job->roi_vertices());
     send_json(res, out, 201);
   }
 
-  void save(const httplib::Request& req, httplib::Response& res) {
+  void save(const httplib::Request& req, const std::string& text, httplib::Response& res) {
     const auto job = job_of(req);
     const JobSnapshot s = job->snapshot();
     if (s.status != "done" && s.status != "stopped")
       throw Conflict(fmt::format("job {} is {}: save a job that is done or stopped", job->id(), s.status));
-    const json body = parse_body(req);
+    const json body = parse_body(text);
     const fs::path input = job->mesh_path();
     const std::string stem = string_field(body, "name", input.stem().string() + "-edit");
     if (!valid_stem(stem))
       throw HttpError(400, fmt::format("name = \"{}\": use letters, digits, '.', '_' and '-' (not starting with '.')", stem));
     const fs::path dir = input.parent_path();
-    const std::string ext = input.extension().string();
-    std::error_code ec;
-    fs::path mesh_out, spec_out;
-    for (int n = 1;; ++n) {
-      const std::string cand = n == 1 ? stem : fmt::format("{}-{}", stem, n);
-      mesh_out = dir / (cand + ext);
-      spec_out = dir / (cand + ".spec.json");
-      const bool mtl = !job->mesh().materials.empty() && ext == ".obj";
-      if (!fs::exists(mesh_out, ec) && !fs::exists(spec_out, ec) && !(mtl && fs::exists(dir / (cand + ".mtl"), ec))) break;
-      if (n > 10000) throw HttpError(409, "no free file name for the result");
-    }
     json spec = job->resolved_spec();
     spec["mesh"] = input.filename().string();
+    if (spec.contains("model") && spec["model"].is_string())
+      spec["model"] = model_for_saved_spec(files, spec["model"].get<std::string>(), dir);
     spec.erase("output");
     std::string note;
     if (job->method() == "edit") {
@@ -470,14 +566,9 @@ struct EditorServer::Impl {
     spec["description"] = note;
     Mesh out = job->mesh();
     out.V = job->vertices();
-    write_mesh(out, mesh_out);
-    try {
-      write_text_atomic(spec_out, spec.dump(1, ' ', false, json::error_handler_t::replace) + "\n");
-    } catch (...) {
-      fs::remove(mesh_out, ec);
-      throw;
-    }
-    send_json(res, json{{"mesh", files.relative(mesh_out)}, {"spec", files.relative(spec_out)}, {"note", note}}, 201);
+    const SavedFiles saved = save_result(std::move(out), dir, stem, input.extension().string(),
+                                         spec.dump(1, ' ', false, json::error_handler_t::replace) + "\n");
+    send_json(res, json{{"mesh", files.relative(saved.mesh)}, {"spec", files.relative(saved.spec)}, {"note", note}}, 201);
   }
 
   void events(const std::shared_ptr<ServerJob>& job, httplib::Response& res, bool with_positions) {
@@ -489,10 +580,11 @@ struct EditorServer::Impl {
     };
     auto st = std::make_shared<Stream>();
     job->stream_opened();
+    ++streams;
     res.set_header("Cache-Control", "no-store");
     res.set_chunked_content_provider(
         "text/event-stream",
-        [job, st, with_positions](size_t, httplib::DataSink& sink) {
+        [this, job, st, with_positions](size_t, httplib::DataSink& sink) {
           std::string out;
           if (!st->started) {
             job->wait_started(std::chrono::seconds(1));
@@ -542,7 +634,10 @@ struct EditorServer::Impl {
           if (out.empty()) out = ": ping\n\n";
           return sink.write(out.data(), out.size());
         },
-        [job](bool) { job->stream_closed(); });
+        [this, job](bool) {
+          --streams;
+          job->stream_closed();
+        });
   }
 };
 

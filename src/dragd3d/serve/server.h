@@ -7,17 +7,21 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 namespace dragd3d::serve {
 
 struct ServerOptions {
   std::filesystem::path root;             ///< the only folder whose files are served
   std::string host = "127.0.0.1";
+  std::vector<std::string> allowed_hosts;  ///< --allowed-host: more names the Host header may give (request_guard.h)
   int port = 8080;                        ///< 0: any free port
   std::optional<std::filesystem::path> web_dir;  ///< serve the page from here instead of the embedded files
   std::string open;                       ///< the MESH or SPEC given on the command line (relative to root)
   std::chrono::seconds orphan_timeout{30};
-  std::size_t max_body = 8u << 20;        ///< larger request bodies get 413
+  std::size_t max_body = 8u << 20;        ///< larger request bodies get 413, chunked ones too
+  std::chrono::seconds read_timeout{5};   ///< a connection silent this long (headers, body, keep-alive) is closed
+  std::chrono::seconds body_deadline{10}; ///< a body not received in full this long after the headers: 408
   std::string token;                      ///< non-empty: /api/ requests need `Authorization: Bearer <token>` (401)
 };
 
@@ -42,7 +46,7 @@ class EditorServer {
   std::unique_ptr<Impl> impl_;
 };
 
-/// True for 127.0.0.0/8, ::1 and "localhost".
+/// True for "localhost" and the literals of 127.0.0.0/8 and ::1 (the parsed address, never a prefix).
 bool is_loopback(const std::string& host);
 
 }  // namespace dragd3d::serve
