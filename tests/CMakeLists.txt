@@ -53,6 +53,12 @@ dragd3d_test_module(serve dragd3d_serve dragd3d_httplib nlohmann_json::nlohmann_
 if(TARGET serve_tests)
   add_dependencies(serve_tests dragd3d)  # upload_token_test.cpp starts `dragd3d serve`
 endif()
+# Issue 34's attacks on a real server (docs/serve.md "Security"); label security. SERIAL: two of
+# them time answers, which tests running beside them would slow.
+dragd3d_test_module(security SERIAL dragd3d_serve dragd3d_httplib nlohmann_json::nlohmann_json)
+if(TARGET security_tests)
+  add_dependencies(security_tests dragd3d)  # token_test.cpp starts `dragd3d serve`
+endif()
 dragd3d_test_module(e2e dragd3d_mesh dragd3d_render dragd3d_diffusion nlohmann_json::nlohmann_json dragd3d_job)
 if(TARGET e2e_tests)
   add_dependencies(e2e_tests dragd3d)
