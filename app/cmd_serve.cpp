@@ -76,7 +76,9 @@ int run_serve(const ServeArgs& a) {
   DRAGD3D_CHECK(a.token_file.empty() || !a.generate_token, "--token-file and --generate-token: give one of them");
   if (!a.token_file.empty()) {
     o.token = serve::read_token_file(a.token_file);
-    if (const std::string w = serve::token_file_warning(a.token_file); !w.empty()) log::warn("{}", w);
+    // On stderr: clients (the Blender add-on, scripts) read the address from stdout's first line.
+    if (const std::string w = serve::token_file_warning(a.token_file); !w.empty())
+      std::fprintf(stderr, "dragd3d serve: warning: %s\n", w.c_str());
   }
   if (a.generate_token) o.token = serve::generate_token();
   // Off this machine, the token is what stands between the port and the meshes.
