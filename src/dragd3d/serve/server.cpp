@@ -266,10 +266,6 @@ struct EditorServer::Impl {
     return "/api/file?path=" + httplib::detail::encode_query_param(rel);
   }
 
-  // --token-file: every /api/ request carries the token, as a bearer header or as the page's
-  // cookie; the page's own files stay public (they are the same in every copy of the binary).
-  // `/?token=T` trades a right token for the cookie (HttpOnly: no script reads it; SameSite=Strict:
-  // no other site's page sends it) and redirects to `/`, so the token leaves the address bar.
   // Before any route: the request guard (request_guard.h), then the token.
   void pre_routing() {
     http.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
@@ -285,30 +281,33 @@ struct EditorServer::Impl {
     });
   }
 
+  // --token-file: every /api/ request carries the token, as a bearer header or as the page's
+  // cookie; the page's own files stay public (they are the same in every copy of the binary).
+  // `/?token=T` trades a right token for the cookie (named after the port: cookies are per host,
+  // not per port; HttpOnly: no script reads it; SameSite=Strict: no other site's page sends it)
+  // and redirects to the same path on this server, so the token leaves the address bar.
   httplib::Server::HandlerResponse check_token(const httplib::Request& req, httplib::Response& res) {
     if (options.token.empty()) return httplib::Server::HandlerResponse::Unhandled;
     const std::string cookie = token_cookie_name(options.port);
-    {
-      if (req.path.rfind("/api/", 0) != 0) {
-        if (!req.has_param("token")) return httplib::Server::HandlerResponse::Unhandled;
-        if (!token_matches(req.get_param_value("token"), options.token)) {
-          send_error(res, 401, "wrong token in the address: open the URL dragd3d serve printed");
-          return httplib::Server::HandlerResponse::Handled;
-        }
-        res.set_header("Set-Cookie", fmt::format("{}={}; Path=/; HttpOnly; SameSite=Strict", cookie, options.token));
-        res.set_redirect(same_server_path(req.path), 303);
+    if (req.path.rfind("/api/", 0) != 0) {
+      if (!req.has_param("token")) return httplib::Server::HandlerResponse::Unhandled;
+      if (!token_matches(req.get_param_value("token"), options.token)) {
+        send_error(res, 401, "wrong token in the address: open the URL dragd3d serve printed");
         return httplib::Server::HandlerResponse::Handled;
       }
-      if (bearer_token_matches(req.get_header_value("Authorization"), options.token) ||
-          token_matches(token_cookie(req.get_header_value("Cookie"), cookie), options.token))
-        return httplib::Server::HandlerResponse::Unhandled;
-      res.set_header("WWW-Authenticate", "Bearer");
-      send_error(res, 401,
-                 req.has_header("Authorization")
-                     ? "wrong token: send the server's token (dragd3d serve --token-file) as Authorization: Bearer <token>"
-                     : "this server needs a token: send Authorization: Bearer <token> (dragd3d serve --token-file)");
+      res.set_header("Set-Cookie", fmt::format("{}={}; Path=/; HttpOnly; SameSite=Strict", cookie, options.token));
+      res.set_redirect(same_server_path(req.path), 303);
       return httplib::Server::HandlerResponse::Handled;
     }
+    if (bearer_token_matches(req.get_header_value("Authorization"), options.token) ||
+        token_matches(token_cookie(req.get_header_value("Cookie"), cookie), options.token))
+      return httplib::Server::HandlerResponse::Unhandled;
+    res.set_header("WWW-Authenticate", "Bearer");
+    send_error(res, 401,
+               req.has_header("Authorization")
+                   ? "wrong token: send the server's token (dragd3d serve --token-file) as Authorization: Bearer <token>"
+                   : "this server needs a token: send Authorization: Bearer <token> (dragd3d serve --token-file)");
+    return httplib::Server::HandlerResponse::Handled;
   }
 
   // POST /api/meshes?name=N, the mesh file's bytes as the body (uploads.h).
