@@ -12,6 +12,7 @@
 #include <numeric>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/mesh/topology.h"
 
 namespace dragd3d {
 
@@ -56,26 +57,6 @@ std::atomic<int> g_nested_dissection_min_vertices{20000};
 // 560k (1.17–1.22 → 1.15, 1.10 → 1.07).
 constexpr int kFaceRanges = 2;
 constexpr Eigen::Index kSplitFaces = 32768;
-
-// Component id (0, 1, ...) of each vertex, over shared faces; unreferenced vertices get their own.
-std::vector<int> vertex_components(const Eigen::MatrixXi& F, int n) {
-  std::vector<int> parent(n);
-  std::iota(parent.begin(), parent.end(), 0);
-  auto find = [&](int x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
-    return x;
-  };
-  for (Eigen::Index f = 0; f < F.rows(); ++f)
-    for (int c = 0; c < 3; ++c) parent[find(F(f, c))] = find(F(f, (c + 1) % 3));
-  std::vector<int> id(n, -1), out(n);
-  int next = 0;
-  for (int v = 0; v < n; ++v) {
-    const int r = find(v);
-    if (id[r] < 0) id[r] = next++;
-    out[v] = id[r];
-  }
-  return out;
-}
 
 // Column sums of a vertex-major [n, 3] array. Two vertices are three SIMD pairs, lanes (x, y),
 // (z, x), (y, z); two such chains hide the add latency.
@@ -407,7 +388,7 @@ PoissonSolver::PoissonSolver(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F,
   if (s.options.boundary == BoundaryMode::Soft) {
     DRAGD3D_CHECK_AS(SolverError, components == 1,
                      "Laplacian not positive definite: the region has {} connected components; "
-                     "dragd3d keeps the one with the handles — pass --keep-components to override",
+                     "solve each component on its own (an edit keeps the components that hold a handle)",
                      components);
   } else {
     std::vector<char> anchored(components, 0);

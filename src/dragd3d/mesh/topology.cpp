@@ -268,4 +268,23 @@ std::vector<int> unreferenced_vertices(const Eigen::MatrixXi& F, int num_vertice
   return out;
 }
 
+std::vector<int> vertex_components(const Eigen::MatrixXi& F, int n) {
+  std::vector<int> parent(n);
+  std::iota(parent.begin(), parent.end(), 0);
+  auto find = [&](int x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  };
+  for (Eigen::Index f = 0; f < F.rows(); ++f)
+    for (int c = 0; c < 3; ++c) parent[find(F(f, c))] = find(F(f, (c + 1) % 3));
+  std::vector<int> id(n, -1), out(n);
+  int next = 0;
+  for (int v = 0; v < n; ++v) {
+    const int r = find(v);
+    if (id[r] < 0) id[r] = next++;
+    out[v] = id[r];
+  }
+  return out;
+}
+
 }  // namespace dragd3d

@@ -62,4 +62,9 @@ std::vector<int> non_finite_vertices(const Eigen::MatrixXd& V);
 /// Vertices no face refers to.
 std::vector<int> unreferenced_vertices(const Eigen::MatrixXi& F, int num_vertices);
 
+/// Vertex-connected components (over shared faces, so two faces meeting at one vertex are one):
+/// the label 0, 1, ... of each of the `n` vertices, numbered in vertex order; a vertex in no face
+/// is a component of its own. What makes a Laplacian singular (one null vector per component).
+std::vector<int> vertex_components(const Eigen::MatrixXi& F, int n);
+
 }  // namespace dragd3d
