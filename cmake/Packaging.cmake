@@ -1,6 +1,7 @@
 # `cmake --install` and `cpack -G DEB`.
 #   PREFIX/bin/dragd3d                               the CLI               (component runtime)
 #   PREFIX/share/dragd3d/{schema,examples}           the spec schema, the example specs
+#   PREFIX/share/dragd3d/data/cgal/meshes/           the CGAL demo meshes the examples read
 #   PREFIX/share/dragd3d/blender/dragd3d_blender.zip the Blender add-on (blender/CMakeLists.txt)
 #   PREFIX/share/doc/dragd3d/                        README, BENCHMARKS, docs/
 #   PREFIX/include/dragd3d/<module>/*.h              the library's headers (component dev)
@@ -30,6 +31,12 @@ install(FILES ${PROJECT_BINARY_DIR}/dragd3dConfig.cmake ${PROJECT_BINARY_DIR}/dr
 
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/schema ${PROJECT_SOURCE_DIR}/examples
   DESTINATION ${CMAKE_INSTALL_DATADIR}/dragd3d COMPONENT runtime)
+# The meshes the examples read ("../data/cgal/meshes/NAME.off" from examples/), from the CGAL demo
+# data scripts/setup.sh extracts, so the installed examples run where they are installed.
+foreach(_mesh elephant armadillo femur)
+  install(FILES ${DRAGD3D_DATA_DIR}/cgal/meshes/${_mesh}.off DESTINATION ${CMAKE_INSTALL_DATADIR}/dragd3d/data/cgal/meshes
+    COMPONENT runtime OPTIONAL)
+endforeach()
 install(FILES ${PROJECT_SOURCE_DIR}/README.md ${PROJECT_SOURCE_DIR}/BENCHMARKS.md
   DESTINATION ${CMAKE_INSTALL_DOCDIR} COMPONENT runtime)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR} COMPONENT runtime)

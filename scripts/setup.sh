@@ -36,6 +36,8 @@ packages=(
   slurm-wlm munge                             # dragd3d batch --slurm: the single-node cluster test
   blender xvfb xauth                          # the Blender add-on's tests (ctest -L blender; Xvfb: its window test)
   python3-dev pybind11-dev python3-numpy python3-torch python3-pytest   # import dragd3d (python3-torch: libtorch-dev's LibTorch)
+  python3-scipy python3-mypy                  # dragd3d.operators' scipy.sparse matrices; the stubs' mypy --strict test
+  python3-setuptools python3-venv python3-pip # pyproject.toml: pip install --no-build-isolation . into a venv (its test)
 )
 # The editor's npm packages need Node.js and npm: Debian's, unless the machine already has both
 # (a NodeSource nodejs bundles npm and conflicts with Debian's npm package).
