@@ -9,9 +9,20 @@
    the same factor (the floor: forward and adjoint are one solve each).
 
     PYTHONPATH=build/python DRAGD3D_THREADS=2 python3 bench/python_bench.py [--binary build/app/dragd3d] [--reps 5]
+
+3. --steps-only: only the median milliseconds of one Edit.step on the 20k-face mesh (medians of
+   --reps runs of 200 steps), for comparing import orders and wait policies; numpy imported
+   before dragd3d (libgomp loaded first) is
+
+    PYTHONPATH=build/python DRAGD3D_THREADS=2 python3 -c "import numpy, runpy, sys; \
+        sys.argv = ['python_bench.py', '--steps-only']; runpy.run_path('bench/python_bench.py', run_name='__main__')"
 """
-import dragd3d  # first: before numpy loads libgomp, so the CLI's wait policy applies (docs/python.md)
-import dragd3d.torch
+import warnings
+
+with warnings.catch_warnings(record=True) as _import_warnings:  # reported below (the wait policy's)
+    warnings.simplefilter("always")
+    import dragd3d  # first: before numpy loads libgomp, so the CLI's wait policy applies (docs/python.md)
+    import dragd3d.torch
 
 import argparse
 import json
@@ -65,7 +76,10 @@ def main():
     ap.add_argument("--reps", type=int, default=7)
     ap.add_argument("--n0", type=int, default=20)
     ap.add_argument("--n1", type=int, default=220)
+    ap.add_argument("--steps-only", action="store_true", help="only time Edit.step (see the file comment)")
     args = ap.parse_args()
+    for w in _import_warnings:
+        print(f"import warning: {w.message}")
 
     work = pathlib.Path(tempfile.mkdtemp(prefix="dragd3d-pybench-"))
     V, F = grid(101)
@@ -81,6 +95,20 @@ def main():
           f"DRAGD3D_THREADS={os.environ.get('DRAGD3D_THREADS', '(unset)')}, "
           f"GOMP_SPINCOUNT={os.environ.get('GOMP_SPINCOUNT', '(unset)')}")
     del e
+    if args.steps_only:
+        medians = []
+        for rep in range(args.reps):
+            e = dragd3d.Edit.from_spec(spec_path, iterations=args.n1 - args.n0 + 1)
+            e.step()
+            times = []
+            for _ in range(args.n1 - args.n0):
+                t = time.perf_counter()
+                e.step()
+                times.append(time.perf_counter() - t)
+            medians.append(statistics.median(times) * 1e3)
+            print(f"rep {rep}: Edit.step median {medians[-1]:.2f} ms (load average {os.getloadavg()[0]:.1f})")
+        print(f"Edit.step: median of the runs' medians {statistics.median(medians):.2f} ms")
+        return 0
 
     ratios, cli_rates, py_rates, shares = [], [], [], []
     for rep in range(args.reps):
