@@ -43,6 +43,7 @@ if(NOT _torch_version)
 endif()
 file(STRINGS ${PROJECT_SOURCE_DIR}/src/dragd3d/core/threads.h _spin REGEX "kOpenmpSpinCount = \"[0-9]+\"")
 string(REGEX REPLACE ".*\"([0-9]+)\".*" "\\1" _openmp_spin_count "${_spin}")
+set(DRAGD3D_OPENMP_SPIN_COUNT ${_openmp_spin_count} PARENT_SCOPE)  # the tests' environment
 configure_file(_build_info.py.in ${_pkg}/_build_info.py @ONLY)
 # The package's pure-Python files, copied into the build tree's package (re-copied when they change).
 file(GLOB _py_files CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/dragd3d/*)

@@ -13,7 +13,11 @@
 
 #include <ATen/Parallel.h>
 #include <c10/util/Exception.h>
+#include <omp.h>
+#include <spdlog/sinks/base_sink.h>
 
+#include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -25,6 +29,7 @@
 #include <random>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "common.h"
@@ -34,11 +39,12 @@
 #include "dragd3d/core/log.h"
 #include "dragd3d/core/threads.h"
 #include "dragd3d/deform/edit_spec.h"
-#include "dragd3d/geometry/parallel.h"
+#include "dragd3d/geometry/operators.h"
 #include "dragd3d/job/arap_job.h"
 #include "dragd3d/job/edit_job.h"
 #include "dragd3d/job/edit_outputs.h"
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/mesh/topology.h"
 #include "dragd3d/metrics/edit_metrics.h"
 #include "dragd3d/render/camera.h"
 #include "spec_metrics.h"
@@ -77,12 +83,18 @@ Eigen::MatrixXd real_matrix(py::handle obj, const char* name, int cols) {
   const auto d = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(a);
   Eigen::MatrixXd M(d.shape(0), cols);
   const double* p = d.data();
+  // Checked here, naming the array and the row: a NaN or an infinity inside the library shows up
+  // far from its cause ("face 69 has zero area", "normalisation.scale = 0").
   for (Eigen::Index i = 0; i < M.rows(); ++i)
-    for (int k = 0; k < cols; ++k) M(i, k) = p[i * cols + k];
+    for (int k = 0; k < cols; ++k) {
+      const double x = p[i * cols + k];
+      DRAGD3D_CHECK(std::isfinite(x), "{}[{}, {}] = {} is not finite", name, i, k, x);
+      M(i, k) = x;
+    }
   return M;
 }
 
-Eigen::MatrixXi index_matrix(py::handle obj, const char* name, int cols) {
+Eigen::MatrixXi index_matrix(py::handle obj, const char* name, int cols, int64_t bound, const std::string& bound_what) {
   const py::array a = as_array(obj);
   const char kind = a.dtype().kind();
   if (!(kind == 'i' || kind == 'u') || a.ndim() != 2 || a.shape(1) != cols)
@@ -96,9 +108,15 @@ Eigen::MatrixXi index_matrix(py::handle obj, const char* name, int cols) {
       const int64_t v = p[i * cols + k];
       DRAGD3D_CHECK(v >= std::numeric_limits<int>::min() && v <= std::numeric_limits<int>::max(),
                     "{}[{}, {}] = {} does not fit 32 bits", name, i, k, v);
+      DRAGD3D_CHECK(bound < 0 || (v >= 0 && v < bound), "{}[{}, {}] = {} is out of range ({})", name, i, k, v,
+                    bound_what);
       M(i, k) = static_cast<int>(v);
     }
   return M;
+}
+
+Eigen::MatrixXi face_matrix(py::handle F, Eigen::Index num_vertices, const char* positions) {
+  return index_matrix(F, "F", 3, num_vertices, fmt::format("{} has {} vertices", positions, num_vertices));
 }
 
 py::array_t<double> to_numpy(const Eigen::MatrixXd& M) {
@@ -117,7 +135,83 @@ py::array_t<int64_t> to_numpy(const Eigen::MatrixXi& M) {
   return a;
 }
 
+// ---- threads and messages ------------------------------------------------------------------------
+
 namespace {
+
+// The module's thread count: thread_count() at import, then what adaptive threads set (the CLI's
+// rule, core/threads.h). It is applied only inside ThreadScope, so torch's own count, which the
+// user's code and dragd3d.torch run at, stays what it was before the import.
+std::atomic<int> g_threads{1};
+
+// The library's log lines since the last delivery, from any thread (spdlog's sink mutex).
+class MessageSink final : public spdlog::sinks::base_sink<std::mutex> {
+ public:
+  std::vector<std::pair<spdlog::level::level_enum, std::string>> take() {
+    std::lock_guard lock(mutex_);
+    return std::exchange(messages_, {});
+  }
+
+ protected:
+  void sink_it_(const spdlog::details::log_msg& msg) override {
+    messages_.emplace_back(msg.level, std::string(msg.payload.data(), msg.payload.size()));
+  }
+  void flush_() override {}
+
+ private:
+  std::vector<std::pair<spdlog::level::level_enum, std::string>> messages_;
+};
+
+struct Messages {
+  std::shared_ptr<MessageSink> sink = std::make_shared<MessageSink>();
+  py::object category;  // dragd3d.DragD3DWarning
+  py::object logger;    // logging.getLogger("dragd3d")
+};
+Messages& messages() {
+  static Messages* m = new Messages;  // never destroyed: Python owns the objects at exit
+  return *m;
+}
+
+}  // namespace
+
+ThreadScope::ThreadScope() : saved_(at::get_num_threads()) {  // also LibTorch's per-thread set-up
+  // omp_set_num_threads sets the calling thread's count only (an OpenMP ICV of its own), which is
+  // what at::parallel_for and CHOLMOD read; at::set_num_threads would also change torch's default
+  // for new threads and rebuild its thread pool.
+  const int n = g_threads.load(std::memory_order_relaxed);
+  if (n != saved_) omp_set_num_threads(n);
+}
+
+ThreadScope::~ThreadScope() {
+  if (omp_get_max_threads() != saved_) omp_set_num_threads(saved_);
+}
+
+void sync_log_level() {
+  const int level = messages().logger.attr("getEffectiveLevel")().cast<int>();  // logging.DEBUG = 10, INFO = 20
+  spdlog::set_level(level <= 10 ? spdlog::level::debug : level <= 20 ? spdlog::level::info : spdlog::level::warn);
+}
+
+void deliver_messages(bool raise) {
+  Messages& m = messages();
+  for (const auto& [level, text] : m.sink->take()) {
+    if (level >= spdlog::level::warn) {
+      if (PyErr_WarnEx(m.category.ptr(), text.c_str(), 1) < 0) {
+        if (raise) throw py::error_already_set();
+        PyErr_Clear();
+      }
+    } else {
+      m.logger.attr(level <= spdlog::level::debug ? "debug" : "info")("%s", text);
+    }
+  }
+}
+
+namespace {
+
+// A copy that says it is one: assigning into it raises instead of changing nothing (mesh.V[0] = x).
+py::array read_only(py::array a) {
+  a.attr("setflags")(py::arg("write") = false);
+  return a;
+}
 
 py::array_t<int64_t> vector_to_numpy(const Eigen::VectorXi& v) {
   py::array_t<int64_t> a(static_cast<py::ssize_t>(v.size()));
@@ -268,47 +362,54 @@ struct TempDir {
   }
 };
 
+// `spec` (a dict) naming, with V and F given, a temporary OFF file of them (shortest round-trip
+// numbers: the same doubles) that lives as long as `temp`; else `spec` as it is.
+py::object with_arrays(py::handle spec, py::handle V, py::handle F, std::unique_ptr<TempDir>& temp) {
+  if (V.is_none() && F.is_none()) return py::reinterpret_borrow<py::object>(spec);
+  Mesh m;
+  m.V = real_matrix(V, "V", 3);
+  m.F = face_matrix(F, m.V.rows());
+  temp = std::make_unique<TempDir>();
+  const fs::path mesh_path = temp->path / "mesh.off";
+  write_mesh(m, mesh_path);
+  py::object spec_obj = spec.attr("copy")();
+  spec_obj["mesh"] = mesh_path.string();
+  return spec_obj;
+}
+
 // ---- Edit ---------------------------------------------------------------------------------------
 
 class PyEdit {
  public:
-  // From a specification (path or dict) with overrides; or, with V and F, from arrays: the mesh
-  // is written to a temporary OFF file (shortest round-trip numbers: the same doubles) that the
-  // specification names, and that lives as long as the edit.
+  // From a specification (path or dict) with overrides; or, with V and F, from arrays (a
+  // temporary mesh file that lives as long as the edit).
   PyEdit(py::handle spec, const py::dict& overrides, py::handle V, py::handle F) {
-    py::object spec_obj = py::reinterpret_borrow<py::object>(spec);
-    if (!V.is_none() || !F.is_none()) {
-      Mesh m;
-      m.V = real_matrix(V, "V", 3);
-      m.F = index_matrix(F, "F", 3);
-      temp_ = std::make_unique<TempDir>();
-      const fs::path mesh_path = temp_->path / "mesh.off";
-      write_mesh(m, mesh_path);
-      spec_obj = spec.attr("copy")();
-      spec_obj["mesh"] = mesh_path.string();
-    }
-    EditSpec es = load_spec(spec_obj, overrides);
-    EditJobOptions options;
-    options.write_outputs = false;
-    options.quiet = true;
-    py::gil_scoped_release release;
-    job_ = std::make_unique<EditJob>(std::move(es), options);
+    module_call([&] {
+      EditSpec es = load_spec(with_arrays(spec, V, F, temp_), overrides);
+      EditJobOptions options;
+      options.write_outputs = false;
+      options.quiet = true;
+      options.info = [](const std::string& line) { log::info("{}", line); };  // to `logging` (model loading)
+      py::gil_scoped_release release;
+      job_ = std::make_unique<EditJob>(std::move(es), options);
+      warn_about_mesh();
+    });
   }
 
   // n iterations (fewer when the spec's `iterations` are reached first); the callback, when
   // given, gets each log line and stops the loop by returning False. Returns the last line.
+  // The callback runs at the user's thread count, outside the module's calls.
   py::object iterate(int64_t n, const py::object& callback) {
     py::object last = py::none();
     for (int64_t i = 0; i < n; ++i) {
-      json line;
-      {
-        py::gil_scoped_release release;
-        std::lock_guard lock(mutex_);
+      const json line = locked([&] {
+        json l;
         if (job_->edit().iteration() < job_->spec().iterations) {
-          job_->step({}, line);
-          lines_.push_back(line);
+          job_->step({}, l);
+          lines_.push_back(l);
         }
-      }
+        return l;
+      });
       if (line.is_null()) break;  // all iterations done
       last = terms_dict(line);
       if (!callback.is_none()) {
@@ -333,101 +434,103 @@ class PyEdit {
     return iterate(iterations ? std::min(*iterations, left) : left, callback);
   }
 
+  // The change is recorded as the job's target_schedule records a server job's (applied before
+  // the next iteration), so the saved specification replays it.
   void set_targets(py::handle T) {
     const std::vector<Eigen::Vector3d> t = target_rows(T, "T");
-    py::gil_scoped_release release;
-    std::lock_guard lock(mutex_);
-    job_->edit().set_targets(t);
+    locked([&] {
+      job_->edit().set_targets(t);
+      const int64_t it = job_->edit().iteration();
+      if (!changes_.empty() && changes_.back().iteration == it) changes_.pop_back();
+      changes_.push_back({it, t});
+    });
   }
 
-  py::array_t<double> vertices() {
-    Eigen::MatrixXd V;
-    {
-      py::gil_scoped_release release;
-      std::lock_guard lock(mutex_);
-      V = job_->edit().vertices();
-    }
-    return to_numpy(V);
-  }
-
-  py::array_t<double> handle_positions() {
-    Eigen::MatrixXd P;
-    {
-      py::gil_scoped_release release;
-      std::lock_guard lock(mutex_);
-      P = job_->edit().handle_positions();
-    }
-    return to_numpy(P);
-  }
-
-  py::dict evaluate() {
-    json line;
-    {
-      py::gil_scoped_release release;
-      std::lock_guard lock(mutex_);
-      line = edit_log_line(job_->edit().evaluate());
-    }
-    return terms_dict(line);
-  }
-
+  py::array_t<double> vertices() { return to_numpy(locked([&] { return job_->edit().vertices(); })); }
+  py::array_t<double> handle_positions() { return to_numpy(locked([&] { return job_->edit().handle_positions(); })); }
+  py::dict evaluate() { return terms_dict(locked([&] { return edit_log_line(job_->edit().evaluate()); })); }
   py::dict summary() {
-    json s;
-    {
-      py::gil_scoped_release release;
-      std::lock_guard lock(mutex_);
-      s = job_->summary(job_->edit().iteration() < job_->spec().iterations);
-    }
-    return terms_dict(s);
+    return terms_dict(locked([&] { return job_->summary(job_->edit().iteration() < job_->spec().iterations); }));
+  }
+
+  // Per face of the whole mesh (m, 3, 3), in the input's face order: the rotations R_f or the
+  // stretches S_f at the current parameters (the identity outside the region), or the face
+  // Jacobians J_f = Vᵀ∇_fᵀ of the current vertices, ∇ of the rest mesh (input frame).
+  py::array_t<double> face_matrices(const std::string& which) {
+    std::vector<double> out;
+    const int64_t m = job_->mesh().num_faces();
+    locked([&] {
+      Edit& edit = job_->edit();
+      out.assign(static_cast<size_t>(m) * 9, 0.0);
+      if (which == "jacobians") {
+        const Mesh& mesh = job_->mesh();
+        const Eigen::MatrixXd GV = gradient_operator(mesh.V, mesh.F) * edit.vertices();  // row 3f + c, column r
+        for (int64_t f = 0; f < m; ++f)
+          for (int r = 0; r < 3; ++r)
+            for (int c = 0; c < 3; ++c) out[static_cast<size_t>(9 * f + 3 * r + c)] = GV(3 * f + c, r);
+        return;
+      }
+      const at::Tensor roi = (which == "rotations" ? edit.face_rotations() : edit.face_stretches())
+                                 .detach().cpu().to(at::kDouble).contiguous();  // [m_roi, 3, 3]
+      for (int64_t f = 0; f < m; ++f)
+        for (int k = 0; k < 3; ++k) out[static_cast<size_t>(9 * f + 4 * k)] = 1.0;
+      const Eigen::VectorXi& to_full = edit.roi().face_to_full;
+      const double* p = roi.data_ptr<double>();
+      for (Eigen::Index i = 0; i < to_full.size(); ++i)
+        std::copy(p + 9 * i, p + 9 * i + 9, out.begin() + 9 * static_cast<ptrdiff_t>(to_full[i]));
+    });
+    py::array_t<double> a({static_cast<py::ssize_t>(m), py::ssize_t{3}, py::ssize_t{3}});
+    std::copy(out.begin(), out.end(), a.mutable_data());
+    return a;
   }
 
   // What `dragd3d edit` writes (job/edit_job.h, edit_outputs.h) for the state reached: the mesh
-  // (the input's format and name), log.jsonl (the lines so far and the final one),
-  // spec.resolved.json, before/after pictures and report.html. Previews and frames are made
-  // while the CLI's loop runs, so there are none.
+  // (the input's format and name), log.jsonl (the lines so far and the final one), the
+  // pictures and report.html, and a spec.resolved.json that reproduces the saved mesh bit for
+  // bit at the same thread count: it names a copy of the input mesh in input/ (an array-built
+  // edit's temporary file goes with the object), its iterations are those done and its
+  // target_schedule has the targets set since (as a server job's saved spec, docs/serve.md).
+  // Previews and frames are made while the CLI's loop runs, so there are none.
   void save(const fs::path& folder, bool renders, bool report) {
-    py::gil_scoped_release release;
-    std::lock_guard lock(mutex_);
-    const fs::path& out = folder;
-    check_output_folder(out);
-    std::error_code ec;
-    fs::create_directories(out, ec);
-    DRAGD3D_CHECK_AS(IoError, !ec, "output = {}: cannot create the folder ({})", out.string(), ec.message());
-    Edit& edit = job_->edit();
-    const bool partial = edit.iteration() < job_->spec().iterations;
-    EditOutputOptions oo;
-    oo.preview_every = 0;
-    oo.frame_every = 0;
-    oo.renders = renders;
-    oo.report = report;
-    oo.quiet = true;
-    EditOutputs outputs(out, job_->mesh(), job_->spec(), job_->resolved(), edit, oo);
-    for (const json& line : lines_) outputs.on_iteration(edit, line);
-    const json summary = job_->summary(partial);
-    std::string log;
-    for (const json& line : lines_) log += line.dump() + "\n";
-    log += summary.dump() + "\n";
-    Mesh result = job_->mesh();
-    result.V = edit.vertices();
-    write_mesh(result, out / job_->mesh().source_path.filename());
-    write_text_atomic(out / "spec.resolved.json", job_->resolved_json().dump(1) + "\n");
-    outputs.finish(edit, result, summary, job_->resolved_json(), partial);
-    write_text_atomic(out / "log.jsonl", log);
+    locked([&] {
+      const fs::path& out = folder;
+      check_output_folder(out);
+      std::error_code ec;
+      fs::create_directories(out / "input", ec);
+      DRAGD3D_CHECK_AS(IoError, !ec, "output = {}: cannot create the folder ({})", out.string(), ec.message());
+      Edit& edit = job_->edit();
+      const bool partial = edit.iteration() < job_->spec().iterations;
+      EditOutputOptions oo;
+      oo.preview_every = 0;
+      oo.frame_every = 0;
+      oo.renders = renders;
+      oo.report = report;
+      oo.quiet = true;
+      const json spec = replay_spec();
+      EditOutputs outputs(out, job_->mesh(), job_->spec(), job_->resolved(), edit, oo);
+      for (const json& line : lines_) outputs.on_iteration(edit, line);
+      const json summary = job_->summary(partial);
+      std::string log;
+      for (const json& line : lines_) log += line.dump() + "\n";
+      log += summary.dump() + "\n";
+      const fs::path name = job_->mesh().source_path.filename();
+      write_mesh(job_->mesh(), out / "input" / name);
+      Mesh result = job_->mesh();
+      result.V = edit.vertices();
+      write_mesh(result, out / name);
+      write_text_atomic(out / "spec.resolved.json", spec.dump(1) + "\n");
+      outputs.finish(edit, result, summary, spec, partial);
+      write_text_atomic(out / "log.jsonl", log);
+    });
   }
 
   int64_t iteration() {
-    py::gil_scoped_release release;
-    std::lock_guard lock(mutex_);
-    return job_->edit().iteration();
+    return locked([&] { return job_->edit().iteration(); });
   }
   int64_t iterations() const { return job_->spec().iterations; }
-  py::object resolved_spec() const { return to_python(job_->resolved_json()); }
+  py::object resolved_spec() { return to_python(locked([&] { return replay_spec(false); })); }
   py::list log() {
-    std::vector<json> lines;
-    {
-      py::gil_scoped_release release;
-      std::lock_guard lock(mutex_);
-      lines = lines_;
-    }
+    const std::vector<json> lines = locked([&] { return lines_; });
     py::list l;
     for (const json& line : lines) l.append(to_python(line));
     return l;
@@ -440,15 +543,81 @@ class PyEdit {
   }
   const Mesh& mesh() const { return job_->mesh(); }
   int flipped_faces() {
-    py::gil_scoped_release release;
-    std::lock_guard lock(mutex_);
-    return job_->edit().flipped_faces();
+    return locked([&] { return job_->edit().flipped_faces(); });
   }
 
  private:
+  // What the edit accepts but a user would want to know (docs/python.md "Warnings").
+  void warn_about_mesh() const {
+    const Mesh& mesh = job_->mesh();
+    const std::vector<int> loose = unreferenced_vertices(mesh.F, mesh.num_vertices());
+    if (!loose.empty() && !job_->spec().normalisation)
+      log::warn("mesh: {} vertices are in no face (V[{}] first); the normalisation (the bounding box of every vertex) "
+                "counts them, so they change the edit: drop them, or give normalisation=", loose.size(), loose[0]);
+    const std::vector<std::array<int, 2>> fins = non_manifold_edges(mesh.F);
+    if (!fins.empty())
+      log::warn("mesh: {} edges have three or more faces (the edge {}-{} first); the regulariser's neighbours and the "
+                "boundary are those of a manifold mesh there", fins.size(), fins[0][0], fins[0][1]);
+    if (job_->spec().boundary != BoundaryMode::Hard) return;
+    const SubMesh& roi = job_->edit().roi();
+    const std::vector<SurfaceHandle>& handles = job_->resolved().settings.handles;
+    for (size_t k = 0; k < handles.size(); ++k) {
+      bool fixed = true;  // every corner the handle's point depends on is a (fixed) boundary vertex
+      for (int c = 0; c < 3; ++c)
+        if (handles[k].barycentric[c] != 0)
+          fixed = fixed && std::binary_search(roi.boundary_vertices.begin(), roi.boundary_vertices.end(),
+                                              roi.vertex_from_full[mesh.F(handles[k].face, c)]);
+      if (fixed)
+        log::warn("boundary \"hard\": handle {} lies on the region's boundary, which stays where it is, so it cannot "
+                  "move towards its target; grow the region around it or use boundary \"soft\"", k);
+    }
+  }
+
+  // `fn` as a call of the module (its threads, its messages) without the GIL, holding the lock.
+  template <class Fn>
+  auto locked(Fn&& fn) -> decltype(fn()) {
+    return module_call([&]() -> decltype(fn()) {
+      py::gil_scoped_release release;
+      std::lock_guard lock(mutex_);
+      return fn();
+    });
+  }
+
+  // The resolved specification of the state reached (`for_save`: the mesh as input/NAME and no
+  // output folder, see save): its iterations are those done (the spec's own while none are), its
+  // target_schedule the spec's merged with the targets set from Python (where both change them
+  // at one iteration, the spec's win, as step() applies them after set_targets). An entry at the
+  // iterations done is never applied: it carries the current targets for a run that goes on.
+  json replay_spec(bool for_save = true) const {
+    json j = job_->resolved_json();
+    const int64_t done = job_->edit().iteration();
+    std::vector<TargetChange> schedule = job_->spec().target_schedule;
+    for (const TargetChange& c : changes_)
+      if (std::none_of(schedule.begin(), schedule.end(), [&](const TargetChange& s) { return s.iteration == c.iteration; }))
+        schedule.push_back(c);
+    std::sort(schedule.begin(), schedule.end(),
+              [](const TargetChange& a, const TargetChange& b) { return a.iteration < b.iteration; });
+    if (done > 0) j["iterations"] = done;
+    if (!schedule.empty()) {
+      json ts = json::array();
+      for (const TargetChange& c : schedule) {
+        json t = json::array();
+        for (const Eigen::Vector3d& p : c.targets) t.push_back({p[0], p[1], p[2]});
+        ts.push_back({{"iteration", c.iteration}, {"targets", t}});
+      }
+      j["target_schedule"] = ts;
+    }
+    if (for_save) {
+      j["mesh"] = (fs::path("input") / job_->mesh().source_path.filename()).string();
+      j.erase("output");
+    }
+    return j;
+  }
+
   std::unique_ptr<TempDir> temp_;  // destroyed after job_ (declared first)
   std::unique_ptr<EditJob> job_;
   std::vector<json> lines_;
+  std::vector<TargetChange> changes_;  // set_targets: before which iteration, the targets
   std::mutex mutex_;  // a step (without the GIL) against another thread's calls
 };
 
@@ -456,18 +625,9 @@ class PyEdit {
 
 py::array_t<double> arap(py::handle spec, const py::dict& overrides, py::handle V, py::handle F,
                          const std::string& method, int iterations, double tolerance) {
+  return module_call([&] {
   std::unique_ptr<TempDir> temp;
-  py::object spec_obj = py::reinterpret_borrow<py::object>(spec);
-  if (!V.is_none() || !F.is_none()) {
-    Mesh m;
-    m.V = real_matrix(V, "V", 3);
-    m.F = index_matrix(F, "F", 3);
-    temp = std::make_unique<TempDir>();
-    write_mesh(m, temp->path / "mesh.off");
-    spec_obj = spec.attr("copy")();
-    spec_obj["mesh"] = (temp->path / "mesh.off").string();
-  }
-  const EditSpec es = load_spec(spec_obj, overrides);
+  const EditSpec es = load_spec(with_arrays(spec, V, F, temp), overrides);
   DRAGD3D_CHECK(method == "sre_arap" || method == "arap", "method = \"{}\": expected sre_arap or arap", method);
   DRAGD3D_CHECK(iterations > 0, "iterations = {} must be > 0", iterations);
   DRAGD3D_CHECK(std::isfinite(tolerance) && tolerance >= 0, "tolerance must be finite and >= 0");
@@ -483,12 +643,14 @@ py::array_t<double> arap(py::handle spec, const py::dict& overrides, py::handle 
     out = run_arap_job(mesh, resolved, es.name, opt).vertices;
   }
   return to_numpy(out);
+  });
 }
 
 py::object metrics(py::handle rest, py::handle result, py::handle F, py::handle spec, bool self_intersections) {
+  return module_call([&] {
   Mesh input;
   input.V = real_matrix(rest, "rest", 3);
-  input.F = index_matrix(F, "F", 3);
+  input.F = face_matrix(F, input.V.rows(), "rest");
   const Eigen::MatrixXd V1 = real_matrix(result, "result", 3);
   DRAGD3D_CHECK(V1.rows() == input.V.rows(), "result: {} vertices, but rest has {}: a result must keep its input's vertices",
                 V1.rows(), input.V.rows());
@@ -507,6 +669,41 @@ py::object metrics(py::handle rest, py::handle result, py::handle F, py::handle 
   }
   j["spec"] = spec_name.empty() ? json(nullptr) : json(spec_name);
   return to_python(j);
+  });
+}
+
+// ---- operators ----------------------------------------------------------------------------------
+
+// A sparse matrix as the (data, indices, indptr, shape) of scipy.sparse.csr_matrix.
+py::tuple csr_parts(const SparseMatrixd& M) {
+  Eigen::SparseMatrix<double, Eigen::RowMajor> R = M;
+  R.makeCompressed();
+  py::array_t<double> data(R.nonZeros());
+  py::array_t<int64_t> indices(R.nonZeros()), indptr(R.rows() + 1);
+  std::copy(R.valuePtr(), R.valuePtr() + R.nonZeros(), data.mutable_data());
+  std::copy(R.innerIndexPtr(), R.innerIndexPtr() + R.nonZeros(), indices.mutable_data());
+  std::copy(R.outerIndexPtr(), R.outerIndexPtr() + R.rows() + 1, indptr.mutable_data());
+  return py::make_tuple(data, indices, indptr, py::make_tuple(R.rows(), R.cols()));
+}
+
+// ∇ (3m×n), A (3m×3m diagonal) and L = ∇ᵀA∇ (n×n) of geometry/operators.h, as CSR parts.
+py::tuple operators(py::handle V, py::handle F) {
+  return module_call([&] {
+    const Eigen::MatrixXd Vm = real_matrix(V, "V", 3);
+    const Eigen::MatrixXi Fm = face_matrix(F, Vm.rows());
+    SparseMatrixd G, A, L;
+    {
+      py::gil_scoped_release release;
+      G = gradient_operator(Vm, Fm);
+      const Eigen::VectorXd a = mass_matrix_diagonal(Vm, Fm);
+      A.resize(a.size(), a.size());
+      std::vector<Eigen::Triplet<double>> t;
+      for (Eigen::Index i = 0; i < a.size(); ++i) t.emplace_back(i, i, a[i]);
+      A.setFromTriplets(t.begin(), t.end());
+      L = cotangent_laplacian(Vm, Fm);
+    }
+    return py::make_tuple(csr_parts(G), csr_parts(A), csr_parts(L));
+  });
 }
 
 // ---- meshes -------------------------------------------------------------------------------------
@@ -588,39 +785,52 @@ PYBIND11_MODULE(_dragd3d, m) {
     }
   });
 
-  // The CLI's thread set-up (DRAGD3D_THREADS or the machine's cores; adaptive unless fixed).
-  configure_threads();
-  log::set_verbosity(0);
+  // The library's log lines go to Python: warnings to `warnings` (filterable, -W error), the rest
+  // to `logging` (deliver_messages, after each call), not to the process's stdout.
+  Messages& msg = messages();
+  msg.category = make_exception(m, "DragD3DWarning", builtins.attr("UserWarning"),
+                                "What dragd3d warns about (docs/python.md \"Warnings\"); filter it with the warnings module.");
+  msg.logger = py::module_::import("logging").attr("getLogger")("dragd3d");
+  spdlog::set_default_logger(std::make_shared<spdlog::logger>("dragd3d", msg.sink));
+  spdlog::set_level(spdlog::level::warn);
 
-  m.def("_set_verbosity", &log::set_verbosity, py::arg("level"),
-        "Library log level: 0 warnings only (the module's default), 1 info, 2 debug.");
-  m.def("_threads", [] { return at::get_num_threads(); }, "LibTorch's CPU thread count.");
+  // The CLI's thread count (DRAGD3D_THREADS or the machine's cores; adaptive unless fixed), for
+  // the module's own calls only (ThreadScope): torch's count stays as the user has it.
+  g_threads = thread_count();
+  enable_adaptive_threads([] { return g_threads.load(); }, [](int n) {
+    g_threads = n;
+    omp_set_num_threads(n);  // the thread in adapt_threads() is inside a ThreadScope
+  });
+
+  m.def("_threads", [] { return g_threads.load(); }, "The thread count of the module's own calls (Edit, arap, metrics).");
   m.attr("_openmp_spin_count") = detail::kOpenmpSpinCount;
 
   py::class_<Mesh>(m, "Mesh", R"doc(A triangle mesh with what its file carries, in the file's vertex order.
 
-Attributes are NumPy copies: V (n, 3) float64 positions, F (m, 3) int64 triangles (0-based,
+Attributes are read-only NumPy copies (assign a whole new array to change V or F): V (n, 3) float64 positions, F (m, 3) int64 triangles (0-based,
 counter-clockwise = outward), UV (t, 2) float64 texture coordinates with FUV (m, 3) int64 corner
 indices, N (k, 3) float64 normals with FN (m, 3), C (n, 3) vertex colours in [0, 1],
 face_material / face_group (m,) int64 (-1 = none) into materials (list of dicts) / groups
 (list of str), source_path and format. Empty arrays where the file has none. Assigning V or F
-replaces them; write_mesh writes everything back.)doc")
+replaces them; write_mesh writes everything back. `V, F = mesh` unpacks the two arrays.)doc")
       .def(py::init([](py::handle V, py::handle F) {
              Mesh mesh;
              mesh.V = real_matrix(V, "V", 3);
-             mesh.F = index_matrix(F, "F", 3);
+             mesh.F = face_matrix(F, mesh.V.rows());
              return mesh;
            }),
            py::arg("V"), py::arg("F"), "A mesh of positions V (n, 3) and triangles F (m, 3) only.")
-      .def_property("V", [](const Mesh& s) { return to_numpy(s.V); },
+      .def("__iter__", [](const Mesh& s) { return py::iter(py::make_tuple(read_only(to_numpy(s.V)), read_only(to_numpy(s.F)))); },
+           "V, F = mesh: the positions and the triangles")
+      .def_property("V", [](const Mesh& s) { return read_only(to_numpy(s.V)); },
                     [](Mesh& s, py::handle V) { s.V = real_matrix(V, "V", 3); }, "(n, 3) float64 positions")
-      .def_property("F", [](const Mesh& s) { return to_numpy(s.F); },
-                    [](Mesh& s, py::handle F) { s.F = index_matrix(F, "F", 3); }, "(m, 3) int64 triangles")
-      .def_property_readonly("UV", [](const Mesh& s) { return to_numpy(s.UV); }, "(t, 2) float64 texture coordinates")
-      .def_property_readonly("FUV", [](const Mesh& s) { return to_numpy(s.FUV); }, "(m, 3) int64 indices into UV")
-      .def_property_readonly("N", [](const Mesh& s) { return to_numpy(s.N); }, "(k, 3) float64 normals")
-      .def_property_readonly("FN", [](const Mesh& s) { return to_numpy(s.FN); }, "(m, 3) int64 indices into N")
-      .def_property_readonly("C", [](const Mesh& s) { return to_numpy(s.C); }, "(n, 3) float64 vertex colours")
+      .def_property("F", [](const Mesh& s) { return read_only(to_numpy(s.F)); },
+                    [](Mesh& s, py::handle F) { s.F = face_matrix(F, s.V.rows()); }, "(m, 3) int64 triangles")
+      .def_property_readonly("UV", [](const Mesh& s) { return read_only(to_numpy(s.UV)); }, "(t, 2) float64 texture coordinates")
+      .def_property_readonly("FUV", [](const Mesh& s) { return read_only(to_numpy(s.FUV)); }, "(m, 3) int64 indices into UV")
+      .def_property_readonly("N", [](const Mesh& s) { return read_only(to_numpy(s.N)); }, "(k, 3) float64 normals")
+      .def_property_readonly("FN", [](const Mesh& s) { return read_only(to_numpy(s.FN)); }, "(m, 3) int64 indices into N")
+      .def_property_readonly("C", [](const Mesh& s) { return read_only(to_numpy(s.C)); }, "(n, 3) float64 vertex colours")
       .def_property_readonly("face_material", [](const Mesh& s) { return vector_to_numpy(s.face_material); },
                              "(m,) int64 index into materials, -1 = none (empty: no materials)")
       .def_property_readonly("face_group", [](const Mesh& s) { return vector_to_numpy(s.face_group); },
@@ -642,24 +852,24 @@ replaces them; write_mesh writes everything back.)doc")
                            s.has_uvs() ? ", UVs" : "", s.materials.empty() ? "" : fmt::format(", {} materials", s.materials.size()));
       });
 
-  m.def("read_mesh", [](const fs::path& path) {
-        py::gil_scoped_release release;
-        return read_mesh(path);
-      }, py::arg("path"),
-      "read_mesh(path) -> Mesh: reads .obj (+ .mtl), .ply, .off, .gltf or .glb.\n\nRaises IoError naming the file.");
-  m.def("write_mesh", [](const fs::path& path, const Mesh& mesh, py::handle V) {
-        Mesh out = mesh;
-        if (!V.is_none()) {
-          out.V = real_matrix(V, "V", 3);
-          DRAGD3D_CHECK(out.V.rows() == mesh.V.rows(), "V: {} rows, but the mesh has {} vertices", out.V.rows(),
-                        mesh.V.rows());
-        }
-        py::gil_scoped_release release;
-        write_mesh(out, path);
-      }, py::arg("path"), py::arg("mesh"), py::arg("V") = py::none(),
-      "write_mesh(path, mesh, V=None): writes mesh (with positions V (n, 3) when given) in the format\n"
-      "path's extension names, atomically (a temporary file renamed); never overwrites the mesh's own\n"
-      "source file. Raises IoError, InvalidInput.");
+  m.def("_read_mesh", [](const fs::path& path) {
+        return module_call([&] {
+          py::gil_scoped_release release;
+          return read_mesh(path);
+        });
+      }, py::arg("path"), "The native read_mesh (use dragd3d.read_mesh).");
+  m.def("_write_mesh", [](const fs::path& path, const Mesh& mesh, py::handle V) {
+        module_call([&] {
+          Mesh out = mesh;
+          if (!V.is_none()) {
+            out.V = real_matrix(V, "V", 3);
+            DRAGD3D_CHECK(out.V.rows() == mesh.V.rows(), "V: {} rows, but the mesh has {} vertices", out.V.rows(),
+                          mesh.V.rows());
+          }
+          py::gil_scoped_release release;
+          write_mesh(out, path);
+        });
+      }, py::arg("path"), py::arg("mesh"), py::arg("V") = py::none(), "The native write_mesh (use dragd3d.write_mesh).");
 
   py::class_<Camera>(m, "Camera", R"doc(A perspective camera looking at the origin (DESIGN §1.6): eye =
 distance·(cos e·sin a, sin e, cos e·cos a), angles in degrees, the vertical field of view fov_deg,
@@ -727,10 +937,12 @@ distances in the normalised frame, up (0, -1, 0), image row 0 at the top.)doc")
            "(a log.jsonl line)")
       .def("summary", &PyEdit::summary, "summary() -> dict: log.jsonl's final line for the state reached (losses, "
            "handle error, flipped and region faces, partial)")
-      .def("save", &PyEdit::save, py::arg("folder"), py::arg("renders") = true, py::arg("report") = true);
+      .def("save", &PyEdit::save, py::arg("folder"), py::arg("renders") = true, py::arg("report") = true)
+      .def("_face_matrices", &PyEdit::face_matrices, py::arg("which"));
 
   m.def("_arap", &arap, py::arg("spec"), py::arg("overrides"), py::arg("V"), py::arg("F"), py::arg("method"),
         py::arg("iterations"), py::arg("tolerance"));
+  m.def("_operators", &operators, py::arg("V"), py::arg("F"), "The native operators (use dragd3d.operators).");
   m.def("_metrics", &metrics, py::arg("rest"), py::arg("result"), py::arg("F"), py::arg("spec"),
         py::arg("self_intersections"));
 

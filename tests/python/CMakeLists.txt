@@ -16,6 +16,9 @@ foreach(_t IN LISTS _py_tests)
   add_test(NAME python.${_name}
     COMMAND ${DRAGD3D_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider ${_t}
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  # GOMP_SPINCOUNT: the CLI's wait policy at the tests' fixed count (pytest imports numpy first).
   set_tests_properties(python.${_name} PROPERTIES LABELS python TIMEOUT 900 ENVIRONMENT
-    "PYTHONPATH=${PROJECT_BINARY_DIR}/python;DRAGD3D_THREADS=${DRAGD3D_TEST_THREADS};DRAGD3D_BINARY=$<TARGET_FILE:dragd3d>;DRAGD3D_DATA_DIR=${DRAGD3D_DATA_DIR};DRAGD3D_SOURCE_DIR=${PROJECT_SOURCE_DIR};DRAGD3D_SHARED_DIR=${DRAGD3D_SHARED_DIR}")
+    "PYTHONPATH=${PROJECT_BINARY_DIR}/python;DRAGD3D_THREADS=${DRAGD3D_TEST_THREADS};GOMP_SPINCOUNT=${DRAGD3D_OPENMP_SPIN_COUNT};DRAGD3D_BINARY=$<TARGET_FILE:dragd3d>;DRAGD3D_DATA_DIR=${DRAGD3D_DATA_DIR};DRAGD3D_SOURCE_DIR=${PROJECT_SOURCE_DIR};DRAGD3D_BUILD_DIR=${PROJECT_BINARY_DIR};DRAGD3D_SHARED_DIR=${DRAGD3D_SHARED_DIR}")
 endforeach()
+# pip builds the module once more, in build-pip/ (through ccache: mostly cache hits of this build).
+set_tests_properties(python.install PROPERTIES TIMEOUT 2400)
