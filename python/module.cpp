@@ -589,24 +589,15 @@ class PyEdit {
   // at one iteration, the spec's win, as step() applies them after set_targets). An entry at the
   // iterations done is never applied: it carries the current targets for a run that goes on.
   json replay_spec(bool for_save = true) const {
-    json j = job_->resolved_json();
-    const int64_t done = job_->edit().iteration();
-    std::vector<TargetChange> schedule = job_->spec().target_schedule;
+    EditSpec spec = job_->spec();
     for (const TargetChange& c : changes_)
-      if (std::none_of(schedule.begin(), schedule.end(), [&](const TargetChange& s) { return s.iteration == c.iteration; }))
-        schedule.push_back(c);
-    std::sort(schedule.begin(), schedule.end(),
+      if (std::none_of(spec.target_schedule.begin(), spec.target_schedule.end(),
+                       [&](const TargetChange& s) { return s.iteration == c.iteration; }))
+        spec.target_schedule.push_back(c);
+    std::sort(spec.target_schedule.begin(), spec.target_schedule.end(),
               [](const TargetChange& a, const TargetChange& b) { return a.iteration < b.iteration; });
-    if (done > 0) j["iterations"] = done;
-    if (!schedule.empty()) {
-      json ts = json::array();
-      for (const TargetChange& c : schedule) {
-        json t = json::array();
-        for (const Eigen::Vector3d& p : c.targets) t.push_back({p[0], p[1], p[2]});
-        ts.push_back({{"iteration", c.iteration}, {"targets", t}});
-      }
-      j["target_schedule"] = ts;
-    }
+    if (const int64_t done = job_->edit().iteration(); done > 0) spec.iterations = static_cast<int>(done);
+    json j = resolved_spec_json(spec, job_->resolved());
     if (for_save) {
       j["mesh"] = (fs::path("input") / job_->mesh().source_path.filename()).string();
       j.erase("output");

@@ -183,8 +183,7 @@ def _indices(sel, name, size, what):
                            f"got {a.dtype} array of shape {a.shape}")
     if a.dtype == bool:
         if a.shape[0] != size:
-            raise InvalidInput(f"{name}: a boolean mask must have one entry per {one}: shape ({size},), "
-                               f"got ({a.shape[0]},)")
+            raise InvalidInput(f"{name}: a boolean {one} mask must have shape ({size},), got ({a.shape[0]},)")
         return np.flatnonzero(a).astype(np.int64)
     if a.size and a.dtype.kind not in "iu":
         raise InvalidInput(f"{name}: expected integer {one} indices or a boolean mask ({size},), got a "

@@ -58,7 +58,7 @@ def test_out_of_range_and_wrong_length_masks_name_the_argument():
     V, F = grid()
     with pytest.raises(dragd3d.InvalidInput, match=r"fixed\[1\] = 30 is out of range \(the mesh has 30 vertices\)"):
         dt.PoissonSolver(V, F, boundary="hard", fixed=[0, 30])
-    with pytest.raises(dragd3d.InvalidInput, match=r"fixed: a boolean mask must have one entry per vertex: shape \(30,\)"):
+    with pytest.raises(dragd3d.InvalidInput, match=r"fixed: a boolean vertex mask must have shape \(30,\), got \(29,\)"):
         dt.PoissonSolver(V, F, boundary="hard", fixed=np.ones(29, dtype=bool))
     with pytest.raises(dragd3d.InvalidInput, match=r"boundary=\"hard\" needs fixed="):
         dt.PoissonSolver(V, F, boundary="hard")

@@ -86,9 +86,13 @@ def test_write_mesh_never_overwrites_its_source(box):
 
 
 def test_failed_write_leaves_nothing(tmp_path):
-    m = dragd3d.Mesh(np.zeros((3, 3)), np.array([[0, 1, 5]]))  # index out of range
+    with pytest.raises(dragd3d.InvalidInput, match=r"F\[0, 2\] = 5 is out of range \(V has 3 vertices\)"):
+        dragd3d.Mesh(np.zeros((3, 3)), np.array([[0, 1, 5]]))  # refused where it comes in
     with pytest.raises(dragd3d.InvalidInput):
-        dragd3d.write_mesh(tmp_path / "bad.off", m)
+        dragd3d.write_mesh(tmp_path / "bad.off", np.zeros((3, 3)), np.array([[0, 1, 3]]))
+    m = dragd3d.Mesh(np.eye(3), np.array([[0, 1, 2]]))
+    with pytest.raises(dragd3d.InvalidInput):
+        dragd3d.write_mesh(tmp_path / "bad.off", m, V=np.zeros((2, 3)))
     assert os.listdir(tmp_path) == []
     with pytest.raises(dragd3d.IoError):
         dragd3d.write_mesh(tmp_path / "no" / "such" / "folder" / "x.off", dragd3d.Mesh(np.eye(3), np.array([[0, 1, 2]])))
