@@ -558,9 +558,15 @@ class PyEdit {
     if (!fins.empty())
       log::warn("mesh: {} edges have three or more faces (the edge {}-{} first); the regulariser's neighbours and the "
                 "boundary are those of a manifold mesh there", fins.size(), fins[0][0], fins[0][1]);
+    const std::vector<SurfaceHandle>& handles = job_->resolved().settings.handles;
+    for (size_t k = 0; k < handles.size(); ++k)
+      for (size_t l = 0; l < k; ++l)
+        if (handles[k].face == handles[l].face && handles[k].barycentric == handles[l].barycentric &&
+            handles[k].target != handles[l].target)
+          log::warn("handles {} and {} are the same surface point with different targets: the edit pulls it to the "
+                    "mean of the two", l, k);
     if (job_->spec().boundary != BoundaryMode::Hard) return;
     const SubMesh& roi = job_->edit().roi();
-    const std::vector<SurfaceHandle>& handles = job_->resolved().settings.handles;
     for (size_t k = 0; k < handles.size(); ++k) {
       bool fixed = true;  // every corner the handle's point depends on is a (fixed) boundary vertex
       for (int c = 0; c < 3; ++c)

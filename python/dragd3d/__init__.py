@@ -43,8 +43,8 @@ def _libgomp_loaded():
 def _bounded_spin():
     """The CLI's OpenMP wait policy at a fixed thread count (core/threads.h): libgomp's threads
     spin a bounded GOMP_SPINCOUNT before they block; a spinning pool on a core that another
-    process keeps busy stalls every parallel region (Edit.step on 20k faces ran 7-13x slower,
-    BENCHMARKS.md "Python module"). libgomp reads it once, when it is loaded: when something
+    process keeps busy stalls every parallel region (Edit.step on 20k faces ran 4.7x slower under
+    load, BENCHMARKS.md "Python module: import order"). libgomp reads it once, when it is loaded: when something
     loaded it before dragd3d (numpy with Debian's OpenMP OpenBLAS, torch), it is too late, and
     the import warns with the fix (returns False)."""
     if not _fixed_thread_count():

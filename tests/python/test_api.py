@@ -142,3 +142,20 @@ def test_stubs_pass_mypy_strict_on_the_docs_snippets(tmp_path):
                         "--follow-imports", "silent", "--ignore-missing-imports", str(tmp_path / "snippets.py")],
                        capture_output=True, text=True, env={**os.environ, "MYPYPATH": str(package)})
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_the_soft_modes_subgradient_at_ties_is_what_the_docs_say():
+    # A symmetric grid at its rest pose: the bounding box of the re-centring has ties, so the
+    # soft solve's gradient is a subgradient there (gradcheck fails) and exact away from them.
+    V, F = grid(4, 4, z_wave=0.0)
+    s = dt.PoissonSolver(V, F)
+    J0 = s.rest_jacobians()
+    rest = J0.clone().requires_grad_(True)
+    assert not torch.autograd.gradcheck(s.solve, (rest,), raise_exception=False, eps=1e-6, atol=1e-5)
+    away = (J0 + 0.05 * torch.randn(J0.shape, dtype=torch.float64, generator=torch.Generator().manual_seed(1)))
+    assert torch.autograd.gradcheck(s.solve, (away.requires_grad_(True),), eps=1e-6, atol=1e-5)
+    hard = dt.PoissonSolver(V, F, boundary="hard", fixed=[0])
+    assert torch.autograd.gradcheck(hard.solve, (rest,), eps=1e-6, atol=1e-5)
+    assert "subgradient" in inspect.getdoc(dt.PoissonSolver.solve)
+    docs = (SOURCE_DIR / "docs" / "python.md").read_text()
+    assert "subgradient" in docs and "fixed=None" in docs

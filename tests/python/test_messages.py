@@ -53,7 +53,7 @@ def test_read_mesh_warning(tmp_path, capfd):
 def test_adaptive_threads_lines_go_to_logging(tmp_path):
     # Another process keeps a core busy; with adaptive threads (DRAGD3D_THREADS unset) the module
     # says it uses fewer threads, through logging.
-    if (os.cpu_count() or 1) < 2:
+    if len(os.sched_getaffinity(0)) < 2:
         pytest.skip("adaptive threads need 2 or more cores")
     script = (
         "import logging, sys, time\n"
@@ -106,10 +106,14 @@ def test_poisson_solver_singular_meshes_say_what_to_do():
     dt.PoissonSolver(V2, F2, boundary="hard", fixed=[0, 30])  # each component fixed: fine
 
 
-def test_duplicate_handles_with_different_targets_are_refused():
+def test_duplicate_handles_with_different_targets_are_refused_or_warned_about():
     V, F = grid()
     with pytest.raises(dragd3d.InvalidInput, match=r"handles\[1\] = 8 is also handles\[0\], with another target"):
         dragd3d.Edit(V, F, handles=[8, 8], targets=[V[8] + 0.1, V[8] - 0.1], prior="none")
+    # The spec's forms are the CLI's, which accepts them: a warning.
+    with pytest.warns(dragd3d.DragD3DWarning, match=r"handles 0 and 1 are the same surface point with different targets"):
+        dragd3d.Edit(V, F, handles=[{"vertex": 8, "offset": [0, 0, 0.1]}, {"vertex": 8, "offset": [0, 0, -0.1]}],
+                     prior="none")
 
 
 def test_the_default_prior_says_how_to_go_geometry_only(monkeypatch):
