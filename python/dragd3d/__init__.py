@@ -195,11 +195,6 @@ def _indices(sel, name, size, what):
     return a
 
 
-def _is_array(x):
-    return hasattr(x, "__array__") or hasattr(x, "detach") or (
-        isinstance(x, (list, tuple)) and len(x) > 0 and not isinstance(x[0], dict))
-
-
 def _faces_selection(sel, name, num_faces):
     """A region / rigid argument as the spec's JSON form: None, "all", a dict of the spec's
     forms, or face indices or a boolean face mask (m,)."""

@@ -1,11 +1,9 @@
 """The library's warnings reach Python's `warnings` (category dragd3d.DragD3DWarning: filterable,
 -W error raises) and its other lines `logging` ("dragd3d"), never the process's stdout; messages
 name the argument and the index, not an internal step (issue 39, rows 5-7)."""
-import logging
 import os
 import subprocess
 import sys
-import time
 import warnings
 
 import numpy as np
