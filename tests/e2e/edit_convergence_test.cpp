@@ -57,7 +57,7 @@ bool have_elephant() { return fs::exists(test::source_dir() / "data" / "cgal" / 
 
 TEST(EditConvergence, AdanOptimiserGivesTheReleasedDynamics) {
   if (!have_elephant()) GTEST_SKIP() << "skipped: data/cgal/meshes/elephant.off missing (scripts/setup.sh --deps-only)";
-  const std::vector<json> log = run_elephant("adan", {{"optimiser", "adan"}});
+  const std::vector<json> log = run_elephant("adan", {{"optimiser", "adan"}, {"fold_guard", false}});
   ASSERT_EQ(log.size(), kIterations + 1u);
   // Logged by dragd3d before the option (commit b6cf274, examples/elephant_trunk.json --iterations 400).
   const std::vector<std::pair<int, double>> golden = {
@@ -74,12 +74,34 @@ TEST(EditConvergence, AdanOptimiserGivesTheReleasedDynamics) {
   EXPECT_GT(m, 0.5);  // the limit cycle: L_bd alternates between two values
 }
 
+// The paper's settings (`--optimiser adan --no-fold-guard`) on the paper's chair: the losses
+// dragd3d logged before the fold guard existed (84584b2, `dragd3d edit chair/edit.json --prior
+// none --optimiser adan`), to 1e-9 relative, and the same final handle error.
+TEST(EditConvergence, ThePapersSettingsReproduceTheChairAsBeforeTheFoldGuard) {
+  const fs::path spec = test::shared_dir().empty() ? fs::path() : test::shared_dir() / "cases/chair/edit.json";
+  DRAGD3D_REQUIRE_DATA(spec, "the chair case");
+  const fs::path dir = test::temp_dir("edit-convergence-chair");
+  const auto r = edit(quote(spec) + " --prior none --optimiser adan --no-fold-guard --no-renders --no-report --quiet --out " +
+                      quote(dir / "out"));
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const std::vector<json> log = read_log(dir / "out" / "log.jsonl");
+  ASSERT_EQ(log.size(), 2001u);
+  const std::vector<std::pair<int, double>> golden = {
+      {0, 3.3792125545161387},     {1, 5.193125280425816},     {2, 3.9838873086198174},
+      {100, 0.20543620339664484},  {1000, 0.03439222585514923}, {1999, 0.021449328553176356},
+      {2000, 0.021867563764263877},
+  };
+  for (const auto& [k, loss] : golden)
+    EXPECT_NEAR(log[k]["loss"].get<double>(), loss, 1e-9 * loss) << "iteration " << k;
+  EXPECT_NEAR(log[2000]["max_handle_error_pct"].get<double>(), 0.014840827960305095, 1e-9);
+}
+
 TEST(EditConvergence, DefaultConvergesWhereTheReleasedDynamicsCycle) {
   if (!have_elephant()) GTEST_SKIP() << "skipped: data/cgal/meshes/elephant.off missing (scripts/setup.sh --deps-only)";
   // The example as it runs (2000 iterations), the measure and its "no worse".
   constexpr int kExample = 2000;
   const std::vector<json> def = run_elephant("default", json::object(), kExample);
-  const std::vector<json> adan = run_elephant("adan-ref", {{"optimiser", "adan"}}, kExample);
+  const std::vector<json> adan = run_elephant("adan-ref", {{"optimiser", "adan"}, {"fold_guard", false}}, kExample);
   ASSERT_EQ(def.size(), kExample + 1u);
   ASSERT_EQ(adan.size(), kExample + 1u);
   const double m = median_relative_change(def);

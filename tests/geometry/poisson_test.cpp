@@ -258,16 +258,56 @@ TEST(Poisson, PortableAndAvx2FaceLoopsAgree) {
   }
 }
 
-TEST(Poisson, SeveralComponentsIsAnExplainedSolverError) {
-  Eigen::MatrixXd V(6, 3);
-  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 5, 0, 0, 6, 0, 0, 5, 1, 0;
-  Eigen::MatrixXi F(2, 3);
-  F << 0, 1, 2, 3, 4, 5;
-  try {
-    PoissonSolver solver(V, F);
-    FAIL() << "no throw";
-  } catch (const SolverError& e) {
-    EXPECT_NE(std::string(e.what()).find("2 connected components"), std::string::npos) << e.what();
+// Two components, each with its own translation (issue 35): the rest Jacobians solve back to
+// the rest positions exactly as one component does; a Jacobian stack that translates nothing but
+// scales component 1 by 2 keeps component 0 and re-centres component 1 on its own anchors'
+// bounding box; pins hold their vertex exactly and fix their component instead; the adjoint
+// matches finite differences of a linear functional.
+TEST(Poisson, EachComponentGetsItsOwnTranslation) {
+  Eigen::MatrixXd V(8, 3);
+  V << 0, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1, 0.2,  //
+      5, 0, 0, 6, 0, 0, 5, 1, 0, 6, 1, -0.3;
+  Eigen::MatrixXi F(4, 3);
+  F << 0, 1, 2, 1, 3, 2, 4, 5, 6, 5, 7, 6;
+  for (const auto& options : {PoissonOptions(BoundaryMode::Soft), PoissonOptions(BoundaryMode::Soft, {0, 1, 4, 6}),
+                              PoissonOptions(BoundaryMode::Soft, {}, {7}), PoissonOptions(BoundaryMode::Hard, {0, 4})}) {
+    const PoissonSolver solver(V, F, options);
+    EXPECT_LE((solver.solve(solver.rest_jacobians()) - V).cwiseAbs().maxCoeff(), 1e-12);
+    // Component 1's Jacobians doubled: its shape doubles about a point its fixing decides.
+    JacobianStack M = solver.rest_jacobians();
+    M.bottomRows(6) *= 2;
+    const Eigen::MatrixXd X = solver.solve(M);
+    EXPECT_LE((X.topRows(4) - V.topRows(4)).cwiseAbs().maxCoeff(), 1e-12);
+    const Eigen::MatrixXd shape = X.bottomRows(4).rowwise() - X.row(4);
+    const Eigen::MatrixXd rest = V.bottomRows(4).rowwise() - V.row(4);
+    EXPECT_LE((shape - 2 * rest).cwiseAbs().maxCoeff(), 1e-12);
+    if (!options.pinned_vertices.empty()) {
+      EXPECT_EQ(X.row(7), V.row(7));  // a pin is held bit for bit
+    } else if (options.boundary == BoundaryMode::Soft) {
+      std::vector<int> anchors = options.anchor_vertices.empty() ? std::vector<int>{4, 5, 6, 7} : std::vector<int>{4, 6};
+      Eigen::RowVector3d lo = X.row(anchors[0]), hi = lo, lo0 = V.row(anchors[0]), hi0 = lo0;
+      for (int a : anchors) {
+        lo = lo.cwiseMin(X.row(a)), hi = hi.cwiseMax(X.row(a));
+        lo0 = lo0.cwiseMin(V.row(a)), hi0 = hi0.cwiseMax(V.row(a));
+      }
+      EXPECT_LE((0.5 * (lo + hi) - 0.5 * (lo0 + hi0)).cwiseAbs().maxCoeff(), 1e-12);
+    } else {
+      EXPECT_EQ(X.row(4), V.row(4));
+    }
+    // Adjoint: d⟨W, solve(M)⟩/dM against central differences (away from anchor ties).
+    Eigen::MatrixXd W = Eigen::MatrixXd::Random(8, 3);
+    JacobianStack M0 = solver.rest_jacobians() + 0.1 * JacobianStack::Random(12, 3);
+    const JacobianStack dM = solver.solve_adjoint(W, solver.solve(M0));
+    double worst = 0;
+    for (Eigen::Index r = 0; r < M0.rows(); ++r)
+      for (int c = 0; c < 3; ++c) {
+        JacobianStack Mp = M0, Mm = M0;
+        Mp(r, c) += 1e-6;
+        Mm(r, c) -= 1e-6;
+        const double fd = ((solver.solve(Mp) - solver.solve(Mm)).cwiseProduct(W)).sum() / 2e-6;
+        worst = std::max(worst, std::abs(fd - dM(r, c)));
+      }
+    EXPECT_LE(worst, 1e-6);
   }
 }
 

@@ -274,6 +274,14 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   if (guard_) {
     DRAGD3D_CHECK(s.lambda_fold >= 0 && std::isfinite(s.lambda_fold), "weights.fold = {} must be >= 0 and finite",
                   s.lambda_fold);
+    // L_bd's reference is the solved rest pose, which differs from the rest positions by the
+    // solve's rounding: then every gradient is an exact 0 at rest, and a pin alone moves nothing
+    // (Adan normalises a rounding-sized gradient into a full step, and L_reg's non-squared norms
+    // then keep it going: the released code drifts so).
+    if (bd_vertices_.numel() > 0) {
+      torch::NoGradGuard no_grad;
+      bd_rest_ = vertices_of(params_).index_select(0, bd_vertices_).contiguous();
+    }
     accepted_.kind = params_.kind;
     accepted_.rotation = params_.rotation.detach().clone();
     accepted_.stretch = params_.stretch.detach().clone();

@@ -113,7 +113,8 @@ FoldBarrier::FoldBarrier(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, con
       DRAGD3D_CHECK(c >= 0 && c < n_ + fixed.rows(), "fold guard: face {} corner {} = {} is out of range", i, q, c);
       faces_[3 * i + q] = c;
     }
-  const std::vector<double> N = solved_normals(rest.data());
+  solved_normals(rest.data());
+  const std::vector<double>& N = normals_;
   rest_normal_.resize(3 * m);
   inv_area2_.resize(m);
   weight_.resize(m);
@@ -144,9 +145,10 @@ FoldBarrier::FoldBarrier(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, con
   }
 }
 
-std::vector<double> FoldBarrier::solved_normals(const double* v) const {
+void FoldBarrier::solved_normals(const double* v) const {
   const int64_t m = num_faces();
-  std::vector<double> N(3 * m);
+  normals_.resize(3 * m);
+  double* N = normals_.data();
   const double* fx = fixed_.data();
   const int64_t n = n_;
   auto point = [&](int64_t i) { return Eigen::Map<const Eigen::Vector3d>(i < n ? v + 3 * i : fx + 3 * (i - n)); };
@@ -154,16 +156,16 @@ std::vector<double> FoldBarrier::solved_normals(const double* v) const {
     for (int64_t i = begin; i < end; ++i) {
       const int64_t* f = faces_.data() + 3 * i;
       const Eigen::Vector3d q0 = point(f[0]);
-      Eigen::Map<Eigen::Vector3d>(N.data() + 3 * i) = (point(f[1]) - q0).cross(point(f[2]) - q0);
+      Eigen::Map<Eigen::Vector3d>(N + 3 * i) = (point(f[1]) - q0).cross(point(f[2]) - q0);
     }
   });
-  return N;
 }
 
 at::Tensor FoldBarrier::orientation(const at::Tensor& Vin) const {
   check_vertices(Vin, n_);
   const at::Tensor V = Vin.detach().contiguous();
-  const std::vector<double> N = solved_normals(data_of(V));
+  solved_normals(data_of(V));
+  const std::vector<double>& N = normals_;
   const int64_t m = num_faces();
   at::Tensor c = torch::empty({m}, kF64);
   double* pc = c.data_ptr<double>();
@@ -177,13 +179,15 @@ at::Tensor FoldBarrier::orientation(const at::Tensor& Vin) const {
 at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
   check_vertices(Vin, n_);
   const at::Tensor V = Vin.detach().contiguous();
-  const std::vector<double> N = solved_normals(data_of(V));
+  solved_normals(data_of(V));
+  const std::vector<double>& N = normals_;
   const int64_t m = num_faces(), E = static_cast<int64_t>(pair_eps_.size());
   auto normal = [&](int64_t i) { return Eigen::Map<const Eigen::Vector3d>(N.data() + 3 * i); };
   FoldStats st;
   double value = 0;
   std::vector<int64_t> active_faces;
-  std::vector<double> c(m);
+  std::vector<double>& c = c_;
+  c.resize(m);
   for (int64_t i = 0; i < m; ++i) {
     c[i] = normal(i).dot(Eigen::Map<const Eigen::Vector3d>(rest_normal_.data() + 3 * i)) * inv_area2_[i];
     st.min_c = std::min(st.min_c, c[i]);
@@ -195,7 +199,8 @@ at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
     }
   }
   // Creases: k_e of every pair (in parallel), then the few inside their barrier.
-  std::vector<double> k(E);
+  std::vector<double>& k = k_;
+  k.resize(E);
   at::parallel_for(0, E, 4096, [&](int64_t begin, int64_t end) {
     for (int64_t e = begin; e < end; ++e) {
       const auto Ni = normal(pairs_[2 * e]), Nj = normal(pairs_[2 * e + 1]);

@@ -23,13 +23,13 @@
 // second-order Taylor polynomial at x_lo, so a state past a fold still has a finite value and a
 // gradient that points back. The step refusal (Edit::step) keeps every accepted iterate at
 // c_i > 0 on every face. Inert where no face and no crease is inside its barrier: the value is an
-// exact 0 with no autograd node, and an edit that never nears a fold is bit-identical with and
-// without the guard.
+// exact 0 with no autograd node and no step is refused.
 #pragma once
 
 #include <ATen/core/Tensor.h>
 
 #include <Eigen/Core>
+#include <vector>
 
 namespace dragd3d {
 
@@ -64,8 +64,8 @@ class FoldBarrier {
   int64_t num_faces() const { return static_cast<int64_t>(faces_.size() / 3); }
 
  private:
-  // The solved doubled-area normals of every face, #faces×3 row-major.
-  std::vector<double> solved_normals(const double* V) const;
+  // The solved doubled-area normals of every face into normals_ (#faces×3 row-major).
+  void solved_normals(const double* V) const;
 
   int64_t n_ = 0;                    // ROI vertices; corner indices ≥ n_ are rows of fixed_
   std::vector<int64_t> faces_;       // 3 per face: ROI faces, then the collar
@@ -77,6 +77,8 @@ class FoldBarrier {
   std::vector<double> pair_weight_;  // per pair: (A_i + A_j) / 2A
   std::vector<double> pair_eps_;     // per pair: ε_e
   double epsilon_ = 0.25;
+  // Per-evaluation scratch, kept so an iteration allocates nothing of the mesh's size.
+  mutable std::vector<double> normals_, c_, k_;
 };
 
 /// b(x; ε) of eq. (fold_barrier) and its derivative, for tests. `epsilon` in (0, 1).

@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include "dragd3d/geometry/jacobians.h"
@@ -25,6 +26,10 @@ enum class BoundaryMode {
 };
 
 struct PoissonOptions {
+  PoissonOptions() = default;
+  PoissonOptions(BoundaryMode mode, std::vector<int> anchors = {}, std::vector<int> pins = {})
+      : boundary(mode), anchor_vertices(std::move(anchors)), pinned_vertices(std::move(pins)) {}
+
   BoundaryMode boundary = BoundaryMode::Soft;
   /// Vertex indices the translation is fixed by (see BoundaryMode). Empty with Soft: all
   /// vertices. Hard needs at least one.
