@@ -3,12 +3,16 @@
 // Ctrl-C stops the server and the jobs it runs.
 #include <unistd.h>
 
+#include <atomic>
 #include <cctype>
+#include <cerrno>
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
@@ -28,14 +32,54 @@ namespace fs = std::filesystem;
 struct ServeArgs {
   std::string path, root, host = "127.0.0.1", web_dir, token_file;
   std::vector<std::string> allowed_hosts;
-  int port = 8080, orphan_timeout = 30;
-  bool open = false, generate_token = false;
+  int port = 8080, orphan_timeout = 30, max_upload_mib = 48;
+  bool open = false, generate_token = false, temp_root = false, stop_on_stdin_eof = false;
 };
 
 serve::EditorServer* g_server = nullptr;
 extern "C" void on_signal(int) {
   if (g_server) g_server->stop();
 }
+
+// --stop-on-stdin-eof: the server, while it runs, for the stdin watcher (which must never stop a
+// destroyed one).
+std::mutex g_watched_mutex;
+serve::EditorServer* g_watched = nullptr;
+
+// Blocks on stdin; at its end (the client that holds the pipe's other end exited, however it
+// exited) stops the server, again every 100 ms until it has: a stop() before run() is lost.
+void watch_stdin() {
+  char buf[256];
+  for (;;) {
+    const ssize_t n = ::read(STDIN_FILENO, buf, sizeof buf);
+    if (n == 0 || (n < 0 && errno != EINTR)) break;
+  }
+  for (;;) {
+    {
+      std::lock_guard<std::mutex> lock(g_watched_mutex);
+      if (!g_watched) return;
+      g_watched->stop();
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+}
+
+// --temp-root: a private folder of the server's own, removed with everything in it when the
+// server ends (also when it fails to start).
+struct TempRoot {
+  fs::path path;
+  TempRoot() {
+    std::string t = (fs::temp_directory_path() / "dragd3d-serve-XXXXXX").string();
+    DRAGD3D_CHECK(::mkdtemp(t.data()) != nullptr, "--temp-root: cannot make a folder in {}", fs::temp_directory_path().string());
+    path = t;
+  }
+  ~TempRoot() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+  TempRoot(const TempRoot&) = delete;
+  TempRoot& operator=(const TempRoot&) = delete;
+};
 
 // Opens `url` in the desktop's browser when there is one (xdg-open), without waiting for it.
 void open_browser(const std::string& url) {
@@ -50,11 +94,16 @@ void open_browser(const std::string& url) {
 int run_serve(const ServeArgs& a) {
   serve::ServerOptions o;
   std::error_code ec;
+  DRAGD3D_CHECK(!a.temp_root || (a.root.empty() && a.path.empty()), "--temp-root: give no --root and no PATH with it");
+  std::unique_ptr<TempRoot> temp;
+  if (a.temp_root) temp = std::make_unique<TempRoot>();
   if (!a.path.empty()) {
     DRAGD3D_CHECK(fs::exists(a.path, ec), "{}: no such file (a mesh or an edit specification)", a.path);
     DRAGD3D_CHECK(fs::is_regular_file(a.path, ec), "{}: expected a mesh or an edit specification file", a.path);
   }
-  if (!a.root.empty())
+  if (temp)
+    o.root = temp->path;
+  else if (!a.root.empty())
     o.root = a.root;
   else if (!a.path.empty())
     o.root = fs::absolute(a.path).parent_path();
@@ -68,6 +117,8 @@ int run_serve(const ServeArgs& a) {
   }
   DRAGD3D_CHECK(a.port >= 0 && a.port <= 65535, "--port = {}: expected 0 to 65535 (0: any free port)", a.port);
   DRAGD3D_CHECK(a.orphan_timeout >= 1, "--orphan-timeout = {} must be >= 1 second", a.orphan_timeout);
+  DRAGD3D_CHECK(a.max_upload_mib >= 1, "--max-upload = {} must be >= 1 (MiB)", a.max_upload_mib);
+  o.max_upload = static_cast<std::size_t>(a.max_upload_mib) << 20;
   o.host = a.host;
   o.allowed_hosts = a.allowed_hosts;
   o.port = a.port;
@@ -110,7 +161,18 @@ int run_serve(const ServeArgs& a) {
   auto prev_int = std::signal(SIGINT, on_signal);
   auto prev_term = std::signal(SIGTERM, on_signal);
   if (a.open) open_browser(page);
+  if (a.stop_on_stdin_eof) {
+    {
+      std::lock_guard<std::mutex> lock(g_watched_mutex);
+      g_watched = &server;
+    }
+    std::thread(watch_stdin).detach();
+  }
   server.run();
+  {
+    std::lock_guard<std::mutex> lock(g_watched_mutex);
+    g_watched = nullptr;
+  }
   std::signal(SIGINT, prev_int == SIG_ERR ? SIG_DFL : prev_int);
   std::signal(SIGTERM, prev_term == SIG_ERR ? SIG_DFL : prev_term);
   g_server = nullptr;
@@ -145,6 +207,15 @@ const Registrar registrar(60, [](CLI::App& parent) {
   sub->add_option("--orphan-timeout", args->orphan_timeout,
                   "Seconds after the last browser tab watching a job went away before the job is cancelled "
                   "(default 30)");
+  sub->add_option("--max-upload", args->max_upload_mib,
+                  "The largest mesh upload (POST /api/meshes) in MiB (default 48: a 2M-face mesh as binary PLY); "
+                  "larger ones get 413");
+  sub->add_flag("--temp-root", args->temp_root,
+                "Serve a new private temporary folder (TMPDIR/dragd3d-serve-XXXXXX) instead of --root, and remove "
+                "it with everything in it when the server stops");
+  sub->add_flag("--stop-on-stdin-eof", args->stop_on_stdin_eof,
+                "Stop when standard input reaches its end: a client that starts the server with a pipe as its "
+                "stdin (the Blender add-on) takes it down when it exits, however it exits");
   sub->add_option("--web-dir", args->web_dir,
                   "Serve the page from this folder (laid out like web/, with node_modules) instead of the files "
                   "built into the binary: for working on the editor");

@@ -17,6 +17,8 @@ server's one-line message.
 import json
 import os
 
+import bpy
+
 from . import mesh_data, session
 from .client import DragD3DError
 
@@ -53,17 +55,37 @@ class EditResult:
         return self.session.error
 
 
-def edit_object(obj, handles, region_group=None, rigid_group=None, wait=True, method="edit", timeout=None,
-                **settings):
+def leave_edit_mode(obj):
+    """Object Mode for `obj`, as the panel's Run switches to it (the result goes into a shape key,
+    which Edit Mode would overwrite). \\raises DragD3DError when Blender refuses."""
+    if obj.mode != "EDIT":
+        return
+    try:
+        with bpy.context.temp_override(active_object=obj, object=obj):
+            bpy.ops.object.mode_set(mode="OBJECT")
+    except (RuntimeError, TypeError):
+        pass
+    if obj.mode == "EDIT":
+        raise DragD3DError(f"{obj.name} is in Edit Mode and Blender would not leave it: switch to Object Mode (Tab), then run")
+
+
+def edit_object(obj, handles, region_group=None, rigid_group=None, wait=True, method=mesh_data.DEFAULTS["method"],
+                timeout=None, **settings):
     """Runs a DragD3D edit (method "arap": the ARAP baseline) of `obj`'s base mesh; the result goes
     into its DragD3D shape key. `handles` [(vertex index, (x, y, z) target, local)]; `region_group`
     / `rigid_group` vertex group names (None: the whole mesh / no rigid part). wait=True blocks until
     the job ends (a job over `timeout` seconds is stopped); wait=False returns at once, a timer
-    driving the job. \\raises DragD3DError (a failed job too, when waiting)."""
+    driving the job. Settings not given are the panel's defaults (mesh_data.DEFAULTS: geometry
+    only, 300 iterations). An object in Edit Mode is switched to Object Mode first, as Run does.
+    \\raises DragD3DError (a failed job too, when waiting; a job past `timeout` is stopped, the mesh
+    left as it was)."""
     if obj is None or obj.type != "MESH":
         raise DragD3DError("edit_object: expected a mesh object")
+    leave_edit_mode(obj)
+    merged = {k: v for k, v in mesh_data.DEFAULTS.items() if k != "method"}
+    merged.update(settings)
     s = session.start(obj, handles, empties=None, method=method, region_group=region_group,
-                      rigid_group=rigid_group, timer=not wait, **settings)
+                      rigid_group=rigid_group, timer=not wait, **merged)
     result = EditResult(obj, s)
     if wait:
         s.wait(timeout)

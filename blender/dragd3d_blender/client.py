@@ -5,18 +5,23 @@ Nothing here touches ``bpy``: the job's worker threads use it too.
 """
 
 import base64
+import collections
 import http.client
 import json
 import os
 import re
-import secrets
 import select
 import shutil
 import subprocess
-import tempfile
 import threading
 import time
 import urllib.parse
+
+
+# Every request's timeout, and the event stream's silence limit (the server pings every second):
+# a server that says nothing for this long is reported as gone. The timeout is per socket
+# operation, so a large upload that keeps moving never hits it.
+TIMEOUT = 15.0
 
 
 class DragD3DError(Exception):
@@ -60,7 +65,7 @@ class Connection:
             h["Content-Type"] = content_type
         return h
 
-    def request(self, method, path, body=None, content_type=None, timeout=30.0):
+    def request(self, method, path, body=None, content_type=None, timeout=TIMEOUT):
         """(status, headers, bytes); a status >= 400 raises DragD3DError with the server's message."""
         conn = self._connection(timeout)
         try:
@@ -68,7 +73,8 @@ class Connection:
             res = conn.getresponse()
             data = res.read()
         except (OSError, http.client.HTTPException) as e:
-            raise DragD3DError(f"cannot reach the dragd3d server at {self.url}: {one_line(e) or type(e).__name__}")
+            raise DragD3DError(f"cannot reach the dragd3d server at {self.url} within {timeout:.0f} s: "
+                               f"{one_line(e) or type(e).__name__}")
         finally:
             conn.close()
         if res.status >= 400:
@@ -79,15 +85,16 @@ class Connection:
             raise DragD3DError(one_line(message), res.status)
         return res.status, res, data
 
-    def json(self, method, path, obj=None, timeout=30.0):
+    def json(self, method, path, obj=None, timeout=TIMEOUT):
         body = None if obj is None else json.dumps(obj).encode("utf-8")
         _, _, data = self.request(method, path, body, "application/json" if body is not None else None, timeout)
         return json.loads(data.decode("utf-8")) if data else {}
 
     def upload(self, name, data):
-        """Stores a mesh file under the server's root; returns the answer's {"path", "vertex_count", ...}."""
+        """Stores a mesh file (binary PLY: `name` ends in .ply) under the server's root; returns the
+        answer's {"path", "vertex_count", ...}."""
         path = "/api/meshes?name=" + urllib.parse.quote(name, safe="")
-        _, _, answer = self.request("POST", path, data, "application/octet-stream", timeout=120.0)
+        _, _, answer = self.request("POST", path, data, "model/ply")
         return json.loads(answer.decode("utf-8"))
 
     def start_job(self, spec, method="edit", overrides=None, resume=None, name="Blender"):
@@ -97,7 +104,7 @@ class Connection:
             body["overrides"] = overrides
         if resume:
             body["resume"] = resume
-        return self.json("POST", "/api/jobs", body, timeout=120.0)
+        return self.json("POST", "/api/jobs", body)
 
     def status(self, job_id):
         return self.json("GET", f"/api/jobs/{job_id}")
@@ -110,13 +117,18 @@ class Connection:
 
     def vertices(self, job_id):
         """The whole mesh's current or final positions: little-endian float32 bytes, #V×3."""
-        return self.request("GET", f"/api/jobs/{job_id}/vertices?format=f32", timeout=120.0)[2]
+        return self.request("GET", f"/api/jobs/{job_id}/vertices?format=f32")[2]
+
+    def metrics(self, job_id):
+        """The result's metrics (docs/metrics.md) without the self-intersection test: the handle
+        error and the flipped faces (indices of the triangles sent), as `dragd3d metrics` counts them."""
+        return self.json("GET", f"/api/jobs/{job_id}/metrics?self_intersections=0")
 
     def events(self, job_id, stop):
         """Yields (event, data) from the job's event stream until "done", the stream ends, or
         ``stop`` (a threading.Event) is set. Frame positions come decoded as bytes."""
         # The server pings every second: a silence of 15 s is a server that is gone.
-        conn = self._connection(timeout=15.0)
+        conn = self._connection(timeout=TIMEOUT)
         try:
             conn.request("GET", f"/api/jobs/{job_id}/events", headers=self._headers())
             res = conn.getresponse()
@@ -145,6 +157,9 @@ class Connection:
                         if event == "done":
                             return
                     event, data = None, []
+        except TimeoutError:
+            raise DragD3DError(f"the dragd3d server at {self.url} sent nothing for {TIMEOUT:.0f} s during the run "
+                               f"(frozen or unreachable)")
         except (OSError, http.client.HTTPException) as e:
             raise DragD3DError(f"lost the connection to the dragd3d server at {self.url}: {one_line(e) or type(e).__name__}")
         finally:
@@ -165,63 +180,58 @@ def find_binary(configured=""):
 
 
 class LocalServer:
-    """``dragd3d serve`` on a free loopback port over a private temporary root, with a random token
-    (other users of this machine can reach loopback ports too)."""
+    """``dragd3d serve`` on a free loopback port over a private temporary root of its own
+    (``--temp-root``: it removes the folder when it stops), with a random token (other users of
+    this machine can reach loopback ports too). Its stdin is a pipe that only Blender holds
+    (``--stop-on-stdin-eof``): when Blender exits, however it exits, the server stops and takes
+    its folder with it."""
 
     def __init__(self, binary):
         self.binary = binary
-        self.root = tempfile.mkdtemp(prefix="dragd3d-blender-")
-        self.token = secrets.token_hex(16)
-        token_file = os.path.join(self.root, ".token")
-        fd = os.open(token_file, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-        with os.fdopen(fd, "w") as f:
-            f.write(self.token + "\n")
-        self.log_path = os.path.join(self.root, ".serve.log")
-        self._log = open(self.log_path, "wb")
+        self._stderr = collections.deque(maxlen=50)
         try:
             self.process = subprocess.Popen(
-                [binary, "serve", "--root", self.root, "--host", "127.0.0.1", "--port", "0",
-                 "--token-file", token_file],
-                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._log)
+                [binary, "serve", "--temp-root", "--host", "127.0.0.1", "--port", "0", "--generate-token",
+                 "--stop-on-stdin-eof"],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         except OSError as e:
-            self._log.close()
-            shutil.rmtree(self.root, ignore_errors=True)
             raise DragD3DError(f"cannot start {binary}: {one_line(e)}")
-        self.port = self._read_port(timeout=20.0)
+        threading.Thread(target=self._drain, args=(self.process.stderr, self._stderr), daemon=True).start()
+        self.port, self.token, self.root = self._read_start(timeout=20.0)
         self.url = f"http://127.0.0.1:{self.port}"
         # Keep reading its stdout so that the pipe never fills and blocks the server.
-        threading.Thread(target=self._drain, daemon=True).start()
+        threading.Thread(target=self._drain, args=(self.process.stdout, None), daemon=True).start()
 
-    def _read_port(self, timeout):
+    def _read_start(self, timeout):
+        """(port, token, root) from the lines the server prints at start."""
         end = time.monotonic() + timeout
         buf = b""
         while time.monotonic() < end:
             if self.process.poll() is not None:
+                time.sleep(0.05)  # its last stderr line
                 raise DragD3DError(f"dragd3d serve exited at start: {self.last_error_line() or 'no message'}")
             ready, _, _ = select.select([self.process.stdout], [], [], 0.05)
             if ready:
                 chunk = os.read(self.process.stdout.fileno(), 4096)
                 buf += chunk
-                m = re.search(rb"http://127\.0\.0\.1:(\d+)/", buf)
-                if m:
-                    return int(m.group(1))
+                port = re.search(rb"http://127\.0\.0\.1:(\d+)/ \(files under (.*)\);", buf)
+                token = re.search(rb"\ntoken: (\S+)\n", buf)
+                if port and token:
+                    return int(port.group(1)), token.group(1).decode(), os.fsdecode(port.group(2))
         self.stop()
         raise DragD3DError(f"dragd3d serve did not print its address within {timeout:.0f} s")
 
-    def _drain(self):
+    @staticmethod
+    def _drain(pipe, lines):
         try:
-            while self.process.stdout.read(4096):
-                pass
+            for line in pipe:
+                if lines is not None and line.strip():
+                    lines.append(line.decode("utf-8", "replace").rstrip())
         except (OSError, ValueError):
             pass
 
     def last_error_line(self):
-        try:
-            with open(self.log_path, "rb") as f:
-                lines = [l for l in f.read().decode("utf-8", "replace").splitlines() if l.strip()]
-            return lines[-1] if lines else ""
-        except OSError:
-            return ""
+        return self._stderr[-1] if self._stderr else ""
 
     def alive(self):
         return self.process.poll() is None
@@ -238,6 +248,8 @@ class LocalServer:
         return Connection(self.url, self.token)
 
     def stop(self):
+        """Stops the server (it removes its folder); a server that does not stop in 5 s is killed
+        and its folder removed here."""
         if self.process.poll() is None:
             self.process.terminate()
             try:
@@ -245,8 +257,9 @@ class LocalServer:
             except subprocess.TimeoutExpired:
                 self.process.kill()
                 self.process.wait()
+                if getattr(self, "root", None):  # unset when it never printed its address
+                    shutil.rmtree(self.root, ignore_errors=True)
         try:
-            self._log.close()
+            self.process.stdin.close()
         except OSError:
             pass
-        shutil.rmtree(self.root, ignore_errors=True)

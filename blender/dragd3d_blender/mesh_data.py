@@ -8,13 +8,31 @@ vertices in the same order, so the result maps back one to one.
 """
 
 import hashlib
+import math
 from array import array
 
+import numpy as np
 from mathutils import Vector
 
 from .client import DragD3DError
 
 SHAPE_KEY = "DragD3D"
+# The face-corner colour attribute that shows a result's flipped faces (red; white elsewhere).
+FLIPPED_ATTRIBUTE = "DragD3D flipped"
+
+# The edit's settings when neither the panel nor a script sets them: the panel's properties start
+# from these (props.py) and api.edit_object() fills what a script leaves out with them, so both
+# run the same edit. Geometry only: the prior needs a model.
+DEFAULTS = {
+    "method": "edit",
+    "mode": "default",
+    "prior": "none",
+    "iterations": 300,
+    "boundary": "soft",
+    "device": "cpu",
+    "seed": 0,
+    "weights": {"user": 50.0, "boundary": 100.0},
+}
 
 
 def base_positions(mesh):
@@ -34,6 +52,56 @@ def triangles(mesh):
     tris = array("I", [0]) * (3 * len(mesh.loop_triangles))
     mesh.loop_triangles.foreach_get("vertices", tris)
     return tris
+
+
+def ply_bytes(positions, tris):
+    """A binary little-endian PLY of the mesh, the upload's form: float32 positions as Blender
+    holds them (so unmoved vertices come back bit for bit) and int32 triangles. Built with NumPy
+    in one pass (a 1M-face mesh in well under a second, off the main thread)."""
+    p = np.frombuffer(memoryview(positions).cast("B"), dtype=np.float32).astype("<f4", copy=False)
+    t = np.frombuffer(memoryview(tris).cast("B"), dtype=np.uint32).astype("<i4").reshape(-1, 3)
+    faces = np.empty(len(t), dtype=[("n", "u1"), ("v", "<i4", (3,))])
+    faces["n"] = 3
+    faces["v"] = t
+    header = (f"ply\nformat binary_little_endian 1.0\ncomment dragd3d_blender: the base mesh, triangulated\n"
+              f"element vertex {len(p) // 3}\nproperty float x\nproperty float y\nproperty float z\n"
+              f"element face {len(t)}\nproperty list uchar int vertex_indices\nend_header\n").encode("ascii")
+    return b"".join((header, p.tobytes(), faces.tobytes()))
+
+
+def triangle_polygons(mesh):
+    """Which polygon each triangle of triangles() comes from (#T int32): Blender's face index of a
+    face the server names."""
+    mesh.calc_loop_triangles()
+    out = np.empty(len(mesh.loop_triangles), dtype=np.int32)
+    mesh.loop_triangles.foreach_get("polygon_index", out)
+    return out
+
+
+def show_flipped(obj, polygons):
+    """Colours `polygons` red in the face-corner colour attribute FLIPPED_ATTRIBUTE (white
+    elsewhere) and selects them; with none, removes the attribute."""
+    mesh = obj.data
+    old = mesh.attributes.get(FLIPPED_ATTRIBUTE)
+    if old is not None:
+        mesh.attributes.remove(old)
+    if not len(polygons):
+        return
+    attr = mesh.attributes.new(FLIPPED_ATTRIBUTE, "BYTE_COLOR", "CORNER")
+    n = len(mesh.polygons)
+    starts = np.empty(n, dtype=np.int32)
+    totals = np.empty(n, dtype=np.int32)
+    mesh.polygons.foreach_get("loop_start", starts)
+    mesh.polygons.foreach_get("loop_total", totals)
+    flipped = np.zeros(n, dtype=bool)
+    flipped[np.asarray(polygons, dtype=np.int64)] = True
+    colours = np.ones((len(mesh.loops), 4), dtype=np.float32)
+    order = np.argsort(starts, kind="stable")  # the polygons in the order of their corners
+    corner_flipped = np.repeat(flipped[order], totals[order])
+    colours[corner_flipped, 1:3] = 0.0
+    attr.data.foreach_set("color", colours.ravel())
+    mesh.polygons.foreach_set("select", flipped)
+    mesh.update()
 
 
 def obj_bytes(positions, tris):
@@ -108,6 +176,9 @@ def build_spec(obj, mesh_path, handles, region_group=None, rigid_group=None, **s
     for k, (v, t) in enumerate(handles):
         if not 0 <= int(v) < n:
             raise DragD3DError(f"handles[{k}]: vertex {v} is out of range ({obj.name} has {n} vertices)")
+        if not all(math.isfinite(float(c)) for c in t[:3]):
+            raise DragD3DError(f"{obj.name}: the target of the handle at vertex {v} is not a finite point "
+                               f"({', '.join(f'{float(c):g}' for c in t[:3])}): move its empty to a real position")
         spec["handles"].append({"vertex": int(v), "target": [float(t[0]), float(t[1]), float(t[2])]})
     spec["region"] = {"vertices": group_vertices(obj, region_group, "region")} if region_group else "all"
     if rigid_group:

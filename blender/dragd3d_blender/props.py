@@ -5,6 +5,8 @@ import bpy
 from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
                        PointerProperty, StringProperty)
 
+from .mesh_data import DEFAULTS
+
 
 class DRAGD3D_PG_handle(bpy.types.PropertyGroup):
     vertex: IntProperty(name="Vertex", description="The mesh vertex this handle drags", min=0)
@@ -19,26 +21,26 @@ class DRAGD3D_PG_settings(bpy.types.PropertyGroup):
     rigid_group: StringProperty(name="Rigid", description="Vertex group kept rigid; empty: none")
     method: EnumProperty(name="Method", items=[
         ("edit", "DragD3D", "Jacobian-field edit with the rigidity mask and the prior"),
-        ("arap", "ARAP", "As-rigid-as-possible baseline on the same handles and region")], default="edit")
+        ("arap", "ARAP", "As-rigid-as-possible baseline on the same handles and region")], default=DEFAULTS["method"])
     mode: EnumProperty(name="Mode", items=[
         ("default", "Default", "Rotations and stretch, the paper's default weights"),
         ("stretch", "Stretch", "Favour stretching"),
-        ("rotation", "Rotation", "Favour rotations (bending)")], default="default")
+        ("rotation", "Rotation", "Favour rotations (bending)")], default=DEFAULTS["mode"])
     prior: EnumProperty(name="Prior", items=[
         ("none", "None", "Geometry only (fast; no model needed)"),
         ("dds", "DDS", "Delta denoising score on renders"),
-        ("sds", "SDS", "Score distillation sampling on renders")], default="none")
+        ("sds", "SDS", "Score distillation sampling on renders")], default=DEFAULTS["prior"])
     prompt: StringProperty(name="Prompt", description="What the object is (for the prior)")
     model: StringProperty(name="Model", description="Stable Diffusion model folder or Hugging Face id "
                           "(empty: the server's default)")
-    device: StringProperty(name="Device", default="cpu", description="cpu, cuda or cuda:N")
-    iterations: IntProperty(name="Iterations", default=300, min=1, soft_max=5000)
-    seed: IntProperty(name="Seed", default=0, min=0)
+    device: StringProperty(name="Device", default=DEFAULTS["device"], description="cpu, cuda or cuda:N")
+    iterations: IntProperty(name="Iterations", default=DEFAULTS["iterations"], min=1, soft_max=5000)
+    seed: IntProperty(name="Seed", default=DEFAULTS["seed"], min=0)
     boundary: EnumProperty(name="Boundary", items=[
         ("soft", "Soft", "Boundary loss (the paper's)"),
-        ("hard", "Hard", "Region boundary fixed")], default="soft")
-    weight_user: FloatProperty(name="Handles weight", default=50.0, min=0.0)
-    weight_boundary: FloatProperty(name="Boundary weight", default=100.0, min=0.0)
+        ("hard", "Hard", "Region boundary fixed")], default=DEFAULTS["boundary"])
+    weight_user: FloatProperty(name="Handles weight", default=DEFAULTS["weights"]["user"], min=0.0)
+    weight_boundary: FloatProperty(name="Boundary weight", default=DEFAULTS["weights"]["boundary"], min=0.0)
     show_settings: BoolProperty(name="Settings", default=False)
 
 

@@ -1,18 +1,20 @@
 """One edit job of one object, driven from Blender's main thread by a timer.
 
-Threads do the waiting (the event stream, posting targets, fetching the final vertices); the timer
-(``tick``) is the only code that touches ``bpy``: it posts moved empties as new targets and copies
-the newest streamed frame into the DragD3D shape key. Nothing on the main thread waits on the
-network except starting the job.
+Threads do the waiting (starting the server, the upload, the event stream, posting targets,
+cancelling, fetching the final vertices and metrics); the timer (``tick``) is the only code that
+touches ``bpy``: it posts moved empties as new targets and copies the newest streamed frame into the
+DragD3D shape key. Nothing on the main thread waits on the network.
 """
 
 import atexit
 import base64
+import re
 import threading
 import time
 from array import array
 
 import bpy
+import numpy as np
 
 from . import client, mesh_data
 from .client import DragD3DError
@@ -29,6 +31,15 @@ _local_lock = threading.Lock()
 _uploads = {}
 
 LIVE_ITERATIONS = 10_000_000  # Live runs until Stop
+# A result whose final handle error is above this (% of the bounding-box diagonal) is reported as
+# far from its targets.
+FAR_FROM_TARGETS_PCT = 2.0
+# What to do, added to a message that says what went wrong: (what the message says, the advice).
+ADVICE = (
+    ("has zero area", "dissolve or triangulate that face in Blender (Mesh > Clean Up > Degenerate Dissolve), then Run"),
+    ("cannot reach the dragd3d server", "check that it runs and the Server URL in the add-on's preferences"),
+    ("sent nothing for", "check that it runs and the Server URL in the add-on's preferences"),
+)
 
 
 def preferences():
@@ -139,6 +150,8 @@ class Session:
         self.handle_error_pct = None
         self.summary = None
         self.frames_applied = 0
+        self.flipped_triangles = 0  # the result's flipped faces as dragd3d metrics counts them (triangles)
+        self.flipped_polygons = []  # the Blender faces they are in
         self.frame_times = []       # (time applied, iteration) of each frame put into the shape key
         self.target_times = []      # (time posted, iteration returned) of each target change
         self.frame_arrivals = []    # (time received, iteration) of each streamed frame
@@ -154,6 +167,8 @@ class Session:
         self._failure = None
         self._prior_key = None      # the DragD3D key's positions before this run, or None: no key
         self._cancel_requested = False
+        self._progressed = False    # a progress event arrived (its iteration counts from 0)
+        self._metrics = None        # the result's metrics (GET /api/jobs/ID/metrics), when done
 
     # -- start (main thread) --------------------------------------------------------------------
     def start(self):
@@ -177,7 +192,7 @@ class Session:
         spec = mesh_data.build_spec(obj, "", self.handles, self.region_group, self.rigid_group, **spec_settings)
         self.spec = spec
         choice = server_choice()
-        self._data = mesh_data.obj_bytes(self.basis, tris)
+        self._tris = tris
         self._stem = "".join(c if c.isalnum() or c in "_-" else "_" for c in obj.name)[:60] or "mesh"
         self._posted = [tuple(t) for _, t in self.handles]
         keys = mesh.shape_keys
@@ -185,7 +200,7 @@ class Session:
         if old is not None:
             self._prior_key = array("f", [0.0]) * (3 * self.n)
             old.data.foreach_get("co", self._prior_key)
-        self.current = array("f", self.basis)
+        self.current = np.array(self.basis, dtype=np.float32).reshape(-1, 3)
         # Starting the server, uploading the mesh and starting the job all wait on the network:
         # a thread does them, and tick() reports how it went.
         self.conn, self.server = None, None
@@ -193,19 +208,19 @@ class Session:
 
     def _launch(self, choice):
         try:
+            self._data = mesh_data.ply_bytes(self.basis, self._tris)
             self.conn, self.server = open_connection(choice)
             answer = self._start_job()
+            roi = np.frombuffer(base64.b64decode(answer["roi_vertices"]), dtype="<u4").astype(np.int64)
             with self._lock:
                 self.job_id = answer["id"]
                 self.iterations = answer.get("iterations", self.iterations)
-                roi = array("I")
-                roi.frombytes(base64.b64decode(answer["roi_vertices"]))
                 self.roi = roi
-                self.roi_is_everything = len(roi) == self.n and all(v == i for i, v in enumerate(roi))
+                self.roi_is_everything = len(roi) == self.n and bool(np.array_equal(roi, np.arange(self.n)))
                 if self.status == "starting":
                     self.status = answer.get("status", "running")
             if self._cancel_requested:  # Stop pressed while it was starting
-                self.conn.cancel(self.job_id)
+                self._cancel_in_background()
             threading.Thread(target=self._post_loop, daemon=True, name=f"dragd3d targets {self.job_id}").start()
             self._watch()
         except DragD3DError as e:
@@ -220,7 +235,7 @@ class Session:
         while True:
             cached = key in _uploads
             if not cached:
-                up = self.conn.upload(self._stem + ".obj", self._data)
+                up = self.conn.upload(self._stem + ".ply", self._data)
                 if up.get("vertex_count") != self.n:
                     raise DragD3DError(f"{self.obj_name}: the server read {up.get('vertex_count')} vertices, Blender has {self.n}")
                 _uploads[key] = up["path"]
@@ -243,6 +258,7 @@ class Session:
                 if event == "progress":
                     with self._lock:
                         self.iteration = data.get("iteration", self.iteration)
+                        self._progressed = True
                         self.handle_error_pct = data.get("max_handle_error_pct", self.handle_error_pct)
                 elif event == "frame" and "positions" in data:
                     with self._lock:
@@ -252,7 +268,12 @@ class Session:
                     if data.get("status") == "failed":
                         raise DragD3DError(data.get("error") or "the job failed")
                     final = self.conn.vertices(self.job_id)
+                    try:
+                        metrics = self.conn.metrics(self.job_id)
+                    except DragD3DError:
+                        metrics = None  # the result stands; only its flipped faces go unshown
                     with self._lock:
+                        self._metrics = metrics
                         self._final = final
                         self.summary = data.get("summary")
                         self.status = data.get("status", "done")
@@ -306,22 +327,13 @@ class Session:
             self._targets_cv.notify_all()
 
     def _apply(self, obj, positions, whole):
-        cur = self.current
-        if whole:
-            cur = array("f")
-            cur.frombytes(positions)
-            self.current = cur
+        frame = np.frombuffer(positions, dtype="<f4").astype(np.float32).reshape(-1, 3)
+        if whole or self.roi_is_everything:
+            self.current = frame
         else:
-            frame = array("f")
-            frame.frombytes(positions)
-            if self.roi_is_everything:
-                cur = frame
-                self.current = cur
-            else:
-                for k, v in enumerate(self.roi):
-                    cur[3 * v:3 * v + 3] = frame[3 * k:3 * k + 3]
+            self.current[self.roi] = frame
         key = mesh_data.ensure_shape_key(obj)
-        key.data.foreach_set("co", cur)
+        key.data.foreach_set("co", self.current.ravel())
         obj.data.update()
         self.frames_applied += 1
         self.frame_times.append((time.monotonic(), self.applied_iteration))
@@ -351,7 +363,7 @@ class Session:
                 failure = self._failure
             if failure:
                 self._restore(obj)
-                return self._end("failed", failure)
+                return self._end("failed", self._in_blender_terms(obj, failure))
             _redraw()
             return 0.02
         # Moved empties: new targets.
@@ -369,9 +381,10 @@ class Session:
         if failure:
             self.stop()
             self._restore(obj)
-            return self._end("failed", failure)
+            return self._end("failed", self._in_blender_terms(obj, failure))
         if final is not None and obj.mode != "EDIT":
             self._apply(obj, final, whole=True)
+            self._show_flipped(obj)
             return self._end(self.status, "")
         if obj.mode == "EDIT":
             # Shape key data is rewritten from the edit mesh on leaving Edit Mode: hold the frames.
@@ -403,28 +416,94 @@ class Session:
                     bpy.ops.ed.undo_push(message="DragD3D edit")
                 except RuntimeError:
                     pass
-            pct = "" if self.handle_error_pct is None else f", handle error {self.handle_error_pct:.2f}% of the diagonal"
-            report("INFO", f"DragD3D: {self.obj_name} {status} after {self.iteration} iterations{pct}")
+            level, message = self._result_report(status)
+            report(level, message)
         _redraw()
         return None
 
+    @property
+    def iterations_done(self):
+        """Iterations run so far, counted from 1 (the server's progress counts from 0)."""
+        return self.iteration + 1 if self._progressed else 0
+
+    def _result_report(self, status):
+        """(level, message) of a finished run: the iterations, the handle error (a WARNING with
+        what to change when it is far from the targets) and the flipped faces."""
+        metrics = self._metrics or {}
+        pct = (metrics.get("handle_error") or {}).get("max_pct", self.handle_error_pct)
+        its = f" after {self.iterations_done} iterations" if self.method == "edit" else ""
+        message = f"DragD3D: {self.obj_name} {status}{its}"
+        level = "INFO"
+        if pct is not None:
+            message += f", handle error {pct:.2f}% of the diagonal"
+            if pct > FAR_FROM_TARGETS_PCT:
+                level = "WARNING"
+                message += (f": far from the targets (over {FAR_FROM_TARGETS_PCT:g}%); set Mode to Default, shrink or "
+                            f"clear the Rigid group, or add iterations")
+        if self.flipped_triangles:
+            faces = ", ".join(str(p) for p in self.flipped_polygons[:10])
+            more = f" and {len(self.flipped_polygons) - 10} more" if len(self.flipped_polygons) > 10 else ""
+            message += (f"; {self.flipped_triangles} flipped triangles (as dragd3d metrics counts them) in faces "
+                        f"{faces}{more}: selected, and red in the colour attribute \"{mesh_data.FLIPPED_ATTRIBUTE}\"")
+        return level, message
+
+    def _show_flipped(self, obj):
+        """Main thread: the result's flipped triangles (the metrics') as Blender faces, shown."""
+        self.flipped_triangles, self.flipped_polygons = 0, []
+        flipped = ((self._metrics or {}).get("flipped_faces") or {}).get("faces")
+        if flipped is None:
+            return
+        tri_polygons = mesh_data.triangle_polygons(obj.data)
+        self.flipped_triangles = len(flipped)
+        self.flipped_polygons = sorted({int(tri_polygons[t]) for t in flipped if 0 <= t < len(tri_polygons)})
+        mesh_data.show_flipped(obj, self.flipped_polygons)
+
+    def _in_blender_terms(self, obj, message):
+        """A failure as the user reads it in Blender: the object's name first, a face of the
+        triangulation the server names given as Blender's face (polygon) index, and what to do."""
+        m = re.search(r"(?<!region )\bface (\d+)\b", message)
+        if m and obj is not None:
+            tri = int(m.group(1))
+            tri_polygons = mesh_data.triangle_polygons(obj.data)
+            if tri < len(tri_polygons):
+                message = (f"{message[:m.start()]}face {tri_polygons[tri]} (triangle {tri} of its triangulation)"
+                           f"{message[m.end():]}")
+        for says, advice in ADVICE:
+            if says in message:
+                message += f": {advice}"
+                break
+        return message if message.startswith(self.obj_name + ":") else f"{self.obj_name}: {message}"
+
     def stop(self):
-        """Cancels the job (it ends as "stopped"; its last pose stays in the shape key)."""
+        """Asks the server to cancel the job, on a thread: returns at once. The job then ends as
+        "stopped" (its last pose stays in the shape key), or the stream's timeout reports a server
+        that does not answer, the mesh as it was."""
         self._cancel_requested = True
         if self.job_id and not self.finished:
+            self._cancel_in_background()
+
+    def _cancel_in_background(self):
+        def cancel():
             try:
                 self.conn.cancel(self.job_id)
             except DragD3DError:
-                pass
+                pass  # a server that is gone: the event stream reports it
+        threading.Thread(target=cancel, daemon=True, name=f"dragd3d cancel {self.job_id}").start()
 
     def wait(self, timeout=None):
-        """Runs tick() until the session ends (scripts only: this blocks)."""
+        """Runs tick() until the session ends (scripts only: this blocks), at most `timeout`
+        seconds: then the job is stopped, the mesh left as it was, and the session failed."""
         end = None if timeout is None else time.monotonic() + timeout
         while not self.finished:
             if end is not None and time.monotonic() > end:
                 self.stop()
-                end = None
-                timeout = None
+                obj = bpy.data.objects.get(self.obj_name)
+                if obj is not None:
+                    self._restore(obj)
+                self._end("failed", f"{self.obj_name}: the edit did not finish within timeout={timeout:g} s "
+                                    f"(at iteration {self.iterations_done}); it was stopped and the mesh left as it "
+                                    f"was: give a longer timeout or fewer iterations")
+                break
             delay = self.tick()
             if delay is None:
                 break

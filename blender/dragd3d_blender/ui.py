@@ -9,9 +9,9 @@ from . import session
 
 def _progress(s):
     if s.iterations and s.iterations < session.LIVE_ITERATIONS:
-        text = f"{s.iteration}/{s.iterations}"
+        text = f"{s.iterations_done}/{s.iterations}"
     else:
-        text = f"{s.iteration}"
+        text = f"{s.iterations_done}"
     if s.handle_error_pct is not None:
         text += f"  handle error {s.handle_error_pct:.2f}%"
     return text

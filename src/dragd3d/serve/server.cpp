@@ -160,7 +160,8 @@ struct EditorServer::Impl {
         jobs(options.orphan_timeout, files.reference_check()) {
     if (options.web_dir) web = std::make_unique<FileAccess>(*options.web_dir);
     http.new_task_queue = [] { return new ConnectionThreads(); };
-    http.set_payload_max_length(std::max(options.max_body, kDrainLimit));  // read_body() enforces max_body
+    // read_body() enforces max_body and max_upload; past both, httplib answers 413 itself.
+    http.set_payload_max_length(std::max({options.max_body, options.max_upload, kDrainLimit}));
     http.set_read_timeout(options.read_timeout);
     http.set_write_timeout(options.read_timeout);
     http.set_keep_alive_timeout(options.read_timeout.count());
@@ -213,7 +214,7 @@ struct EditorServer::Impl {
     };
   }
 
-  // POST `pattern`: the body read as it arrives, at most options.max_body bytes (chunked bodies
+  // POST `pattern`: the body read as it arrives, at most body_limit(req) bytes (chunked bodies
   // included) within options.body_deadline, then `f(req, body, res)` guarded.
   template <typename F>
   void post(const std::string& pattern, F f) {
@@ -222,9 +223,34 @@ struct EditorServer::Impl {
     });
   }
 
+  // Mesh uploads have their own limit (--max-upload); JSON bodies 8 MiB.
+  static bool is_upload(const httplib::Request& req) { return req.path == "/api/meshes"; }
+  size_t body_limit(const httplib::Request& req) const { return is_upload(req) ? options.max_upload : options.max_body; }
+
+  // The 413's message: the size (as far as it is known), the limit and, for uploads, the option.
+  // The declared Content-Length, if any.
+  static std::optional<size_t> content_length(const httplib::Request& req) {
+    if (!req.has_header("Content-Length")) return std::nullopt;
+    try {
+      return static_cast<size_t>(std::stoull(req.get_header_value("Content-Length")));
+    } catch (const std::exception&) {
+      return std::nullopt;
+    }
+  }
+
+  std::string too_large_message(const httplib::Request& req, size_t received) const {
+    const std::optional<size_t> declared = content_length(req);  // chunked: only what arrived is known
+    const auto mib = [](size_t n) { return fmt::format("{:.1f} MiB", static_cast<double>(n) / (1u << 20)); };
+    const std::string what = fmt::format("request body too large: {}{}, the limit is {}", declared ? "" : "over ",
+                                         mib(declared.value_or(received)), mib(body_limit(req)));
+    return is_upload(req) ? what + " for mesh uploads (dragd3d serve --max-upload MIB raises it)" : what;
+  }
+
   std::string read_body(const httplib::Request& req, const httplib::ContentReader& reader) const {
+    const size_t limit = body_limit(req), drain = std::max(kDrainLimit, limit);
     const auto deadline = Clock::now() + options.body_deadline;
-    bool too_large = false, too_slow = false;
+    // A declared length past the drain limit is skipped by httplib unread.
+    bool too_large = content_length(req).value_or(0) > limit, too_slow = false;
     size_t received = 0;
     std::string body;
     // Past the limit the rest is read and dropped (up to kDrainLimit), so that the client reads
@@ -232,11 +258,11 @@ struct EditorServer::Impl {
     const bool read = reader([&](const char* data, size_t n) {
       received += n;
       too_slow = Clock::now() > deadline;
-      too_large = too_large || received > options.max_body;
+      too_large = too_large || received > limit;
       if (!too_large && !too_slow) body.append(data, n);
-      return !too_slow && received <= kDrainLimit;
+      return !too_slow && received <= drain;
     });
-    if (too_large) throw HttpError(413, fmt::format("request body too large (the limit is {} MiB)", options.max_body >> 20));
+    if (too_large) throw HttpError(413, too_large_message(req, received));
     if (too_slow)
       throw HttpError(408, fmt::format("request body not received within {} s", options.body_deadline.count()));
     if (!read) throw HttpError(400, "request body: ended before its length, or not valid chunked encoding");
@@ -464,10 +490,9 @@ struct EditorServer::Impl {
     }));
 
     http.Get(".*", guarded([this](const httplib::Request& req, httplib::Response& res) { static_file(req, res); }));
-    http.set_error_handler([this](const httplib::Request&, httplib::Response& res) {
+    http.set_error_handler([this](const httplib::Request& req, httplib::Response& res) {
       if (res.body.empty()) {
-        const std::string what = res.status == 413 ? fmt::format("request body too large (the limit is {} MiB)", options.max_body >> 20)
-                                                   : std::string("request failed");
+        const std::string what = res.status == 413 ? too_large_message(req, 0) : std::string("request failed");
         send_error(res, res.status, fmt::format("{} ({})", what, res.status));
       }
     });

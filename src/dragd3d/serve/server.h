@@ -19,7 +19,10 @@ struct ServerOptions {
   std::optional<std::filesystem::path> web_dir;  ///< serve the page from here instead of the embedded files
   std::string open;                       ///< the MESH or SPEC given on the command line (relative to root)
   std::chrono::seconds orphan_timeout{30};
-  std::size_t max_body = 8u << 20;        ///< larger request bodies get 413, chunked ones too
+  std::size_t max_body = 8u << 20;        ///< larger JSON request bodies get 413, chunked ones too
+  /// --max-upload: larger mesh uploads (POST /api/meshes) get 413 naming the size, the limit and
+  /// the option. The default fits a 2M-face mesh as binary PLY (float64 positions: 47.7 MiB).
+  std::size_t max_upload = 48u << 20;
   std::chrono::seconds read_timeout{5};   ///< a connection silent this long (headers, body, keep-alive) is closed
   std::chrono::seconds body_deadline{10}; ///< a body not received in full this long after the headers: 408
   std::string token;                      ///< non-empty: /api/ requests need `Authorization: Bearer <token>` (401)
