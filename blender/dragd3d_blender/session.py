@@ -36,7 +36,8 @@ LIVE_ITERATIONS = 10_000_000  # Live runs until Stop
 FAR_FROM_TARGETS_PCT = 2.0
 # What to do, added to a message that says what went wrong: (what the message says, the advice).
 ADVICE = (
-    ("has zero area", "dissolve or triangulate that face in Blender (Mesh > Clean Up > Degenerate Dissolve), then Run"),
+    ("has zero area", "triangulate that face in Blender (Face > Triangulate Faces, Beauty) so that no triangle joins "
+                      "three corners on a line, or dissolve it (Mesh > Clean Up > Degenerate Dissolve), then Run"),
     ("cannot reach the dragd3d server", "check that it runs and the Server URL in the add-on's preferences"),
     ("sent nothing for", "check that it runs and the Server URL in the add-on's preferences"),
 )
@@ -443,8 +444,9 @@ class Session:
         if self.flipped_triangles:
             faces = ", ".join(str(p) for p in self.flipped_polygons[:10])
             more = f" and {len(self.flipped_polygons) - 10} more" if len(self.flipped_polygons) > 10 else ""
-            message += (f"; {self.flipped_triangles} flipped triangles (as dragd3d metrics counts them) in faces "
-                        f"{faces}{more}: selected, and red in the colour attribute \"{mesh_data.FLIPPED_ATTRIBUTE}\"")
+            message += (f"; {_count(self.flipped_triangles, 'flipped triangle')} (as dragd3d metrics counts them) in "
+                        f"{'face' if len(self.flipped_polygons) == 1 else 'faces'} {faces}{more}: selected, and red in "
+                        f"the colour attribute \"{mesh_data.FLIPPED_ATTRIBUTE}\"")
         return level, message
 
     def _show_flipped(self, obj):
@@ -461,6 +463,7 @@ class Session:
     def _in_blender_terms(self, obj, message):
         """A failure as the user reads it in Blender: the object's name first, a face of the
         triangulation the server names given as Blender's face (polygon) index, and what to do."""
+        message = re.sub(r"^(gradient_operator|cotangent_laplacian): ", "", message)  # the library's function
         m = re.search(r"(?<!region )\bface (\d+)\b", message)
         if m and obj is not None:
             tri = int(m.group(1))
@@ -509,6 +512,10 @@ class Session:
                 break
             time.sleep(delay)
         return self
+
+
+def _count(n, noun):
+    return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
 def _redraw():

@@ -7,7 +7,7 @@ find_program(DRAGD3D_BLENDER blender)
 set(_run ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/run_blender_test.py
   --blender ${DRAGD3D_BLENDER} --zip ${DRAGD3D_BLENDER_ZIP} --binary $<TARGET_FILE:dragd3d>
   --data ${DRAGD3D_DATA_DIR}/cgal/meshes --out ${CMAKE_CURRENT_BINARY_DIR}/out)
-foreach(_case edit live errors)
+foreach(_case edit live errors network scripting upload messages result orphan)
   add_test(NAME blender.${_case} COMMAND ${_run} ${_case})
   set_tests_properties(blender.${_case} PROPERTIES LABELS blender SKIP_RETURN_CODE 77 TIMEOUT 600)
 endforeach()

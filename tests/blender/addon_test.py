@@ -9,6 +9,19 @@ Cases:
   errors    no binary, a server that dies during a run, an empty vertex group, a handle outside the
             region, a bad field: each a report with a one-line message, the mesh unchanged
   bench     latency (empty moved -> the mesh shows it) and frames applied per second, 20k faces
+  network   a server that never answers and one frozen (SIGSTOP) during a live job: the Run and the
+            Stop return at once, no tick holds the main thread, the failure reported within the
+            stream's timeout, the mesh as it was (issue 36 row 3)
+  scripting api.edit_object from Edit Mode with the panel's defaults, and its timeout (rows 2, 4)
+  upload    the mesh as binary PLY, sent once for several runs; a mesh over --max-upload reported
+            with the object, the size, the limit and the option (row 1)
+  messages  a zero-area triangle of an n-gon named as Blender's face; a NaN target (rows 5, 8)
+  result    a result far from its targets flagged; iterations counted from 1; the flipped faces
+            shown, as many as `dragd3d metrics` counts (row 7, issue 35)
+  orphan    Blender killed (SIGKILL) during a job: run_blender_test.py checks that the local server
+            and its folder are gone (row 6)
+  dense     Suzanne at subdivision level 5 (~1M triangles): click to first iteration and the longest
+            main-loop gap (BENCHMARKS.md "Blender add-on latency")
 
 Background Blender runs no event loop, so timers never fire: the cases drive the session's
 tick() (the very function the add-on's timer calls) in a loop.
@@ -17,6 +30,8 @@ tick() (the very function the add-on's timer calls) in a loop.
 import json
 import math
 import os
+import signal
+import socket
 import statistics
 import struct
 import subprocess
@@ -98,17 +113,45 @@ def select_only(obj, verts):
     bpy.ops.object.mode_set(mode="EDIT")
 
 
-def drive(s, until, timeout=120.0):
-    """Calls the session's tick() (the timer's function) until `until()` or the session ends."""
+def drive(s, until, timeout=120.0, gaps=None):
+    """Calls the session's tick() (the timer's function) until `until()` or the session ends.
+    `gaps`: a list that gets each tick's duration (what the tick holds Blender's main loop)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if until():
             return True
+        t0 = time.monotonic()
         delay = s.tick()
+        if gaps is not None:
+            gaps.append(time.monotonic() - t0)
         if delay is None:
             return until()
         time.sleep(delay)
     return False
+
+
+def start_remote(name, *extra):
+    """A `dragd3d serve` of the test's own on loopback, with a token file: (process, url, root,
+    token file)."""
+    token_file = os.path.join(OUT, name + ".token")
+    with open(token_file, "w") as f:
+        f.write("remote-test-token-0123456789\n")
+    os.chmod(token_file, 0o600)
+    root = os.path.join(OUT, name + "_root")
+    os.makedirs(root, exist_ok=True)
+    p = subprocess.Popen([BINARY, "serve", "--root", root, "--port", "0", "--token-file", token_file, *extra],
+                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    line = p.stdout.readline().decode()
+    url = line.split()[2].rstrip("/")
+    check(url.startswith("http://127.0.0.1:"), f"the remote server printed {line!r}")
+    return p, url, root, token_file
+
+
+def timed(op, *args, **kw):
+    """Seconds `op` held the main thread."""
+    t0 = time.monotonic()
+    op(*args, **kw)
+    return time.monotonic() - t0
 
 
 def read_obj_vertices(path):
@@ -418,24 +461,15 @@ def case_errors():
 
     # A "remote" server (the URL in the preferences) with a token: the right one works, a wrong one
     # is the server's 401 message as a report.
-    token_file = os.path.join(OUT, "token")
-    with open(token_file, "w") as f:
-        f.write("remote-test-token-0123456789\n")
-    root = os.path.join(OUT, "remote_root")
-    os.makedirs(root, exist_ok=True)
-    remote = subprocess.Popen([BINARY, "serve", "--root", root, "--port", "0", "--token-file", token_file],
-                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    remote, url, root, token_file = start_remote("remote")
     try:
-        line = remote.stdout.readline().decode()
-        url = line.split()[2].rstrip("/")
-        check(url.startswith("http://127.0.0.1:"), f"the remote server printed {line!r}")
         prefs.server_url = url
         prefs.token = "wrong-token-wrong-token"
         # The network part of a start runs on a thread: its failure is reported by the timer.
         bpy.ops.dragd3d.run()
         s = session.sessions[obj.name]
         check(drive(s, lambda: s.finished), "the run with a wrong token did not end")
-        check(s.status == "failed" and s.error.startswith("wrong token: "), f"wrong token: {s.status} {s.error!r}")
+        check(s.status == "failed" and s.error.startswith("elephant: wrong token: "), f"wrong token: {s.status} {s.error!r}")
         check(session.report_log[-1] == ("ERROR", s.error), "the wrong token was not reported")
         log(f"report: {s.error}")
         unchanged()
@@ -448,10 +482,10 @@ def case_errors():
         check(s.server is None and s.conn.url == url, "the run did not go to the configured server")
         check(s.status == "done", f"remote: {s.status} {s.error}")
         uploaded = os.listdir(os.path.join(root, "uploads"))
-        check(uploaded == ["elephant.obj"] or sorted(uploaded) == [".incoming", "elephant.obj"], f"uploads: {uploaded}")
+        check(uploaded == ["elephant.ply"] or sorted(uploaded) == [".incoming", "elephant.ply"], f"uploads: {uploaded}")
         log(f"remote server {url} with a token: job {s.job_id} done")
         # The mesh went once; a server that lost it gets it again.
-        os.remove(os.path.join(root, "uploads", "elephant.obj"))
+        os.remove(os.path.join(root, "uploads", "elephant.ply"))
         bpy.ops.dragd3d.run()
         s = session.sessions[obj.name]
         check(drive(s, lambda: s.finished) and s.status == "done", f"remote rerun: {s.status} {s.error}")
@@ -538,7 +572,288 @@ def case_bench():
     check(fps >= 20.0, f"{fps:.1f} frames applied per second < 20")
 
 
-CASES = {"edit": case_edit, "live": case_live, "errors": case_errors, "bench": case_bench}
+def no_key_and_mesh(obj, basis):
+    """The mesh as it was: no DragD3D key, the vertices bit-equal to `basis`."""
+    keys = obj.data.shape_keys
+    check(keys is None or "DragD3D" not in keys.key_blocks, f"{obj.name}: a DragD3D key was left behind")
+    check(bytes(coords(obj.data.vertices)) == bytes(basis), f"{obj.name}: the mesh changed")
+
+
+MAIN_THREAD_LIMIT_S = 0.5  # far below the 15-30 s these used to hold it, with room for a busy machine
+
+
+def case_network():
+    prefs = enable_addon()
+    from dragd3d_blender import client, session
+    obj = make_object("elephant", "elephant.off")
+    tip, region, empty, d = trunk_setup(obj)
+    obj.dragd3d.prior = "none"
+    basis = basis_coords(obj)
+
+    # 1. A server that takes connections and never answers: a listening socket nobody serves.
+    silent = socket.socket()
+    silent.bind(("127.0.0.1", 0))
+    silent.listen(16)
+    try:
+        prefs.server_url = f"http://127.0.0.1:{silent.getsockname()[1]}"
+        prefs.token = "silent-test-token-0123456789"
+        t0 = time.monotonic()
+        click = timed(bpy.ops.dragd3d.run)
+        s = session.sessions[obj.name]
+        gaps = []
+        check(drive(s, lambda: s.finished, 3 * client.TIMEOUT, gaps), "a silent server: the run never ended")
+        took = time.monotonic() - t0
+        check(s.status == "failed" and f"within {client.TIMEOUT:.0f} s" in s.error and s.error.startswith("elephant: "),
+              f"a silent server: {s.status} {s.error!r}")
+        check(took < client.TIMEOUT + 5, f"a silent server reported after {took:.1f} s")
+        check(max(click, *gaps) < MAIN_THREAD_LIMIT_S, f"a silent server held the main thread {max(click, *gaps):.2f} s")
+        no_key_and_mesh(obj, basis)
+        log(f"silent server: reported after {took:.1f} s; Run held the main thread {click * 1000:.0f} ms, "
+            f"the longest tick {max(gaps) * 1000:.0f} ms: {s.error}")
+    finally:
+        silent.close()
+        prefs.token = ""
+
+    # 2. A server frozen (SIGSTOP) during a live job, then Stop pressed and an empty moved.
+    remote, url, root, token_file = start_remote("frozen")
+    try:
+        prefs.server_url, prefs.token_file = url, token_file
+        bpy.ops.dragd3d.run(live=True)
+        s = session.sessions[obj.name]
+        check(drive(s, lambda: s.frames_applied >= 2, 60), f"frozen: the job did not get going ({s.status} {s.error})")
+        os.kill(remote.pid, signal.SIGSTOP)
+        t0 = time.monotonic()
+        empty.location = empty.location + Vector((0.0, 0.02 * d, 0.0))
+        bpy.context.view_layer.update()
+        gaps = []
+        drive(s, lambda: False, 0.5, gaps)  # the move is posted to the frozen server
+        stop = timed(bpy.ops.dragd3d.stop)
+        check(drive(s, lambda: s.finished, 3 * client.TIMEOUT, gaps), "frozen: the session never ended")
+        took = time.monotonic() - t0
+        check(s.status == "failed" and "sent nothing for" in s.error, f"frozen: {s.status} {s.error!r}")
+        check(took < client.TIMEOUT + 5, f"frozen: reported after {took:.1f} s")
+        check(max(stop, *gaps) < MAIN_THREAD_LIMIT_S, f"frozen: the main thread was held {max(stop, *gaps):.2f} s")
+        no_key_and_mesh(obj, basis)
+        log(f"frozen server: reported after {took:.1f} s; Stop held the main thread {stop * 1000:.0f} ms, "
+            f"the longest tick {max(gaps) * 1000:.0f} ms: {s.error}")
+    finally:
+        os.kill(remote.pid, signal.SIGCONT)
+        remote.terminate()
+        remote.wait()
+        prefs.server_url = prefs.token_file = ""
+
+
+def case_scripting():
+    enable_addon()
+    from dragd3d_blender import api, mesh_data, session
+    from dragd3d_blender.client import DragD3DError
+    obj = make_object("elephant", "elephant.off")
+    tip, region, empty, d = trunk_setup(obj)
+    basis = basis_coords(obj)
+    target = tuple(Vector(basis[3 * tip:3 * tip + 3]) + Vector((0.0, 0.05 * d, 0.0)))
+    # From Edit Mode, no settings: Object Mode as Run leaves it, and the panel's defaults.
+    bpy.ops.object.mode_set(mode="EDIT")
+    r = api.edit_object(obj, handles=[(tip, target)], region_group="DragD3D region", timeout=300)
+    check(obj.mode == "OBJECT", f"edit_object left the object in {obj.mode}")
+    check(r.status == "done" and r.shape_key is not None, f"from Edit Mode: {r.status} {r.error}")
+    panel = mesh_data.settings_dict(make_object("fresh", "elephant.off"))
+    bpy.context.view_layer.objects.active = obj
+    for k, v in panel.items():
+        check(r.session.spec.get(k) == v, f"edit_object's {k} = {r.session.spec.get(k)!r}, the panel's {v!r}")
+    check(r.session.spec["prior"] == "none", "the default is not geometry only")
+    check(r.session.iterations_done == panel["iterations"], f"{r.session.iterations_done} iterations counted")
+    check(f"after {panel['iterations']} iterations" in session.report_log[-1][1], f"the report: {session.report_log[-1]}")
+    log(f"from Edit Mode with the panel's defaults: {session.report_log[-1][1]}")
+    bpy.ops.dragd3d.revert()
+    no_key_and_mesh(obj, basis)
+    # The timeout is honoured, even when the object sits in Edit Mode (the result held back).
+    bpy.ops.object.mode_set(mode="EDIT")
+    t0 = time.monotonic()
+    try:
+        api.edit_object(obj, handles=[(tip, target)], iterations=1_000_000, timeout=3)
+        raise AssertionError("a job past its timeout returned")
+    except DragD3DError as e:
+        took = time.monotonic() - t0
+        check("did not finish within timeout=3 s" in str(e) and str(e).startswith("elephant: "), f"timeout: {e}")
+        check(took < 3 + 2, f"edit_object(timeout=3) returned after {took:.1f} s")
+        log(f"timeout: after {took:.1f} s: {e}")
+    no_key_and_mesh(obj, basis)
+
+
+def case_upload():
+    prefs = enable_addon()
+    from dragd3d_blender import api
+    from dragd3d_blender.client import DragD3DError
+    remote, url, root, token_file = start_remote("upload", "--max-upload", "1")
+    try:
+        prefs.server_url, prefs.token_file = url, token_file
+        obj = make_object("elephant", "elephant.off")
+        tip, region, empty, d = trunk_setup(obj)
+        basis = basis_coords(obj)
+        target = tuple(Vector(basis[3 * tip:3 * tip + 3]) + Vector((0.0, 0.05 * d, 0.0)))
+        for _ in range(2):
+            r = api.edit_object(obj, handles=[(tip, target)], region_group="DragD3D region", iterations=10)
+            check(r.status == "done", f"upload: {r.status} {r.error}")
+        uploaded = sorted(f for f in os.listdir(os.path.join(root, "uploads")) if not f.startswith("."))
+        check(uploaded == ["elephant.ply"], f"two runs of one mesh uploaded {uploaded}")
+        path = os.path.join(root, "uploads", "elephant.ply")
+        with open(path, "rb") as f:
+            head = f.read(200)
+        check(head.startswith(b"ply\nformat binary_little_endian 1.0\n"), f"not binary PLY: {head[:60]!r}")
+        obj.data.calc_loop_triangles()
+        body = 12 * len(obj.data.vertices) + 13 * len(obj.data.loop_triangles)
+        size = os.path.getsize(path)
+        check(body < size < body + 400, f"elephant.ply is {size} bytes, the arrays {body}")
+        log(f"the mesh went once, as binary PLY of {size} bytes")
+        # Over --max-upload: the object, the size, the limit and the option.
+        bpy.ops.mesh.primitive_grid_add(x_subdivisions=300, y_subdivisions=300, size=2)
+        grid = bpy.context.active_object
+        try:
+            api.edit_object(grid, handles=[(0, (0.0, 0.0, 1.0))], iterations=10)
+            raise AssertionError("a mesh over --max-upload was accepted")
+        except DragD3DError as e:
+            text = str(e)
+            check(text.startswith("Grid: ") and "--max-upload" in text and "the limit is 1.0 MiB" in text
+                  and "request body too large: 3." in text, f"over the limit: {text}")
+            log(f"report: {text}")
+        check(grid.data.shape_keys is None, "the grid got a key")
+    finally:
+        remote.terminate()
+        remote.wait()
+        prefs.server_url = prefs.token_file = ""
+
+
+def ngon_grid():
+    """A grid whose top row of quads is dissolved into one n-gon with collinear corners: Blender's
+    triangulation of it has zero-area triangles. (object, the n-gon's index)"""
+    import bmesh
+    bpy.ops.mesh.primitive_grid_add(x_subdivisions=5, y_subdivisions=5, size=2)
+    obj = bpy.context.active_object
+    obj.name = "dissolved"
+    bpy.ops.object.mode_set(mode="EDIT")
+    bm = bmesh.from_edit_mesh(obj.data)
+    top = max(v.co.y for v in bm.verts)
+    ys = sorted({round(v.co.y, 5) for v in bm.verts})
+    edges = [e for e in bm.edges if all(abs(v.co.x) < 0.99 for v in e.verts)
+             and abs(e.verts[0].co.x - e.verts[1].co.x) < 1e-6 and min(v.co.y for v in e.verts) >= ys[-2] - 1e-4]
+    check(edges and top > 0, "no edges to dissolve")
+    bmesh.ops.dissolve_edges(bm, edges=edges, use_verts=False)
+    bmesh.update_edit_mesh(obj.data)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    ngon = max(range(len(obj.data.polygons)), key=lambda i: len(obj.data.polygons[i].vertices))
+    return obj, ngon
+
+
+def case_messages():
+    enable_addon()
+    import re
+    from dragd3d_blender import api
+    from dragd3d_blender.client import DragD3DError
+    obj, ngon = ngon_grid()
+    obj.data.calc_loop_triangles()
+    zero = [t.index for t in obj.data.loop_triangles if t.area < 1e-12]
+    check(zero and all(obj.data.loop_triangles[t].polygon_index == ngon for t in zero), "no zero-area triangle in the n-gon")
+    basis = basis_coords(obj)
+    try:
+        api.edit_object(obj, handles=[(0, (0.0, 0.0, 0.5))], iterations=10)
+        raise AssertionError("a zero-area triangle was accepted")
+    except DragD3DError as e:
+        text = str(e)
+        m = re.search(r"face (\d+) \(triangle (\d+) of its triangulation\)", text)
+        check(text.startswith("dissolved: ") and m is not None and "Degenerate Dissolve" in text, f"zero area: {text}")
+        check(int(m.group(1)) == ngon and int(m.group(2)) in zero and int(m.group(2)) != ngon,
+              f"face {m.group(1)} / triangle {m.group(2)}: the n-gon is face {ngon}, its zero-area triangles {zero}")
+        log(f"report: {text}")
+    no_key_and_mesh(obj, basis)
+    # A target that is not a point: said before anything is sent.
+    try:
+        api.edit_object(obj, handles=[(0, (float("nan"), 0.0, 0.5))], iterations=10)
+        raise AssertionError("a NaN target was accepted")
+    except DragD3DError as e:
+        check("dissolved: the target of the handle at vertex 0 is not a finite point (nan, 0, 0.5)" in str(e), f"NaN: {e}")
+        log(f"report: {e}")
+    no_key_and_mesh(obj, basis)
+
+
+def write_obj(path, positions, obj):
+    from dragd3d_blender import mesh_data
+    with open(path, "wb") as f:
+        f.write(mesh_data.obj_bytes(positions, mesh_data.triangles(obj.data)))
+
+
+def case_result():
+    enable_addon()
+    from dragd3d_blender import api, mesh_data, session
+    # The flipped faces of a result: those `dragd3d metrics` counts, shown on Blender's faces.
+    a = make_object("elephant_arap", "elephant.off")
+    ab = basis_coords(a)
+    ad = diag(ab)
+    tip = max(range(len(a.data.vertices)), key=lambda i: ab[3 * i])
+    g = a.vertex_groups.new(name="trunk")
+    pa = Vector(ab[3 * tip:3 * tip + 3])
+    g.add([i for i in range(len(a.data.vertices)) if (Vector(ab[3 * i:3 * i + 3]) - pa).length < 0.3 * ad], 1.0, "REPLACE")
+    handles = [(tip, tuple(pa + Vector((0.0, 0.08 * ad, 0.05 * ad))))]
+    r = api.edit_object(a, handles=handles, region_group="trunk", method="arap")
+    check(r.status == "done", f"ARAP: {r.status} {r.error}")
+    folder = os.path.join(OUT, "flipped")
+    spec = os.path.join(folder, "edit.json")
+    api.export_spec(a, spec, handles=handles, region_group="trunk")
+    write_obj(os.path.join(folder, "result.obj"), key_coords(a), a)
+    p = subprocess.run([BINARY, "metrics", os.path.join(folder, "edit.obj"), os.path.join(folder, "result.obj"),
+                        "--spec", spec, "--json", "--no-self-intersections"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    check(p.returncode == 0, f"dragd3d metrics: {p.stderr.decode(errors='replace')}")
+    metrics = json.loads(p.stdout)["flipped_faces"]
+    s = r.session
+    check(metrics["count"] > 0, "this drag flips no face: the check below checks nothing")
+    check(s.flipped_triangles == metrics["count"], f"the add-on counts {s.flipped_triangles}, dragd3d metrics {metrics['count']}")
+    a.data.calc_loop_triangles()
+    polygons = sorted({a.data.loop_triangles[t].polygon_index for t in metrics["faces"]})
+    check(s.flipped_polygons == polygons, f"faces {s.flipped_polygons}, metrics' triangles are in {polygons}")
+    attr = a.data.attributes.get(mesh_data.FLIPPED_ATTRIBUTE)
+    check(attr is not None and attr.domain == "CORNER", "no flipped-faces colour attribute")
+    red = sorted({p.index for p in a.data.polygons if all(tuple(attr.data[l].color)[1] < 0.5 for l in p.loop_indices)})
+    check(red == polygons, f"red faces {red}, flipped {polygons}")
+    check([p.index for p in a.data.polygons if p.select] == polygons, "the flipped faces are not the selection")
+    check(f"{metrics['count']} flipped triangle" in session.report_log[-1][1], f"the report: {session.report_log[-1]}")
+    log(f"flipped: {session.report_log[-1][1]}")
+
+    # Far from the targets: Rotation mode with most of the region rigid.
+    obj = make_object("elephant", "elephant.off")
+    tip, region, empty, d = trunk_setup(obj)
+    base = basis_coords(obj)
+    p0 = Vector(base[3 * tip:3 * tip + 3])
+    rigid = obj.vertex_groups.new(name="rigid")
+    rigid.add([i for i in region if (Vector(base[3 * i:3 * i + 3]) - p0).length > 0.05 * d], 1.0, "REPLACE")
+    r = api.edit_object(obj, handles=[(tip, tuple(p0 + Vector((0.0, 0.15 * d, 0.1 * d))))], region_group="DragD3D region",
+                        rigid_group="rigid", mode="rotation", iterations=100)
+    check(r.status == "done", f"far: {r.status} {r.error}")
+    level, text = session.report_log[-1]
+    pct = r.summary["max_handle_error_pct"]
+    check(pct > session.FAR_FROM_TARGETS_PCT, f"the handle error is {pct:.2f}%: not far")
+    check(level == "WARNING" and "far from the targets" in text and "Rigid group" in text and "after 100 iterations" in text,
+          f"far: {level} {text}")
+    log(f"far: {level}: {text}")
+
+
+def case_orphan():
+    """Blender is killed during a job; run_blender_test.py then checks the server and its folder."""
+    enable_addon()
+    from dragd3d_blender import session
+    obj = make_object("elephant", "elephant.off")
+    trunk_setup(obj)
+    obj.dragd3d.prior = "none"
+    bpy.ops.dragd3d.run(live=True)
+    s = session.sessions[obj.name]
+    check(drive(s, lambda: s.frames_applied >= 1, 60), f"orphan: the job did not get going ({s.status} {s.error})")
+    check(os.path.isdir(s.server.root), f"the server's folder {s.server.root} is missing")
+    with open(os.path.join(OUT, "server.json"), "w") as f:
+        json.dump({"pid": s.server.process.pid, "root": s.server.root}, f)
+    log(f"job {s.job_id} running on the server (pid {s.server.process.pid}, root {s.server.root}): killing Blender")
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+CASES = {"edit": case_edit, "live": case_live, "errors": case_errors, "bench": case_bench, "network": case_network,
+         "scripting": case_scripting, "upload": case_upload, "messages": case_messages, "result": case_result, "orphan": case_orphan}
 
 try:
     CASES[ARGS["--case"]]()

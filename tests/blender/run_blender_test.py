@@ -61,17 +61,20 @@ def main():
     # when only xvfb-run is killed (a timed-out run would leave them spinning on the cores).
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        stdout, _ = p.communicate(timeout=a.timeout)
-    except subprocess.TimeoutExpired:
-        kill_group(p)
-        stdout, _ = p.communicate()
-        sys.stdout.write(stdout.decode("utf-8", "replace"))
-        print(f"FAIL: Blender ran past {a.timeout:.0f} s")
-        return 1
+        try:
+            stdout, _ = p.communicate(timeout=a.timeout)
+        except subprocess.TimeoutExpired:
+            kill_group(p)
+            stdout, _ = p.communicate()
+            sys.stdout.write(stdout.decode("utf-8", "replace"))
+            print(f"FAIL: Blender ran past {a.timeout:.0f} s")
+            return 1
+        text = stdout.decode("utf-8", "replace")
+        sys.stdout.write(text)
+        if a.case == "orphan":  # before kill_group: the server is in Blender's process group
+            return check_orphan(p, out, text)
     finally:
         kill_group(p)
-    text = stdout.decode("utf-8", "replace")
-    sys.stdout.write(text)
     if p.returncode != 0:
         print(f"FAIL: Blender exited with {p.returncode}")
         return 1
@@ -81,6 +84,40 @@ def main():
     if f"BLENDER TEST PASSED: {a.case}" not in text:
         print("FAIL: the case did not finish")
         return 1
+    return 0
+
+
+def gone(pid):
+    """The process has exited (a zombie waiting for its new parent to reap it counts)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except FileNotFoundError:
+        return True
+
+
+def check_orphan(p, out, text):
+    """The orphan case: Blender died by SIGKILL during a job; the local server it started must stop
+    within 10 s and leave no folder behind."""
+    import json
+    import time
+    if p.returncode != -signal.SIGKILL or "killing Blender" not in text:
+        print(f"FAIL: Blender was not killed during the job (exit {p.returncode})")
+        return 1
+    with open(os.path.join(out, "server.json")) as f:
+        server = json.load(f)
+    end = time.monotonic() + 10.0
+    while time.monotonic() < end and not (gone(server["pid"]) and not os.path.exists(server["root"])):
+        time.sleep(0.1)
+    if not gone(server["pid"]):
+        print(f"FAIL: the server (pid {server['pid']}) still runs 10 s after Blender was killed")
+        os.kill(server["pid"], signal.SIGKILL)
+        return 1
+    if os.path.exists(server["root"]):
+        print(f"FAIL: the server's folder {server['root']} is still there")
+        return 1
+    print(f"the server (pid {server['pid']}) stopped with Blender and removed {server['root']}")
+    print("BLENDER TEST PASSED: orphan")
     return 0
 
 
