@@ -47,9 +47,9 @@ def base_positions(mesh):
 
 
 def triangles(mesh):
-    """Flat uint32 array of Blender's triangulation (#T×3 vertex indices)."""
+    """Blender's triangulation (#T×3 vertex indices, flat int32 NumPy array)."""
     mesh.calc_loop_triangles()
-    tris = array("I", [0]) * (3 * len(mesh.loop_triangles))
+    tris = np.empty(3 * len(mesh.loop_triangles), dtype=np.int32)
     mesh.loop_triangles.foreach_get("vertices", tris)
     return tris
 
@@ -58,8 +58,8 @@ def ply_bytes(positions, tris):
     """A binary little-endian PLY of the mesh, the upload's form: float32 positions as Blender
     holds them (so unmoved vertices come back bit for bit) and int32 triangles. Built with NumPy
     in one pass (a 1M-face mesh in well under a second, off the main thread)."""
-    p = np.frombuffer(memoryview(positions).cast("B"), dtype=np.float32).astype("<f4", copy=False)
-    t = np.frombuffer(memoryview(tris).cast("B"), dtype=np.uint32).astype("<i4").reshape(-1, 3)
+    p = np.asarray(positions, dtype=np.float32).astype("<f4", copy=False)
+    t = np.asarray(tris).astype("<i4", copy=False).reshape(-1, 3)
     faces = np.empty(len(t), dtype=[("n", "u1"), ("v", "<i4", (3,))])
     faces["n"] = 3
     faces["v"] = t
@@ -119,16 +119,35 @@ def mesh_digest(data):
     return hashlib.sha256(data).hexdigest()[:16]
 
 
-def group_vertices(obj, name, what):
-    """Indices of the vertices in vertex group `name` with a weight above 0."""
+GROUP_CHUNK = 50_000  # vertices read per step of iter_group_vertices (~40 ms)
+
+
+def iter_group_vertices(obj, name, what):
+    """A generator that yields between chunks of vertices and returns the indices of the vertices
+    in vertex group `name` with a weight above 0 (`yield from` it; group_vertices() runs it)."""
     group = obj.vertex_groups.get(name)
     if group is None:
         raise DragD3DError(f"{what} vertex group {name!r}: {obj.name} has no such vertex group")
     gi = group.index
-    out = [v.index for v in obj.data.vertices if any(g.group == gi and g.weight > 0.0 for g in v.groups)]
+    verts = obj.data.vertices
+    out = []
+    for start in range(0, len(verts), GROUP_CHUNK):
+        if start:
+            yield
+        out.extend(v.index for v in verts[start:start + GROUP_CHUNK] if any(g.group == gi and g.weight > 0.0 for g in v.groups))
     if not out:
         raise DragD3DError(f"{what} vertex group {name!r} of {obj.name} is empty: assign vertices to it, or pick another")
     return out
+
+
+def group_vertices(obj, name, what):
+    """Indices of the vertices in vertex group `name` with a weight above 0."""
+    steps = iter_group_vertices(obj, name, what)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
 
 
 def local_target(obj, empty):
@@ -166,23 +185,35 @@ def settings_dict(obj):
     return d
 
 
-def build_spec(obj, mesh_path, handles, region_group=None, rigid_group=None, **settings):
-    """The edit specification (schema/edit_spec.schema.json) of an edit of `obj`'s base mesh.
-    `handles` [(vertex, (x, y, z))] in local coordinates; `settings` spec fields merged on top."""
+def check_handles(obj, handles):
+    """Handles [(vertex, (x, y, z))] that name a vertex of `obj` and a finite target."""
     n = len(obj.data.vertices)
     if not handles:
         raise DragD3DError(f"{obj.name}: no handles; select vertices in Edit Mode and press Add Handles")
-    spec = {"mesh": mesh_path, "handles": []}
     for k, (v, t) in enumerate(handles):
         if not 0 <= int(v) < n:
-            raise DragD3DError(f"handles[{k}]: vertex {v} is out of range ({obj.name} has {n} vertices)")
+            raise DragD3DError(f"{obj.name}: handle {k + 1} is at vertex {v}, out of range ({n} vertices): "
+                               f"clear the handles and add them again")
         if not all(math.isfinite(float(c)) for c in t[:3]):
             raise DragD3DError(f"{obj.name}: the target of the handle at vertex {v} is not a finite point "
                                f"({', '.join(f'{float(c):g}' for c in t[:3])}): move its empty to a real position")
+
+
+def build_spec(obj, mesh_path, handles, region_group=None, rigid_group=None, groups=None, **settings):
+    """The edit specification (schema/edit_spec.schema.json) of an edit of `obj`'s base mesh.
+    `handles` [(vertex, (x, y, z))] in local coordinates; `groups` {"region"/"rigid": vertices}
+    already read (else read here); `settings` spec fields merged on top."""
+    check_handles(obj, handles)
+    groups = dict(groups or {})
+    for what, name in (("region", region_group), ("rigid", rigid_group)):
+        if name and what not in groups:
+            groups[what] = group_vertices(obj, name, what)
+    spec = {"mesh": mesh_path, "handles": []}
+    for v, t in handles:
         spec["handles"].append({"vertex": int(v), "target": [float(t[0]), float(t[1]), float(t[2])]})
-    spec["region"] = {"vertices": group_vertices(obj, region_group, "region")} if region_group else "all"
+    spec["region"] = {"vertices": groups["region"]} if region_group else "all"
     if rigid_group:
-        spec["rigid"] = {"vertices": group_vertices(obj, rigid_group, "rigid")}
+        spec["rigid"] = {"vertices": groups["rigid"]}
     for key, value in settings.items():
         if key == "weights" and isinstance(value, dict):
             spec.setdefault("weights", {}).update(value)
@@ -193,7 +224,8 @@ def build_spec(obj, mesh_path, handles, region_group=None, rigid_group=None, **s
         for k, h in enumerate(spec["handles"]):
             if h["vertex"] not in region:
                 raise DragD3DError(
-                    f"handles[{k}]: vertex {h['vertex']} is outside the region (vertex group {region_group!r})")
+                    f"{obj.name}: the handle at vertex {h['vertex']} is outside the region (vertex group "
+                    f"{region_group!r}): add the vertex to the group or move the handle")
     return spec
 
 

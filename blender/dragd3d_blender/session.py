@@ -168,6 +168,7 @@ class Session:
         self._failure = None
         self._prior_key = None      # the DragD3D key's positions before this run, or None: no key
         self._cancel_requested = False
+        self._prep = None           # the preparation's generator while it runs (start(), tick())
         self._progressed = False    # a progress event arrived (its iteration counts from 0)
         self._metrics = None        # the result's metrics (GET /api/jobs/ID/metrics), when done
 
@@ -178,19 +179,52 @@ class Session:
             raise DragD3DError(f"{obj.name} is not a mesh")
         if obj.mode == "EDIT":
             obj.update_from_editmode()
+        self._prep = self._prepare()
+        self._advance()  # a small mesh is ready at once, so the common mistakes are reports at once
+
+    # Reading a dense mesh out of Blender takes longer than a main-loop tick may: the preparation
+    # is a generator that yields between steps (each well under 100 ms on a 1M-face mesh), run by
+    # start() and then by tick() until it is done.
+    PREP_SLICE_S = 0.02  # start another step only within this much of the tick's start
+
+    def _advance(self):
+        """Main thread: runs preparation steps for up to PREP_SLICE_S; True when it is done."""
+        t0 = time.monotonic()
+        while self._prep is not None:
+            try:
+                next(self._prep)
+            except StopIteration:
+                self._prep = None
+                return True
+            if time.monotonic() - t0 > self.PREP_SLICE_S:
+                return False
+        return True
+
+    def _prepare(self):
+        obj = bpy.data.objects[self.obj_name]
         mesh = obj.data
         self.n = len(mesh.vertices)
         self.basis = mesh_data.base_positions(mesh)
-        tris = mesh_data.triangles(mesh)
-        if not tris:
-            raise DragD3DError(f"{obj.name} has no faces")
         spec_settings = dict(self.settings)
         if self.live and self.method == "edit":
             spec_settings["iterations"] = LIVE_ITERATIONS
         self.iterations = spec_settings.get("iterations", self.iterations)
         # The spec is checked here first (an empty group, a handle outside the region) so that the
         # common mistakes never reach the server.
-        spec = mesh_data.build_spec(obj, "", self.handles, self.region_group, self.rigid_group, **spec_settings)
+        mesh_data.check_handles(obj, self.handles)
+        groups = {}
+        for what, name in (("region", self.region_group), ("rigid", self.rigid_group)):
+            if name:
+                groups[what] = yield from mesh_data.iter_group_vertices(obj, name, what)
+        spec = mesh_data.build_spec(obj, "", self.handles, self.region_group, self.rigid_group, groups=groups,
+                                    **spec_settings)
+        yield
+        mesh.calc_loop_triangles()
+        yield
+        tris = mesh_data.triangles(mesh)
+        if not len(tris):
+            raise DragD3DError(f"{obj.name} has no faces")
+        yield
         self.spec = spec
         choice = server_choice()
         self._tris = tris
@@ -359,6 +393,15 @@ class Session:
         if obj is None:
             self.stop()
             return self._end("stopped", "")
+        if self._prep is not None:  # still reading the mesh out of Blender
+            if self._cancel_requested:
+                return self._end("stopped", "")
+            try:
+                self._advance()
+            except DragD3DError as e:
+                return self._end("failed", self._in_blender_terms(obj, str(e)))
+            _redraw()
+            return 0.001
         if self.job_id is None:  # still starting (the launch thread)
             with self._lock:
                 failure = self._failure
@@ -453,7 +496,8 @@ class Session:
         """Main thread: the result's flipped triangles (the metrics') as Blender faces, shown."""
         self.flipped_triangles, self.flipped_polygons = 0, []
         flipped = ((self._metrics or {}).get("flipped_faces") or {}).get("faces")
-        if flipped is None:
+        if not flipped:  # none, or no metrics: only an earlier run's colours go
+            mesh_data.show_flipped(obj, [])
             return
         tri_polygons = mesh_data.triangle_polygons(obj.data)
         self.flipped_triangles = len(flipped)
