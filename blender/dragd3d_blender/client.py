@@ -189,8 +189,12 @@ class LocalServer:
     def __init__(self, binary):
         self.binary = binary
         self._stderr = collections.deque(maxlen=50)
+        # At a lower priority where `nice` exists: the job's threads then never slow Blender's
+        # main loop (shape keys are written there) on a machine short of cores.
+        nice = shutil.which("nice")
         try:
             self.process = subprocess.Popen(
+                ([nice, "-n", "10"] if nice else []) +
                 [binary, "serve", "--temp-root", "--host", "127.0.0.1", "--port", "0", "--generate-token",
                  "--stop-on-stdin-eof"],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)

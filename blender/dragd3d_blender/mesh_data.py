@@ -47,9 +47,10 @@ def base_positions(mesh):
 
 
 def triangles(mesh):
-    """Blender's triangulation (#T×3 vertex indices, flat int32 NumPy array)."""
+    """Blender's triangulation (#T×3 vertex indices, flat uint32 NumPy array: Blender's own type,
+    which foreach_get copies three times faster than a converted one)."""
     mesh.calc_loop_triangles()
-    tris = np.empty(3 * len(mesh.loop_triangles), dtype=np.int32)
+    tris = np.empty(3 * len(mesh.loop_triangles), dtype=np.uint32)
     mesh.loop_triangles.foreach_get("vertices", tris)
     return tris
 
@@ -73,33 +74,37 @@ def triangle_polygons(mesh):
     """Which polygon each triangle of triangles() comes from (#T int32): Blender's face index of a
     face the server names."""
     mesh.calc_loop_triangles()
-    out = np.empty(len(mesh.loop_triangles), dtype=np.int32)
+    out = np.empty(len(mesh.loop_triangles), dtype=np.uint32)
     mesh.loop_triangles.foreach_get("polygon_index", out)
-    return out
+    return out.astype(np.int64)
 
 
 def show_flipped(obj, polygons):
     """Colours `polygons` red in the face-corner colour attribute FLIPPED_ATTRIBUTE (white
-    elsewhere) and selects them; with none, removes the attribute."""
+    elsewhere) and selects them; with none, removes the attribute. A generator: yields between
+    its steps (a dense mesh's corners take a while); show_flipped_now() runs it."""
     mesh = obj.data
     old = mesh.attributes.get(FLIPPED_ATTRIBUTE)
     if old is not None:
         mesh.attributes.remove(old)
     if not len(polygons):
         return
-    attr = mesh.attributes.new(FLIPPED_ATTRIBUTE, "BYTE_COLOR", "CORNER")
     n = len(mesh.polygons)
-    starts = np.empty(n, dtype=np.int32)
-    totals = np.empty(n, dtype=np.int32)
+    starts = np.empty(n, dtype=np.uint32)
+    totals = np.empty(n, dtype=np.uint32)
     mesh.polygons.foreach_get("loop_start", starts)
     mesh.polygons.foreach_get("loop_total", totals)
+    yield
     flipped = np.zeros(n, dtype=bool)
     flipped[np.asarray(polygons, dtype=np.int64)] = True
     colours = np.ones((len(mesh.loops), 4), dtype=np.float32)
     order = np.argsort(starts, kind="stable")  # the polygons in the order of their corners
     corner_flipped = np.repeat(flipped[order], totals[order])
     colours[corner_flipped, 1:3] = 0.0
+    yield
+    attr = mesh.attributes.new(FLIPPED_ATTRIBUTE, "BYTE_COLOR", "CORNER")
     attr.data.foreach_set("color", colours.ravel())
+    yield
     mesh.polygons.foreach_set("select", flipped)
     mesh.update()
 

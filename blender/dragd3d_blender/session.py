@@ -151,6 +151,7 @@ class Session:
         self.handle_error_pct = None
         self.summary = None
         self.frames_applied = 0
+        self.undo_push_s = 0.0      # what the result's undo step took (Blender's undo_push)
         self.flipped_triangles = 0  # the result's flipped faces as dragd3d metrics counts them (triangles)
         self.flipped_polygons = []  # the Blender faces they are in
         self.frame_times = []       # (time applied, iteration) of each frame put into the shape key
@@ -168,7 +169,7 @@ class Session:
         self._failure = None
         self._prior_key = None      # the DragD3D key's positions before this run, or None: no key
         self._cancel_requested = False
-        self._prep = None           # the preparation's generator while it runs (start(), tick())
+        self._steps = None          # main-thread steps in progress (_prepare, _finish): start(), tick()
         self._progressed = False    # a progress event arrived (its iteration counts from 0)
         self._metrics = None        # the result's metrics (GET /api/jobs/ID/metrics), when done
 
@@ -179,24 +180,24 @@ class Session:
             raise DragD3DError(f"{obj.name} is not a mesh")
         if obj.mode == "EDIT":
             obj.update_from_editmode()
-        self._prep = self._prepare()
+        self._steps = self._prepare()
         self._advance()  # a small mesh is ready at once, so the common mistakes are reports at once
 
-    # Reading a dense mesh out of Blender takes longer than a main-loop tick may: the preparation
-    # is a generator that yields between steps (each well under 100 ms on a 1M-face mesh), run by
-    # start() and then by tick() until it is done.
-    PREP_SLICE_S = 0.02  # start another step only within this much of the tick's start
+    # Reading a dense mesh out of Blender, and putting the result back, take longer than a
+    # main-loop tick may: they are generators that yield between steps (each under 100 ms on a
+    # 1M-face mesh), run by start() and tick() until done.
+    STEP_SLICE_S = 0.02  # start another step only within this much of the tick's start
 
     def _advance(self):
-        """Main thread: runs preparation steps for up to PREP_SLICE_S; True when it is done."""
+        """Main thread: runs steps for up to STEP_SLICE_S; True when they are done."""
         t0 = time.monotonic()
-        while self._prep is not None:
+        while self._steps is not None:
             try:
-                next(self._prep)
+                next(self._steps)
             except StopIteration:
-                self._prep = None
+                self._steps = None
                 return True
-            if time.monotonic() - t0 > self.PREP_SLICE_S:
+            if time.monotonic() - t0 > self.STEP_SLICE_S:
                 return False
         return True
 
@@ -227,6 +228,7 @@ class Session:
         yield
         self.spec = spec
         choice = server_choice()
+        yield
         self._tris = tris
         self._stem = "".join(c if c.isalnum() or c in "_-" else "_" for c in obj.name)[:60] or "mesh"
         self._posted = [tuple(t) for _, t in self.handles]
@@ -235,7 +237,9 @@ class Session:
         if old is not None:
             self._prior_key = array("f", [0.0]) * (3 * self.n)
             old.data.foreach_get("co", self._prior_key)
-        self.current = np.array(self.basis, dtype=np.float32).reshape(-1, 3)
+        yield
+        mesh_data.ensure_shape_key(obj)  # now, not at the first frame (a failed run removes it)
+        self.current = np.frombuffer(self.basis, dtype=np.float32).reshape(-1, 3).copy()
         # Starting the server, uploading the mesh and starting the job all wait on the network:
         # a thread does them, and tick() reports how it went.
         self.conn, self.server = None, None
@@ -393,15 +397,17 @@ class Session:
         if obj is None:
             self.stop()
             return self._end("stopped", "")
-        if self._prep is not None:  # still reading the mesh out of Blender
-            if self._cancel_requested:
+        if self._steps is not None:  # reading the mesh out of Blender, or putting the result in
+            if self._cancel_requested and self.job_id is None:
+                self._restore(obj)
                 return self._end("stopped", "")
             try:
                 self._advance()
             except DragD3DError as e:
+                self._restore(obj)
                 return self._end("failed", self._in_blender_terms(obj, str(e)))
             _redraw()
-            return 0.001
+            return None if self.finished else 0.001
         if self.job_id is None:  # still starting (the launch thread)
             with self._lock:
                 failure = self._failure
@@ -427,9 +433,8 @@ class Session:
             self._restore(obj)
             return self._end("failed", self._in_blender_terms(obj, failure))
         if final is not None and obj.mode != "EDIT":
-            self._apply(obj, final, whole=True)
-            self._show_flipped(obj)
-            return self._end(self.status, "")
+            self._steps = self._finish(final)
+            return self.tick()
         if obj.mode == "EDIT":
             # Shape key data is rewritten from the edit mesh on leaving Edit Mode: hold the frames.
             if frame is not None:
@@ -456,10 +461,14 @@ class Session:
             # The result is one undo step, so that undoing Apply comes back to it.
             obj = bpy.data.objects.get(self.obj_name)
             if obj is not None and obj.mode == "OBJECT":
+                t0 = time.monotonic()
                 try:
                     bpy.ops.ed.undo_push(message="DragD3D edit")
                 except RuntimeError:
                     pass
+                # Blender's own cost (it writes the changed shape key into its undo memory): on a
+                # dense mesh the one call here longer than a tick should be (BENCHMARKS.md).
+                self.undo_push_s = time.monotonic() - t0
             level, message = self._result_report(status)
             report(level, message)
         _redraw()
@@ -492,17 +501,21 @@ class Session:
                         f"the colour attribute \"{mesh_data.FLIPPED_ATTRIBUTE}\"")
         return level, message
 
-    def _show_flipped(self, obj):
-        """Main thread: the result's flipped triangles (the metrics') as Blender faces, shown."""
+    def _finish(self, final):
+        """Steps: the final vertices into the key, the flipped faces shown, the undo step and the
+        report."""
+        obj = bpy.data.objects[self.obj_name]
+        self._apply(obj, final, whole=True)
+        yield
         self.flipped_triangles, self.flipped_polygons = 0, []
         flipped = ((self._metrics or {}).get("flipped_faces") or {}).get("faces")
-        if not flipped:  # none, or no metrics: only an earlier run's colours go
-            mesh_data.show_flipped(obj, [])
-            return
-        tri_polygons = mesh_data.triangle_polygons(obj.data)
-        self.flipped_triangles = len(flipped)
-        self.flipped_polygons = sorted({int(tri_polygons[t]) for t in flipped if 0 <= t < len(tri_polygons)})
-        mesh_data.show_flipped(obj, self.flipped_polygons)
+        if flipped:
+            tri_polygons = mesh_data.triangle_polygons(obj.data)
+            self.flipped_triangles = len(flipped)
+            self.flipped_polygons = sorted({int(tri_polygons[t]) for t in flipped if 0 <= t < len(tri_polygons)})
+            yield
+        yield from mesh_data.show_flipped(obj, self.flipped_polygons)  # none: an earlier run's colours go
+        self._end(self.status, "")
 
     def _in_blender_terms(self, obj, message):
         """A failure as the user reads it in Blender: the object's name first, a face of the

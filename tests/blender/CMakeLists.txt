@@ -14,9 +14,12 @@ endforeach()
 # Blender with a window under Xvfb: the add-on's own timers on Blender's event loop (ui_test.py).
 add_test(NAME blender.ui COMMAND ${_run} --window --timeout 300 --script ${CMAKE_CURRENT_SOURCE_DIR}/ui_test.py ui)
 set_tests_properties(blender.ui PROPERTIES LABELS blender SKIP_RETURN_CODE 77 TIMEOUT 360)
-# The latency benchmark (BENCHMARKS.md): timed, so alone.
-add_test(NAME blender.bench COMMAND ${_run} bench)
-set_tests_properties(blender.bench PROPERTIES LABELS "blender;bench" SKIP_RETURN_CODE 77 TIMEOUT 600 RUN_SERIAL TRUE)
+# The latency benchmarks (BENCHMARKS.md): timed, so alone. blender.dense: Suzanne at ~1M triangles,
+# click to first iteration and the longest main-loop hold.
+foreach(_case bench dense)
+  add_test(NAME blender.${_case} COMMAND ${_run} ${_case})
+  set_tests_properties(blender.${_case} PROPERTIES LABELS "blender;bench" SKIP_RETURN_CODE 77 TIMEOUT 600 RUN_SERIAL TRUE)
+endforeach()
 add_test(NAME blender.manifest COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/manifest_test.py
   ${PROJECT_SOURCE_DIR}/blender/dragd3d_blender/blender_manifest.toml ${DRAGD3D_BLENDER_ZIP})
 set_tests_properties(blender.manifest PROPERTIES LABELS blender)

@@ -852,8 +852,66 @@ def case_orphan():
     os.kill(os.getpid(), signal.SIGKILL)
 
 
+def case_dense():
+    """Suzanne at subdivision level 5 (~1M triangles), a region around an ear and one handle, run
+    with the Run button: seconds from the click to the first iteration, and the longest time any
+    one call on the main thread (the click, then each timer tick) held Blender's main loop, until
+    the result is in the shape key. BENCHMARKS.md "Blender add-on latency"."""
+    import numpy as np
+    enable_addon()
+    from dragd3d_blender import session
+    bpy.ops.mesh.primitive_monkey_add()
+    obj = bpy.context.active_object
+    obj.modifiers.new("subdivision", "SUBSURF").levels = 5
+    bpy.ops.object.modifier_apply(modifier="subdivision")
+    mesh = obj.data
+    mesh.calc_loop_triangles()
+    n, faces, tris = len(mesh.vertices), len(mesh.polygons), len(mesh.loop_triangles)
+    check(tris >= 1_000_000, f"{tris} triangles")
+    co = np.empty(3 * n, dtype=np.float32)
+    mesh.vertices.foreach_get("co", co)
+    co = co.reshape(-1, 3)
+    d = float(np.linalg.norm(co.max(0) - co.min(0)))
+    tip = int(np.argmax(co[:, 0]))  # the tip of an ear
+    group = obj.vertex_groups.new(name="ear")
+    group.add(np.nonzero(np.linalg.norm(co - co[tip], axis=1) < 0.25 * d)[0].tolist(), 1.0, "REPLACE")
+    empty = bpy.data.objects.new("Suzanne.handle", None)
+    bpy.context.scene.collection.objects.link(empty)
+    empty.location = obj.matrix_world @ Vector(co[tip].tolist()) + Vector((0.0, 0.05 * d, 0.05 * d))
+    h = obj.dragd3d.handles.add()
+    h.vertex, h.empty = tip, empty
+    st = obj.dragd3d
+    st.region_group, st.iterations, st.prior = "ear", 30, "none"
+    bpy.context.view_layer.update()
+    # In a window, making the handle pushed an undo step holding the mesh (Add Handles is an undo
+    # step): the run's own undo step then writes only what it changed.
+    bpy.ops.ed.undo_push(message="DragD3D bench: the handle")
+    t0 = time.monotonic()
+    gaps = [timed(bpy.ops.dragd3d.run)]
+    s = session.sessions[obj.name]
+    check(drive(s, lambda: s.iterations_done >= 1, 120, gaps), f"dense: no first iteration ({s.status} {s.error})")
+    first = time.monotonic() - t0
+    check(drive(s, lambda: s.finished, 600, gaps) and s.status == "done", f"dense: {s.status} {s.error}")
+    total = time.monotonic() - t0
+    gaps[-1] -= s.undo_push_s  # the last tick pushes the undo step: Blender's cost, reported apart
+    gaps_ms = sorted(g * 1000.0 for g in gaps)
+    result = {"mesh": "Suzanne, Subdivision Surface level 5 applied", "vertices": n, "faces": faces, "triangles": tris,
+              "roi_vertices": len(s.roi), "iterations": s.iterations_done, "upload_bytes": len(s._data),
+              "click_to_first_iteration_s": round(first, 2), "click_to_result_s": round(total, 2),
+              "main_thread_calls": len(gaps), "longest_main_thread_ms": round(gaps_ms[-1], 1),
+              "undo_push_ms": round(s.undo_push_s * 1000.0, 1),
+              "p99_main_thread_ms": round(gaps_ms[int(0.99 * (len(gaps_ms) - 1))], 1),
+              "frames_applied": s.frames_applied}
+    with open(os.path.join(OUT, "dense.json"), "w") as f:
+        json.dump(result, f)
+    log("dense:", json.dumps(result))
+    check(first <= 10.0, f"the first iteration came {first:.1f} s after the click (> 10 s)")
+    check(gaps_ms[-1] <= 100.0, f"a call held the main thread {gaps_ms[-1]:.0f} ms (> 100 ms)")
+
+
 CASES = {"edit": case_edit, "live": case_live, "errors": case_errors, "bench": case_bench, "network": case_network,
-         "scripting": case_scripting, "upload": case_upload, "messages": case_messages, "result": case_result, "orphan": case_orphan}
+         "scripting": case_scripting, "upload": case_upload, "messages": case_messages, "result": case_result, "orphan": case_orphan,
+         "dense": case_dense}
 
 try:
     CASES[ARGS["--case"]]()
