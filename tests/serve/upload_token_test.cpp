@@ -8,6 +8,7 @@
 
 #include <cstdio>
 #include <fstream>
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <thread>
@@ -48,7 +49,7 @@ std::vector<std::string> files_under(const fs::path& dir) {
 // outside it that nothing may reach).
 class UploadServer : public ::testing::Test {
  protected:
-  void start(const std::string& token = "", std::size_t max_body = 8u << 20) {
+  void start(const std::string& token = "", std::size_t max_upload = 48u << 20) {
     base_ = test::temp_dir("serve_upload");
     root_ = base_ / "root";
     outside_ = base_ / "outside";
@@ -59,7 +60,7 @@ class UploadServer : public ::testing::Test {
     write_mesh(m, base_ / "grid.obj");
     obj_ = slurp(base_ / "grid.obj");
     serve::ServerOptions o = test::loopback_options(root_, token);
-    o.max_body = max_body;
+    o.max_upload = max_upload;
     running_ = std::make_unique<test::RunningServer>(o);
     client_ = &running_->client();
     port_ = running_->port();
@@ -118,6 +119,11 @@ TEST_F(UploadServer, ABodyOverTheLimitGets413AndStoresNothing) {
   auto r = upload("big.obj", big);
   ASSERT_TRUE(r);
   EXPECT_EQ(r->status, 413);
+  // The size, the limit and the option that raises it (issue 36).
+  EXPECT_EQ(json::parse(r->body)["error"],
+            fmt::format("request body too large: {:.1f} MiB, the limit is 0.1 MiB for mesh uploads (dragd3d serve "
+                        "--max-upload MIB raises it)",
+                        static_cast<double>(big.size()) / (1u << 20)));
   EXPECT_TRUE(files_under(root_).empty());
   // Just under the limit is stored.
   r = upload("small.obj", obj_);
