@@ -72,9 +72,11 @@ class Connection:
             conn.request(method, path, body=body, headers=self._headers(content_type))
             res = conn.getresponse()
             data = res.read()
+        except TimeoutError:
+            raise DragD3DError(f"the dragd3d server at {self.url} did not answer within {timeout:.0f} s "
+                               f"(frozen or unreachable)")
         except (OSError, http.client.HTTPException) as e:
-            raise DragD3DError(f"cannot reach the dragd3d server at {self.url} within {timeout:.0f} s: "
-                               f"{one_line(e) or type(e).__name__}")
+            raise DragD3DError(f"cannot reach the dragd3d server at {self.url}: {one_line(e) or type(e).__name__}")
         finally:
             conn.close()
         if res.status >= 400:

@@ -39,7 +39,7 @@ ADVICE = (
     ("has zero area", "triangulate that face in Blender (Face > Triangulate Faces, Beauty) so that no triangle joins "
                       "three corners on a line, or dissolve it (Mesh > Clean Up > Degenerate Dissolve), then Run"),
     ("cannot reach the dragd3d server", "check that it runs and the Server URL in the add-on's preferences"),
-    ("sent nothing for", "check that it runs and the Server URL in the add-on's preferences"),
+    ("(frozen or unreachable)", "check that it runs and the Server URL in the add-on's preferences"),
 )
 
 

@@ -240,6 +240,19 @@ def trunk_setup(obj, radius=0.3):
     return tip, region, empty, d
 
 
+def arap_trunk():
+    """A second elephant, "elephant_arap", with a "trunk" vertex group around the trunk's tip and a
+    target that ARAP folds one face to reach: (object, tip, target, diagonal, basis)."""
+    a = make_object("elephant_arap", "elephant.off")
+    ab = basis_coords(a)
+    ad = diag(ab)
+    tip = max(range(len(a.data.vertices)), key=lambda i: ab[3 * i])
+    g = a.vertex_groups.new(name="trunk")
+    pa = Vector(ab[3 * tip:3 * tip + 3])
+    g.add([i for i in range(len(a.data.vertices)) if (Vector(ab[3 * i:3 * i + 3]) - pa).length < 0.3 * ad], 1.0, "REPLACE")
+    return a, tip, tuple(pa + Vector((0.0, 0.08 * ad, 0.05 * ad))), ad, ab
+
+
 def case_edit():
     enable_addon()
     from dragd3d_blender import api, session
@@ -296,14 +309,7 @@ def case_edit():
     check_against_cli(pm, r.session, spec_path, "corner_poly", pb)
 
     # 2c. ARAP beside it: the same handle and region on the elephant, through the API.
-    a = make_object("elephant_arap", "elephant.off")
-    ab = basis_coords(a)
-    ad = diag(ab)
-    tip_a = max(range(len(a.data.vertices)), key=lambda i: ab[3 * i])
-    g = a.vertex_groups.new(name="trunk")
-    pa = Vector(ab[3 * tip_a:3 * tip_a + 3])
-    g.add([i for i in range(len(a.data.vertices)) if (Vector(ab[3 * i:3 * i + 3]) - pa).length < 0.3 * ad], 1.0, "REPLACE")
-    target = tuple(pa + Vector((0.0, 0.08 * ad, 0.05 * ad)))
+    a, tip_a, target, ad, ab = arap_trunk()
     r = api.edit_object(a, handles=[(tip_a, target)], region_group="trunk", method="arap")
     check(r.status == "done" and r.shape_key is not None, f"ARAP: {r.status} {r.error}")
     got = Vector(key_coords(a)[3 * tip_a:3 * tip_a + 3])
@@ -399,19 +405,30 @@ def expect_report(op, needle, **kw):
     raise AssertionError(f"no report for {needle!r}")
 
 
+def no_key_and_mesh(obj, basis):
+    """The mesh as it was: no DragD3D key, the vertices bit-equal to `basis`."""
+    keys = obj.data.shape_keys
+    check(keys is None or "DragD3D" not in keys.key_blocks, f"{obj.name}: a DragD3D key was left behind")
+    check(bytes(coords(obj.data.vertices)) == bytes(basis), f"{obj.name}: the mesh changed")
+
+
+def elephant_with_handle():
+    """The elephant with its trunk tip as a handle and a region group around it, geometry only:
+    (object, tip, region, empty, diagonal, basis)."""
+    obj = make_object("elephant", "elephant.off")
+    tip, region, empty, d = trunk_setup(obj)
+    obj.dragd3d.prior = "none"
+    return obj, tip, region, empty, d, basis_coords(obj)
+
+
 def case_errors():
     prefs = enable_addon()
     from dragd3d_blender import api, session
     from dragd3d_blender.client import DragD3DError
-    obj = make_object("elephant", "elephant.off")
-    tip, region, empty, d = trunk_setup(obj)
-    obj.dragd3d.prior = "none"
-    basis = basis_coords(obj)
+    obj, tip, region, empty, d, basis = elephant_with_handle()
 
     def unchanged():
-        keys = obj.data.shape_keys
-        check(keys is None or "DragD3D" not in keys.key_blocks, "a DragD3D key was left behind")
-        check(bytes(coords(obj.data.vertices)) == bytes(basis), "the mesh changed")
+        no_key_and_mesh(obj, basis)
 
     # No binary: nothing in the preferences, none on PATH.
     session.stop_local_server()
@@ -572,23 +589,29 @@ def case_bench():
     check(fps >= 20.0, f"{fps:.1f} frames applied per second < 20")
 
 
-def no_key_and_mesh(obj, basis):
-    """The mesh as it was: no DragD3D key, the vertices bit-equal to `basis`."""
-    keys = obj.data.shape_keys
-    check(keys is None or "DragD3D" not in keys.key_blocks, f"{obj.name}: a DragD3D key was left behind")
-    check(bytes(coords(obj.data.vertices)) == bytes(basis), f"{obj.name}: the mesh changed")
-
-
 MAIN_THREAD_LIMIT_S = 0.5  # far below the 15-30 s these used to hold it, with room for a busy machine
+
+
+def reported_unanswered(s, t0, held, gaps, what, obj, basis):
+    """Drives `s` to its end: failed with "... (frozen or unreachable)" within the client's timeout
+    of `t0` (the event stream's silence or a request's, whichever comes first), no call on the main
+    thread (`held` by the button, then each tick) long, the mesh as it was."""
+    from dragd3d_blender import client
+    check(drive(s, lambda: s.finished, 3 * client.TIMEOUT, gaps), f"{what}: the run never ended")
+    took = time.monotonic() - t0
+    check(s.status == "failed" and f"{client.TIMEOUT:.0f} s" in s.error and "(frozen or unreachable)" in s.error
+          and s.error.startswith(obj.name + ": "), f"{what}: {s.status} {s.error!r}")
+    check(took < client.TIMEOUT + 5, f"{what}: reported after {took:.1f} s")
+    check(max(held, *gaps) < MAIN_THREAD_LIMIT_S, f"{what}: the main thread was held {max(held, *gaps):.2f} s")
+    no_key_and_mesh(obj, basis)
+    log(f"{what}: reported after {took:.1f} s; the button held the main thread {held * 1000:.0f} ms, the longest "
+        f"tick {max(gaps) * 1000:.0f} ms: {s.error}")
 
 
 def case_network():
     prefs = enable_addon()
-    from dragd3d_blender import client, session
-    obj = make_object("elephant", "elephant.off")
-    tip, region, empty, d = trunk_setup(obj)
-    obj.dragd3d.prior = "none"
-    basis = basis_coords(obj)
+    from dragd3d_blender import session
+    obj, tip, region, empty, d, basis = elephant_with_handle()
 
     # 1. A server that takes connections and never answers: a listening socket nobody serves.
     silent = socket.socket()
@@ -600,16 +623,7 @@ def case_network():
         t0 = time.monotonic()
         click = timed(bpy.ops.dragd3d.run)
         s = session.sessions[obj.name]
-        gaps = []
-        check(drive(s, lambda: s.finished, 3 * client.TIMEOUT, gaps), "a silent server: the run never ended")
-        took = time.monotonic() - t0
-        check(s.status == "failed" and f"within {client.TIMEOUT:.0f} s" in s.error and s.error.startswith("elephant: "),
-              f"a silent server: {s.status} {s.error!r}")
-        check(took < client.TIMEOUT + 5, f"a silent server reported after {took:.1f} s")
-        check(max(click, *gaps) < MAIN_THREAD_LIMIT_S, f"a silent server held the main thread {max(click, *gaps):.2f} s")
-        no_key_and_mesh(obj, basis)
-        log(f"silent server: reported after {took:.1f} s; Run held the main thread {click * 1000:.0f} ms, "
-            f"the longest tick {max(gaps) * 1000:.0f} ms: {s.error}")
+        reported_unanswered(s, t0, click, [], "silent server (Run)", obj, basis)
     finally:
         silent.close()
         prefs.token = ""
@@ -628,14 +642,7 @@ def case_network():
         gaps = []
         drive(s, lambda: False, 0.5, gaps)  # the move is posted to the frozen server
         stop = timed(bpy.ops.dragd3d.stop)
-        check(drive(s, lambda: s.finished, 3 * client.TIMEOUT, gaps), "frozen: the session never ended")
-        took = time.monotonic() - t0
-        check(s.status == "failed" and "sent nothing for" in s.error, f"frozen: {s.status} {s.error!r}")
-        check(took < client.TIMEOUT + 5, f"frozen: reported after {took:.1f} s")
-        check(max(stop, *gaps) < MAIN_THREAD_LIMIT_S, f"frozen: the main thread was held {max(stop, *gaps):.2f} s")
-        no_key_and_mesh(obj, basis)
-        log(f"frozen server: reported after {took:.1f} s; Stop held the main thread {stop * 1000:.0f} ms, "
-            f"the longest tick {max(gaps) * 1000:.0f} ms: {s.error}")
+        reported_unanswered(s, t0, stop, gaps, "frozen server (Stop)", obj, basis)
     finally:
         os.kill(remote.pid, signal.SIGCONT)
         remote.terminate()
@@ -647,9 +654,7 @@ def case_scripting():
     enable_addon()
     from dragd3d_blender import api, mesh_data, session
     from dragd3d_blender.client import DragD3DError
-    obj = make_object("elephant", "elephant.off")
-    tip, region, empty, d = trunk_setup(obj)
-    basis = basis_coords(obj)
+    obj, tip, region, empty, d, basis = elephant_with_handle()
     target = tuple(Vector(basis[3 * tip:3 * tip + 3]) + Vector((0.0, 0.05 * d, 0.0)))
     # From Edit Mode, no settings: Object Mode as Run leaves it, and the panel's defaults.
     bpy.ops.object.mode_set(mode="EDIT")
@@ -687,9 +692,7 @@ def case_upload():
     remote, url, root, token_file = start_remote("upload", "--max-upload", "1")
     try:
         prefs.server_url, prefs.token_file = url, token_file
-        obj = make_object("elephant", "elephant.off")
-        tip, region, empty, d = trunk_setup(obj)
-        basis = basis_coords(obj)
+        obj, tip, region, empty, d, basis = elephant_with_handle()
         target = tuple(Vector(basis[3 * tip:3 * tip + 3]) + Vector((0.0, 0.05 * d, 0.0)))
         for _ in range(2):
             r = api.edit_object(obj, handles=[(tip, target)], region_group="DragD3D region", iterations=10)
@@ -785,14 +788,8 @@ def case_result():
     enable_addon()
     from dragd3d_blender import api, mesh_data, session
     # The flipped faces of a result: those `dragd3d metrics` counts, shown on Blender's faces.
-    a = make_object("elephant_arap", "elephant.off")
-    ab = basis_coords(a)
-    ad = diag(ab)
-    tip = max(range(len(a.data.vertices)), key=lambda i: ab[3 * i])
-    g = a.vertex_groups.new(name="trunk")
-    pa = Vector(ab[3 * tip:3 * tip + 3])
-    g.add([i for i in range(len(a.data.vertices)) if (Vector(ab[3 * i:3 * i + 3]) - pa).length < 0.3 * ad], 1.0, "REPLACE")
-    handles = [(tip, tuple(pa + Vector((0.0, 0.08 * ad, 0.05 * ad))))]
+    a, tip, target, _, _ = arap_trunk()
+    handles = [(tip, target)]
     r = api.edit_object(a, handles=handles, region_group="trunk", method="arap")
     check(r.status == "done", f"ARAP: {r.status} {r.error}")
     folder = os.path.join(OUT, "flipped")
@@ -839,9 +836,7 @@ def case_orphan():
     """Blender is killed during a job; run_blender_test.py then checks the server and its folder."""
     enable_addon()
     from dragd3d_blender import session
-    obj = make_object("elephant", "elephant.off")
-    trunk_setup(obj)
-    obj.dragd3d.prior = "none"
+    obj = elephant_with_handle()[0]
     bpy.ops.dragd3d.run(live=True)
     s = session.sessions[obj.name]
     check(drive(s, lambda: s.frames_applied >= 1, 60), f"orphan: the job did not get going ({s.status} {s.error})")
