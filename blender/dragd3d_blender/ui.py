@@ -1,5 +1,6 @@
 """The "DragD3D" tab in the 3D view's sidebar, and the running job in the status bar."""
 
+import textwrap
 import time
 
 import bpy
@@ -82,7 +83,10 @@ class DRAGD3D_PT_panel(bpy.types.Panel):
             box.label(text=f"Job {s.job_id or '-'}: {s.status}" + (" (live)" if s.live and running else ""))
             box.label(text=_progress(s))
             if s.error:
-                box.label(text=s.error, icon="ERROR")
+                # Wrapped to the sidebar's width: a label cuts its text at the edge.
+                width = max(20, int(context.region.width / (7 * context.preferences.system.ui_scale)))
+                for k, line in enumerate(textwrap.wrap(s.error, width)):
+                    box.label(text=line, icon="ERROR" if k == 0 else "BLANK1")
         row = layout.row(align=True)
         row.operator("dragd3d.apply", icon="CHECKMARK")
         row.operator("dragd3d.revert", icon="LOOP_BACK")
