@@ -8,13 +8,31 @@ vertices in the same order, so the result maps back one to one.
 """
 
 import hashlib
+import math
 from array import array
 
+import numpy as np
 from mathutils import Vector
 
 from .client import DragD3DError
 
 SHAPE_KEY = "DragD3D"
+# The face-corner colour attribute that shows a result's flipped faces (red; white elsewhere).
+FLIPPED_ATTRIBUTE = "DragD3D flipped"
+
+# The edit's settings when neither the panel nor a script sets them: the panel's properties start
+# from these (props.py) and api.edit_object() fills what a script leaves out with them, so both
+# run the same edit. Geometry only: the prior needs a model.
+DEFAULTS = {
+    "method": "edit",
+    "mode": "default",
+    "prior": "none",
+    "iterations": 300,
+    "boundary": "soft",
+    "device": "cpu",
+    "seed": 0,
+    "weights": {"user": 50.0, "boundary": 100.0},
+}
 
 
 def base_positions(mesh):
@@ -29,11 +47,66 @@ def base_positions(mesh):
 
 
 def triangles(mesh):
-    """Flat uint32 array of Blender's triangulation (#T×3 vertex indices)."""
+    """Blender's triangulation (#T×3 vertex indices, flat uint32 NumPy array: Blender's own type,
+    which foreach_get copies three times faster than a converted one)."""
     mesh.calc_loop_triangles()
-    tris = array("I", [0]) * (3 * len(mesh.loop_triangles))
+    tris = np.empty(3 * len(mesh.loop_triangles), dtype=np.uint32)
     mesh.loop_triangles.foreach_get("vertices", tris)
     return tris
+
+
+def ply_bytes(positions, tris):
+    """A binary little-endian PLY of the mesh, the upload's form: float32 positions as Blender
+    holds them (so unmoved vertices come back bit for bit) and int32 triangles. Built with NumPy
+    in one pass (a 1M-face mesh in well under a second, off the main thread)."""
+    p = np.asarray(positions, dtype=np.float32).astype("<f4", copy=False)
+    t = np.asarray(tris).astype("<i4", copy=False).reshape(-1, 3)
+    faces = np.empty(len(t), dtype=[("n", "u1"), ("v", "<i4", (3,))])
+    faces["n"] = 3
+    faces["v"] = t
+    header = (f"ply\nformat binary_little_endian 1.0\ncomment dragd3d_blender: the base mesh, triangulated\n"
+              f"element vertex {len(p) // 3}\nproperty float x\nproperty float y\nproperty float z\n"
+              f"element face {len(t)}\nproperty list uchar int vertex_indices\nend_header\n").encode("ascii")
+    return b"".join((header, p.tobytes(), faces.tobytes()))
+
+
+def triangle_polygons(mesh):
+    """Which polygon each triangle of triangles() comes from (#T int32): Blender's face index of a
+    face the server names."""
+    mesh.calc_loop_triangles()
+    out = np.empty(len(mesh.loop_triangles), dtype=np.uint32)
+    mesh.loop_triangles.foreach_get("polygon_index", out)
+    return out.astype(np.int64)
+
+
+def show_flipped(obj, polygons):
+    """Colours `polygons` red in the face-corner colour attribute FLIPPED_ATTRIBUTE (white
+    elsewhere) and selects them; with none, removes the attribute. A generator: yields between
+    its steps (a dense mesh's corners take a while); show_flipped_now() runs it."""
+    mesh = obj.data
+    old = mesh.attributes.get(FLIPPED_ATTRIBUTE)
+    if old is not None:
+        mesh.attributes.remove(old)
+    if not len(polygons):
+        return
+    n = len(mesh.polygons)
+    starts = np.empty(n, dtype=np.uint32)
+    totals = np.empty(n, dtype=np.uint32)
+    mesh.polygons.foreach_get("loop_start", starts)
+    mesh.polygons.foreach_get("loop_total", totals)
+    yield
+    flipped = np.zeros(n, dtype=bool)
+    flipped[np.asarray(polygons, dtype=np.int64)] = True
+    colours = np.ones((len(mesh.loops), 4), dtype=np.float32)
+    order = np.argsort(starts, kind="stable")  # the polygons in the order of their corners
+    corner_flipped = np.repeat(flipped[order], totals[order])
+    colours[corner_flipped, 1:3] = 0.0
+    yield
+    attr = mesh.attributes.new(FLIPPED_ATTRIBUTE, "BYTE_COLOR", "CORNER")
+    attr.data.foreach_set("color", colours.ravel())
+    yield
+    mesh.polygons.foreach_set("select", flipped)
+    mesh.update()
 
 
 def obj_bytes(positions, tris):
@@ -51,16 +124,35 @@ def mesh_digest(data):
     return hashlib.sha256(data).hexdigest()[:16]
 
 
-def group_vertices(obj, name, what):
-    """Indices of the vertices in vertex group `name` with a weight above 0."""
+GROUP_CHUNK = 50_000  # vertices read per step of iter_group_vertices (~40 ms)
+
+
+def iter_group_vertices(obj, name, what):
+    """A generator that yields between chunks of vertices and returns the indices of the vertices
+    in vertex group `name` with a weight above 0 (`yield from` it; group_vertices() runs it)."""
     group = obj.vertex_groups.get(name)
     if group is None:
         raise DragD3DError(f"{what} vertex group {name!r}: {obj.name} has no such vertex group")
     gi = group.index
-    out = [v.index for v in obj.data.vertices if any(g.group == gi and g.weight > 0.0 for g in v.groups)]
+    verts = obj.data.vertices
+    out = []
+    for start in range(0, len(verts), GROUP_CHUNK):
+        if start:
+            yield
+        out.extend(v.index for v in verts[start:start + GROUP_CHUNK] if any(g.group == gi and g.weight > 0.0 for g in v.groups))
     if not out:
         raise DragD3DError(f"{what} vertex group {name!r} of {obj.name} is empty: assign vertices to it, or pick another")
     return out
+
+
+def group_vertices(obj, name, what):
+    """Indices of the vertices in vertex group `name` with a weight above 0."""
+    steps = iter_group_vertices(obj, name, what)
+    while True:
+        try:
+            next(steps)
+        except StopIteration as done:
+            return done.value
 
 
 def local_target(obj, empty):
@@ -98,20 +190,35 @@ def settings_dict(obj):
     return d
 
 
-def build_spec(obj, mesh_path, handles, region_group=None, rigid_group=None, **settings):
-    """The edit specification (schema/edit_spec.schema.json) of an edit of `obj`'s base mesh.
-    `handles` [(vertex, (x, y, z))] in local coordinates; `settings` spec fields merged on top."""
+def check_handles(obj, handles):
+    """Handles [(vertex, (x, y, z))] that name a vertex of `obj` and a finite target."""
     n = len(obj.data.vertices)
     if not handles:
         raise DragD3DError(f"{obj.name}: no handles; select vertices in Edit Mode and press Add Handles")
-    spec = {"mesh": mesh_path, "handles": []}
     for k, (v, t) in enumerate(handles):
         if not 0 <= int(v) < n:
-            raise DragD3DError(f"handles[{k}]: vertex {v} is out of range ({obj.name} has {n} vertices)")
+            raise DragD3DError(f"{obj.name}: handle {k + 1} is at vertex {v}, out of range ({n} vertices): "
+                               f"clear the handles and add them again")
+        if not all(math.isfinite(float(c)) for c in t[:3]):
+            raise DragD3DError(f"{obj.name}: the target of the handle at vertex {v} is not a finite point "
+                               f"({', '.join(f'{float(c):g}' for c in t[:3])}): move its empty to a real position")
+
+
+def build_spec(obj, mesh_path, handles, region_group=None, rigid_group=None, groups=None, **settings):
+    """The edit specification (schema/edit_spec.schema.json) of an edit of `obj`'s base mesh.
+    `handles` [(vertex, (x, y, z))] in local coordinates; `groups` {"region"/"rigid": vertices}
+    already read (else read here); `settings` spec fields merged on top."""
+    check_handles(obj, handles)
+    groups = dict(groups or {})
+    for what, name in (("region", region_group), ("rigid", rigid_group)):
+        if name and what not in groups:
+            groups[what] = group_vertices(obj, name, what)
+    spec = {"mesh": mesh_path, "handles": []}
+    for v, t in handles:
         spec["handles"].append({"vertex": int(v), "target": [float(t[0]), float(t[1]), float(t[2])]})
-    spec["region"] = {"vertices": group_vertices(obj, region_group, "region")} if region_group else "all"
+    spec["region"] = {"vertices": groups["region"]} if region_group else "all"
     if rigid_group:
-        spec["rigid"] = {"vertices": group_vertices(obj, rigid_group, "rigid")}
+        spec["rigid"] = {"vertices": groups["rigid"]}
     for key, value in settings.items():
         if key == "weights" and isinstance(value, dict):
             spec.setdefault("weights", {}).update(value)
@@ -122,7 +229,8 @@ def build_spec(obj, mesh_path, handles, region_group=None, rigid_group=None, **s
         for k, h in enumerate(spec["handles"]):
             if h["vertex"] not in region:
                 raise DragD3DError(
-                    f"handles[{k}]: vertex {h['vertex']} is outside the region (vertex group {region_group!r})")
+                    f"{obj.name}: the handle at vertex {h['vertex']} is outside the region (vertex group "
+                    f"{region_group!r}): add the vertex to the group or move the handle")
     return spec
 
 
