@@ -55,6 +55,12 @@ void Adan::denominator_rows(const torch::Tensor& p, const std::vector<int64_t>& 
   }
 }
 
+torch::Tensor Adan::previous(const torch::Tensor& p) const {
+  const auto it = states_.find(p.unsafeGetTensorImpl());
+  if (it == states_.end() || it->second.previous_step != step_) return {};
+  return it->second.previous_param;
+}
+
 torch::Tensor Adan::step(LossClosure closure) {
   torch::Tensor loss;
   if (closure) {
@@ -80,6 +86,10 @@ torch::Tensor Adan::step(LossClosure closure) {
         s.n = torch::zeros_like(p, torch::MemoryFormat::Contiguous);
         s.previous_grad = g.detach().clone(torch::MemoryFormat::Contiguous);
       }
+      if (keep_previous_) {
+        if (!s.previous_param.defined()) s.previous_param = torch::empty_like(p, torch::MemoryFormat::Contiguous);
+        s.previous_step = step_;
+      }
       const bool fused = p.device().is_cpu() && p.scalar_type() == torch::kFloat64 && p.is_contiguous() &&
                          g.is_contiguous() && g.scalar_type() == torch::kFloat64;
       if (fused) {
@@ -89,6 +99,7 @@ torch::Tensor Adan::step(LossClosure closure) {
         double* v = s.v.data_ptr<double>();
         double* n = s.n.data_ptr<double>();
         double* pg = s.previous_grad.data_ptr<double>();
+        double* pp = keep_previous_ ? s.previous_param.data_ptr<double>() : nullptr;
         const double inv_bc1 = 1 / bc1, b2_over_bc2 = b2 / bc2, inv_sqrt_bc3 = 1 / sqrt_bc3,
                      inv_decay = 1 / (1 + lr * wd);
         // Eigen array expressions: the same operations in the same order as the scalar update
@@ -102,6 +113,7 @@ torch::Tensor Adan::step(LossClosure closure) {
             const Eigen::Index len = static_cast<Eigen::Index>(std::min(kBlock, end - s0));
             const CArr G(gr + s0, len);
             Arr M(m + s0, len), V(v + s0, len), N(n + s0, len), TH(th + s0, len), PG(pg + s0, len);
+            if (pp) Arr(pp + s0, len) = TH;
             M = b1 * M + (1 - b1) * G;
             V = b2 * V + (1 - b2) * (G - PG);
             N = b3 * N + (1 - b3) * (G + b2 * (G - PG)) * (G + b2 * (G - PG));
@@ -110,6 +122,7 @@ torch::Tensor Adan::step(LossClosure closure) {
           }
         });
       } else {
+        if (keep_previous_) s.previous_param.copy_(p);
         const torch::Tensor diff = g - s.previous_grad;
         s.m.mul_(b1).add_(g, 1 - b1);
         s.v.mul_(b2).add_(diff, 1 - b2);

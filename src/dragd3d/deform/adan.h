@@ -65,12 +65,22 @@ class Adan : public torch::optim::Optimizer {
   /// \throw InvalidInput when p has not been stepped.
   void denominator_rows(const torch::Tensor& p, const std::vector<int64_t>& rows, double* out) const;
 
+  /// Whether step() keeps each parameter's values from before it (default false): written in
+  /// the same pass as the update, so a caller that may take a step back (the fold guard) needs
+  /// no copy of its own.
+  void keep_previous(bool keep) { keep_previous_ = keep; }
+  /// `p` as it was before the last step(), or undefined when that step did not change it (no
+  /// gradient) or keep_previous is off.
+  torch::Tensor previous(const torch::Tensor& p) const;
+
  private:
   struct State {
-    torch::Tensor m, v, n, previous_grad;
+    torch::Tensor m, v, n, previous_grad, previous_param;
+    int64_t previous_step = -1;  // the step that wrote previous_param
   };
   std::map<const void*, State> states_;
   int64_t step_ = 0;
+  bool keep_previous_ = false;
 };
 
 /// The released code's schedule: lr · 10^(−decay·iteration) at 0-based `iteration`

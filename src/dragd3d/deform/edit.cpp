@@ -282,10 +282,6 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
       torch::NoGradGuard no_grad;
       bd_rest_ = vertices_of(params_).index_select(0, bd_vertices_).contiguous();
     }
-    accepted_.kind = params_.kind;
-    accepted_.rotation = params_.rotation.detach().clone();
-    accepted_.stretch = params_.stretch.detach().clone();
-    if (whole) accepted_.translation = params_.translation.detach().clone();
   }
   std::vector<torch::Tensor> list;
   if (vertex) {
@@ -298,6 +294,7 @@ Edit::Edit(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, EditSettings sett
   }
   if (whole) list.push_back(params_.translation);
   optimizer_ = std::make_unique<Adan>(list, AdanOptions(s.learning_rate));
+  optimizer_->keep_previous(guard_);
   setup_times_.regulariser = ms_since(t_stage);
   setup_times_.total = ms_since(t_start);
 }
@@ -465,13 +462,7 @@ void Edit::restore_parameters(const DeformParameters& from) {
   copy(params_.free, from.free, "free");
   copy(params_.displacement, from.displacement, "displacement");
   copy(params_.translation, from.translation, "translation");
-  // The restored pose is the new starting point: checked as a step from it would be.
-  if (guard_) {
-    step_pending_ = false;
-    accepted_.rotation.copy_(params_.rotation);
-    accepted_.stretch.copy_(params_.stretch);
-    if (accepted_.translation.defined()) accepted_.translation.copy_(params_.translation);
-  }
+  step_pending_ = false;  // the restored pose is the new starting point
 }
 
 at::Tensor Edit::accepted_vertices(at::Tensor& fold, FoldStats& stats) {
@@ -490,16 +481,18 @@ at::Tensor Edit::accepted_vertices(at::Tensor& fold, FoldStats& stats) {
   for (int k = 1; stats.folded_faces > 0 && k <= kMaxHalvings + 1; ++k) {
     {
       torch::NoGradGuard no_grad;
-      auto back = [&](at::Tensor& x, const at::Tensor& a) {
+      auto back = [&](at::Tensor& x) {
         if (!x.defined()) return;
+        const at::Tensor a = optimizer_->previous(x);
+        if (!a.defined()) return;  // the step did not change it
         if (k > kMaxHalvings)
           x.copy_(a);
         else
           x.sub_(a).mul_(0.5).add_(a);
       };
-      back(params_.rotation, accepted_.rotation);
-      back(params_.stretch, accepted_.stretch);
-      back(params_.translation, accepted_.translation);
+      back(params_.rotation);
+      back(params_.stretch);
+      back(params_.translation);
     }
     ++halvings_;
     V = vertices_of(params_);
@@ -529,13 +522,7 @@ LossTerms Edit::step() {
   LossTerms t = terms_of(f);
   t.refused_halvings = std::exchange(halvings_, 0);
   t1 = std::chrono::steady_clock::now();
-  if (guard_) {
-    torch::NoGradGuard no_grad;
-    accepted_.rotation.copy_(params_.rotation);
-    accepted_.stretch.copy_(params_.stretch);
-    if (accepted_.translation.defined()) accepted_.translation.copy_(params_.translation);
-    step_pending_ = true;
-  }
+  step_pending_ = guard_;  // Adan keeps the parameters from before the step (keep_previous)
   optimizer_->step();
   if (proximal_) proximal_step(t.learning_rate);
   stages.optimiser = ms_since(t1);

@@ -228,7 +228,8 @@ class Edit {
   // The identity terms' proximal step after an Adan step at learning rate `lr`.
   void proximal_step(double lr);
   // The fold guard's step refusal: the ROI vertices of params_ once the last step (if not yet
-  // checked) is accepted, halving it towards the last accepted parameters while it folds a face;
+  // checked) is accepted, halving it towards the parameters before it (Adan::previous) while it
+  // flips a face;
   // `fold`, `stats`: L_fold and its stats at the accepted parameters.
   at::Tensor accepted_vertices(at::Tensor& fold, FoldStats& stats);
   // Checks a pending step outside step() (the accessors), so no caller sees a refused iterate.
@@ -271,7 +272,6 @@ class Edit {
   DeformParameters params_;
   bool guard_ = false;        // the fold guard is on
   FoldBarrier fold_;
-  DeformParameters accepted_;  // the last accepted parameters (fold guard), copied before each step
   bool step_pending_ = false;  // params_ hold a step not yet checked for folds
   int halvings_ = 0;           // halvings since the last evaluation reported them
   std::unique_ptr<Adan> optimizer_;

@@ -113,17 +113,15 @@ FoldBarrier::FoldBarrier(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, con
       DRAGD3D_CHECK(c >= 0 && c < n_ + fixed.rows(), "fold guard: face {} corner {} = {} is out of range", i, q, c);
       faces_[3 * i + q] = c;
     }
-  solved_normals(rest.data());
-  const std::vector<double>& N = normals_;
-  rest_normal_.resize(3 * m);
-  inv_area2_.resize(m);
+  rest_normal_.assign(3 * m, 0.0);
+  inv_area2_.assign(m, 0.0);
+  solved_normals(rest.data());  // unit normals and lengths of the rest pose
   weight_.resize(m);
   double total = 0;
   for (int64_t i = 0; i < m; ++i) {
-    const Eigen::Map<const Eigen::Vector3d> Ni(N.data() + 3 * i);
-    const double a2 = Ni.norm();
+    const double a2 = length_[i];
     DRAGD3D_CHECK(a2 > 0 && std::isfinite(a2), "fold guard: region face {} has zero area", i);
-    Eigen::Map<Eigen::Vector3d>(rest_normal_.data() + 3 * i) = Ni / a2;
+    for (int q = 0; q < 3; ++q) rest_normal_[3 * i + q] = normals_[3 * i + q];
     inv_area2_[i] = 1 / a2;
     weight_[i] = a2;
     total += a2;
@@ -148,6 +146,8 @@ FoldBarrier::FoldBarrier(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, con
 void FoldBarrier::solved_normals(const double* v) const {
   const int64_t m = num_faces();
   normals_.resize(3 * m);
+  length_.resize(m);
+  c_.resize(m);
   double* N = normals_.data();
   const double* fx = fixed_.data();
   const int64_t n = n_;
@@ -156,7 +156,11 @@ void FoldBarrier::solved_normals(const double* v) const {
     for (int64_t i = begin; i < end; ++i) {
       const int64_t* f = faces_.data() + 3 * i;
       const Eigen::Vector3d q0 = point(f[0]);
-      Eigen::Map<Eigen::Vector3d>(N + 3 * i) = (point(f[1]) - q0).cross(point(f[2]) - q0);
+      const Eigen::Vector3d Ni = (point(f[1]) - q0).cross(point(f[2]) - q0);
+      const double l = Ni.norm();
+      length_[i] = l;
+      c_[i] = Ni.dot(Eigen::Map<const Eigen::Vector3d>(rest_normal_.data() + 3 * i)) * inv_area2_[i];
+      Eigen::Map<Eigen::Vector3d>(N + 3 * i) = l > 0 ? Eigen::Vector3d(Ni / l) : Eigen::Vector3d::Zero();
     }
   });
 }
@@ -165,31 +169,20 @@ at::Tensor FoldBarrier::orientation(const at::Tensor& Vin) const {
   check_vertices(Vin, n_);
   const at::Tensor V = Vin.detach().contiguous();
   solved_normals(data_of(V));
-  const std::vector<double>& N = normals_;
-  const int64_t m = num_faces();
-  at::Tensor c = torch::empty({m}, kF64);
-  double* pc = c.data_ptr<double>();
-  for (int64_t i = 0; i < m; ++i)
-    pc[i] = Eigen::Map<const Eigen::Vector3d>(N.data() + 3 * i)
-                .dot(Eigen::Map<const Eigen::Vector3d>(rest_normal_.data() + 3 * i)) *
-            inv_area2_[i];
-  return c;
+  return torch::tensor(c_, kF64);
 }
 
 at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
   check_vertices(Vin, n_);
   const at::Tensor V = Vin.detach().contiguous();
   solved_normals(data_of(V));
-  const std::vector<double>& N = normals_;
   const int64_t m = num_faces(), E = static_cast<int64_t>(pair_eps_.size());
-  auto normal = [&](int64_t i) { return Eigen::Map<const Eigen::Vector3d>(N.data() + 3 * i); };
+  auto unit = [&](int64_t i) { return Eigen::Map<const Eigen::Vector3d>(normals_.data() + 3 * i); };
   FoldStats st;
   double value = 0;
   std::vector<int64_t> active_faces;
-  std::vector<double>& c = c_;
-  c.resize(m);
+  const std::vector<double>& c = c_;
   for (int64_t i = 0; i < m; ++i) {
-    c[i] = normal(i).dot(Eigen::Map<const Eigen::Vector3d>(rest_normal_.data() + 3 * i)) * inv_area2_[i];
     st.min_c = std::min(st.min_c, c[i]);
     if (c[i] <= 0) ++st.folded_faces;
     if (c[i] < 0) ++st.flipped_faces;
@@ -203,9 +196,9 @@ at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
   k.resize(E);
   at::parallel_for(0, E, 4096, [&](int64_t begin, int64_t end) {
     for (int64_t e = begin; e < end; ++e) {
-      const auto Ni = normal(pairs_[2 * e]), Nj = normal(pairs_[2 * e + 1]);
-      const double d = Ni.norm() * Nj.norm();
-      k[e] = d > 0 ? 0.5 * (1 + Ni.dot(Nj) / d) : 1.0;  // a collapsed face: the face term's business
+      const int64_t i = pairs_[2 * e], j = pairs_[2 * e + 1];
+      // A collapsed face (zero normal) has no crease: the face term's business.
+      k[e] = length_[i] > 0 && length_[j] > 0 ? 0.5 * (1 + unit(i).dot(unit(j))) : 1.0;
     }
   });
   std::vector<int64_t> active_pairs;
@@ -220,7 +213,9 @@ at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
   if (active_faces.empty() && active_pairs.empty()) return torch::zeros({}, kF64);  // inert: no node
 
   // g_i = ∂L_fold/∂N_i of the faces the active terms touch.
-  std::vector<int64_t> slot(m, -1), touched;
+  std::vector<int64_t>& slot = slot_;  // all −1 between evaluations: only touched entries are reset
+  slot.resize(m, -1);
+  std::vector<int64_t> touched;
   std::vector<Eigen::Vector3d> g;
   auto grad = [&](int64_t i) -> Eigen::Vector3d& {
     if (slot[i] < 0) {
@@ -235,13 +230,14 @@ at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
                Eigen::Map<const Eigen::Vector3d>(rest_normal_.data() + 3 * i);
   for (int64_t e : active_pairs) {
     const int64_t i = pairs_[2 * e], j = pairs_[2 * e + 1];
-    const double li = normal(i).norm(), lj = normal(j).norm();
-    const Eigen::Vector3d ni = normal(i) / li, nj = normal(j) / lj;
+    const double li = length_[i], lj = length_[j];
+    const Eigen::Vector3d ni = unit(i), nj = unit(j);
     const double w = pair_weight_[e] * fold_barrier_derivative(k[e], pair_eps_[e]) * 0.5;
     // ∂k/∂N_i = (I − n_i n_iᵀ) n_j / (2|N_i|)
     grad(i) += w * (nj - ni.dot(nj) * ni) / li;
     grad(j) += w * (ni - ni.dot(nj) * nj) / lj;
   }
+  for (int64_t i : touched) slot[i] = -1;
   const int64_t t = static_cast<int64_t>(touched.size());
   at::Tensor corners = torch::empty({t, 3}, torch::TensorOptions().dtype(torch::kInt64));
   at::Tensor gN = torch::empty({t, 3}, kF64);

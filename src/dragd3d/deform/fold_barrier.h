@@ -64,7 +64,8 @@ class FoldBarrier {
   int64_t num_faces() const { return static_cast<int64_t>(faces_.size() / 3); }
 
  private:
-  // The solved doubled-area normals of every face into normals_ (#faces×3 row-major).
+  // Of every face of the solved vertices `V`: the unit normal (normals_, #faces×3 row-major, 0
+  // for a collapsed face), |N_i| (length_) and c_i (c_).
   void solved_normals(const double* V) const;
 
   int64_t n_ = 0;                    // ROI vertices; corner indices ≥ n_ are rows of fixed_
@@ -78,7 +79,8 @@ class FoldBarrier {
   std::vector<double> pair_eps_;     // per pair: ε_e
   double epsilon_ = 0.25;
   // Per-evaluation scratch, kept so an iteration allocates nothing of the mesh's size.
-  mutable std::vector<double> normals_, c_, k_;
+  mutable std::vector<double> normals_, length_, c_, k_;
+  mutable std::vector<int64_t> slot_;
 };
 
 /// b(x; ε) of eq. (fold_barrier) and its derivative, for tests. `epsilon` in (0, 1).
