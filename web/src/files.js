@@ -1,7 +1,7 @@
 // Files: the root's meshes and specs in the menus, and opening a mesh (with the state the last
 // session left on it, from local storage).
 import { getJSON, q } from './api.js';
-import { MeshView, decodeMesh } from './meshview.js';
+import { MeshView, decodeMesh, textures } from './meshview.js';
 import * as sel from './selection.js';
 import { $, S, isRunning } from './state.js';
 import { meshGroup, arapGroup, transform, frameCamera } from './scene.js';
@@ -11,8 +11,8 @@ import { applySelectionDisplay } from './paint.js';
 import { rebuildHandles } from './handles.js';
 import { loadSession, setFormValues, saveSession, sessionHooks } from './session.js';
 import { reconnect } from './jobs.js';
-import { setTool, setPaintTarget, setBrush, setErase, setXray } from './input.js';
-import { updateWeightPlaceholders } from './specio.js';
+import { setTool, setPaintTarget, setBrush, setErase, setXray } from './tools.js';
+import { updateWeightPlaceholders } from './form.js';
 
 export async function loadFiles() {
   S.files = await getJSON('/api/files');
@@ -34,8 +34,6 @@ function fillSelect(select, items, placeholder) {
   }
   if (items.includes(keep)) select.value = keep;
 }
-
-export const textures = new Map();
 
 function restoreSession(st) {
   const F = S.data.F;

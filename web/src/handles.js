@@ -6,7 +6,8 @@ import * as sel from './selection.js';
 import { $, S } from './state.js';
 import { handleGroup, arapGroup, gizmoTarget, transform, requestRender } from './scene.js';
 import { status } from './status.js';
-import { history, afterStateChange } from './history.js';
+import { history } from './history.js';
+import { wire } from './wire.js';
 
 const markerGeo = new THREE.SphereGeometry(1, 16, 12);
 const pointMat = new THREE.MeshBasicMaterial({ color: 0xff3344, depthTest: false });
@@ -168,7 +169,7 @@ function renderHandleList() {
         }
         history.push();
         S.handles[i].target[k] = x;
-        afterStateChange({ targetsOnly: true });
+        wire.stateChanged({ targetsOnly: true });
       };
       row.append(input);
     }
@@ -212,7 +213,7 @@ export function addHandle(face, point) {
       region = `; region: the ${faces.length} faces within ${Number(radius.toPrecision(3))} of it (paint it, or Alt+X to clear)`;
     }
   }
-  afterStateChange();
+  wire.stateChanged();
   status(`handle #${S.selected} on face ${face}: drag the gizmo, press G, or type its target${region}`);
 }
 
@@ -228,7 +229,7 @@ export function removeHandles(indices) {
   S.picked = new Set([...S.picked].filter((i) => map.has(i)).map((i) => map.get(i)));
   S.selected = map.has(S.selected) ? map.get(S.selected) : (S.handles.length ? Math.min(S.handles.length - 1, Math.max(0, Math.min(...drop))) : -1);
   if (S.selected >= 0) S.picked.add(S.selected);
-  afterStateChange();
+  wire.stateChanged();
   status(`removed ${drop.size === 1 ? `handle #${[...drop][0]}` : `${drop.size} handles`}; ` +
     (S.handles.length ? `${S.handles.length} left (renumbered #0–#${S.handles.length - 1})` : 'none left: click the surface to add one'));
 }

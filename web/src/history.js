@@ -1,14 +1,7 @@
-// Undo / redo of the editable state (handles, region, mask), and what a change of it feeds: the
-// display, the running job (its targets, or a resumed job), the ended job (a target moved after
-// it: go on from its pose) and the session kept in local storage.
+// The undo history of the editable state (handles, region, mask, the selection). What a change
+// of that state feeds (undo and redo included) is changes.js's.
 import * as sel from './selection.js';
-import { S, isRunning } from './state.js';
-import { requestRender, transform } from './scene.js';
-import { status, hud } from './status.js';
-import { rebuildHandles, updateHandleVisuals, refreshHandleInputs, attachGizmo } from './handles.js';
-import { applySelectionDisplay } from './paint.js';
-import { targetsChanged, resumeJob, stopJob, resumeAfterEnd } from './jobs.js';
-import { saveSessionSoon } from './session.js';
+import { S } from './state.js';
 
 export const history = new sel.History(
   () => ({
@@ -27,61 +20,3 @@ export const history = new sel.History(
     if (S.selected >= 0) S.picked.add(S.selected);
   },
 );
-
-export function undo() {
-  if (history.undo()) { afterStateChange(); status(`undone: ${describeState()}`); } else status('nothing to undo');
-}
-
-export function redo() {
-  if (history.redo()) { afterStateChange(); status(`redone: ${describeState()}`); } else status('nothing to redo');
-}
-
-function describeState() {
-  return `${S.handles.length} handle(s), region ${sel.count(S.region) || 'all'}, mask ${sel.count(S.rigid)} faces`;
-}
-
-/** Everything the state feeds: the display, and the running job (targets or a resumed job). */
-export function afterStateChange({ targetsOnly = false } = {}) {
-  if (targetsOnly) {
-    updateHandleVisuals();
-    refreshHandleInputs();
-    attachGizmo();
-    requestRender();
-  } else {
-    applySelectionDisplay();
-    rebuildHandles();
-  }
-  const j = S.job;
-  if (j && isRunning(j) && j.method === 'edit') {
-    if (sameHandles(j.handles, S.handles)) {
-      targetsChanged();
-    } else if (S.handles.length) {
-      resumeJob();
-    } else {
-      stopJob();
-    }
-    if (!sameSet(j.region, S.region) || !sameSet(j.rigid, S.rigid)) S.selectionStale = true;
-  } else if (j && j.done && j.method === 'edit' && ['done', 'stopped'].includes(j.status) && targetsOnly &&
-             sameHandles(j.handles, S.handles) && sameSet(j.region, S.region) && sameSet(j.rigid, S.rigid)) {
-    // A target moved after the job ended: go on from its pose once the move is over.
-    S.resumeWanted = true;
-    if (!transform.dragging && !S.modal) resumeAfterEnd();
-  } else if (j && j.done && j.method === 'edit' && targetsOnly && !transform.dragging && !S.modal) {
-    // It cannot go on from there (it failed, or the handles, region or mask changed): say so.
-    status(`job ${j.id} ended (${j.status}) and cannot go on from its pose with these handles, region and mask: Run (Enter) starts again`);
-  }
-  S.dirty = true;
-  saveSessionSoon();
-  hud();
-}
-
-export function sameHandles(a, b) {
-  if (!a || a.length !== b.length) return false;
-  return a.every((h, i) => h.face === b[i].face && h.bary.every((w, k) => w === b[i].bary[k]));
-}
-
-export function sameSet(a, b) {
-  if (!a || a.length !== b.length) return false;
-  for (let i = 0; i < a.length; i++) if (a[i] !== b[i]) return false;
-  return true;
-}

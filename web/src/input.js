@@ -6,20 +6,22 @@
 import * as THREE from 'three';
 import * as sel from './selection.js';
 import * as xf from './xform.js';
-import { $, S } from './state.js';
+import { $, S, activeSet } from './state.js';
 import {
-  canvas, transform, orbit, gizmoTarget, arapGroup, camera, requestRender, markMeshDirty, markArapDirty,
-  layoutArap, frameCamera, setOrtho, isOrtho, viewFrom, frameOn,
+  canvas, transform, orbit, gizmoTarget, camera, frameCamera, setOrtho, isOrtho, viewFrom, frameOn,
 } from './scene.js';
 import { status, hud } from './status.js';
 import {
-  selectHandle, selectAllHandles, pickedHandles, addHandle, removeHandles, attachGizmo,
+  selectHandle, selectAllHandles, pickedHandles, addHandle, removeHandles, attachGizmo, handleObjects,
 } from './handles.js';
-import { history, undo, redo, afterStateChange } from './history.js';
-import { applySelectionDisplay, activeSet, setOp } from './paint.js';
+import { history } from './history.js';
+import { undo, redo, afterStateChange } from './changes.js';
+import { applySelectionDisplay, setOp } from './paint.js';
 import { pickSurface, pickHandle, renderFaceIds, prepareXray, dab } from './picking.js';
 import { run, stopJob, saveJob, flushTargets } from './jobs.js';
-import { saveSessionSoon } from './session.js';
+import {
+  setTool, setPaintTarget, setErase, setXray, setBrush, toggleHelp, setShowRest, setShowArap,
+} from './tools.js';
 
 let press = null; // {x, y, t, gizmo, stroke, last}
 let mouse = null; // the last pointer position over the page (client px)
@@ -95,7 +97,7 @@ canvas.addEventListener('pointerup', (ev) => {
   const [x, y] = canvasXY(ev);
   if (p.gizmo || Math.hypot(x - p.x, y - p.y) > 4) return; // a drag, not a click
   if (S.tool === 'handle') {
-    const hi = pickHandle(ev);
+    const hi = pickHandle(ev, handleObjects());
     if (hi >= 0) { selectHandle(hi, { toggle: ev.shiftKey }); return; }
     const hit = pickSurface(ev);
     if (hit) addHandle(hit.face, hit.point);
@@ -280,70 +282,6 @@ function modalKey(ev) {
 
 // ---------------------------------------------------------------------------------------------
 // Tools and toggles
-
-export function setTool(tool) {
-  S.tool = tool;
-  for (const r of document.querySelectorAll('input[name=tool]')) r.checked = r.value === tool;
-  // Blender's navigation: middle drag orbits (Shift: pans), the wheel zooms; the left button
-  // orbits on empty space too, except in the brush tool, where it paints (the right orbits).
-  if (tool === 'brush') {
-    orbit.mouseButtons = { LEFT: null, MIDDLE: THREE.MOUSE.ROTATE, RIGHT: THREE.MOUSE.ROTATE };
-  } else {
-    orbit.mouseButtons = { LEFT: THREE.MOUSE.ROTATE, MIDDLE: THREE.MOUSE.ROTATE, RIGHT: THREE.MOUSE.PAN };
-    $('brush-cursor').hidden = true;
-  }
-  // The gizmo only in the handle tool, so painting near a target paints.
-  transform.enabled = tool === 'handle';
-  transform.getHelper().visible = tool === 'handle';
-  saveSessionSoon();
-  requestRender();
-}
-
-export function setPaintTarget(t) {
-  S.paintTarget = t;
-  for (const r of document.querySelectorAll('input[name=target]')) r.checked = r.value === t;
-  saveSessionSoon();
-}
-
-export function setErase(on) {
-  S.erase = on;
-  $('erase').checked = on;
-  $('brush-cursor').classList.toggle('erase', on);
-}
-
-export function setXray(on) {
-  S.xray = on;
-  $('xray').checked = on;
-  $('brush-cursor').classList.toggle('xray', on);
-  saveSessionSoon();
-}
-
-export function setBrush(px) {
-  S.brushPx = Math.max(4, Math.min(200, Math.round(px)));
-  $('brush-radius').value = S.brushPx;
-  $('brush-radius-value').textContent = S.brushPx;
-}
-
-export function toggleHelp(show) {
-  $('help').hidden = show === undefined ? !$('help').hidden : !show;
-  if (!$('help').hidden) $('help').focus({ preventScroll: true });
-  else canvas.focus({ preventScroll: true });
-}
-
-export function setShowRest(on) {
-  $('show-rest').checked = on;
-  if (S.view) { S.view.showRest = on; markMeshDirty(); }
-  if (S.arapView) { S.arapView.showRest = on; markArapDirty(); }
-  hud();
-  requestRender();
-}
-
-export function setShowArap(on) {
-  $('show-arap').checked = on;
-  arapGroup.visible = on;
-  layoutArap();
-  requestRender();
-}
 
 function frameSelected() {
   const idx = pickedHandles();

@@ -2,15 +2,15 @@
 // handles change (or a target is dragged after the job ended), reconnecting to a job after a
 // reload or while the server is unreachable, Save, and the ARAP baseline beside.
 import { getJSON, postJSON, getBinary, b64Uint32, dirname } from './api.js';
-import { MeshView } from './meshview.js';
+import { MeshView, textures } from './meshview.js';
 import { $, S, logPush, isRunning } from './state.js';
 import {
   arapGroup, requestRender, requestLiveRender, markMeshDirty, markArapDirty, frameCamera,
 } from './scene.js';
 import { status, hud, fmt, plot, jobFigures } from './status.js';
-import { textures, loadFiles } from './files.js';
-import { currentSpec } from './specio.js';
-import { setShowArap } from './input.js';
+import { wire } from './wire.js';
+import { currentSpec } from './form.js';
+import { setShowArap } from './tools.js';
 import { saveSession } from './session.js';
 
 const TARGET_POST_MS = 33; // ~30 target updates a second while dragging
@@ -233,7 +233,7 @@ async function checkJob(job, on, attempt = 0) {
   if (S.offline) {
     S.offline = false;
     status(`the server is back: job ${job.id} is ${st.status}`);
-    loadFiles().catch(() => {});
+    wire.filesChanged();
   }
   if (!['loading', 'running'].includes(st.status)) {
     finish(job, { status: st.status, error: st.error, summary: st.summary, warnings: st.warnings }, on);
@@ -403,7 +403,7 @@ export async function saveJob() {
     S.lastSaved = r;
     S.dirty = false;
     status(`saved ${r.mesh}\nand ${r.spec}`);
-    loadFiles().catch(() => {});
+    wire.filesChanged();
   } catch (e) {
     status(`Save: ${e.message}`, true);
   }

@@ -9,15 +9,19 @@ import {
 } from './scene.js';
 import { status, plot, hud, currentWarnings } from './status.js';
 import { sessionHooks, saveSession, saveSessionSoon, lastMesh } from './session.js';
-import { arapMarkerCount, updateArapMarkers } from './handles.js';
+import { wire } from './wire.js';
+import { arapMarkerCount, updateArapMarkers, updateHandleVisuals } from './handles.js';
+import { updateWeightPlaceholders } from './form.js';
 import { loadFiles, openMesh } from './files.js';
-import { openSpec, importSpecFile, exportSpec, updateWeightPlaceholders } from './specio.js';
-import { updateHandleVisuals } from './handles.js';
-import { undo, redo } from './history.js';
+import { openSpec, importSpecFile, exportSpec } from './specio.js';
+import { undo, redo, afterStateChange } from './changes.js';
 import { setOp } from './paint.js';
-import { setTool, setPaintTarget, setErase, setXray, setBrush, toggleHelp, setShowRest, setShowArap } from './input.js';
+import { setTool, setPaintTarget, setErase, setXray, setBrush, toggleHelp, setShowRest, setShowArap } from './tools.js';
 import { run, stopJob, saveJob, runArap, targetsPending } from './jobs.js';
+import './input.js';
 
+wire.stateChanged = afterStateChange;
+wire.filesChanged = () => { loadFiles().catch(() => {}); };
 hooks.meshRefreshed = updateHandleVisuals;
 hooks.rendered = () => { plot.draw(); updateLabels(); updateArapMarkers(); };
 sessionHooks.camera = cameraState;

@@ -36,6 +36,9 @@ export function decodeMesh(payload) {
   };
 }
 
+/** The textures loaded so far, by URL (shared by every MeshView of the page). */
+export const textures = new Map();
+
 export class MeshView {
   /** `data` from decodeMesh; `textures` a cache url -> THREE.Texture shared between views. */
   constructor(data, textures) {

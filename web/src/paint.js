@@ -1,20 +1,17 @@
 // The region of influence and the rigidity mask: their tint, the set the tools paint, and the
 // grow / shrink / invert / clear operations.
 import * as sel from './selection.js';
-import { $, S } from './state.js';
+import { $, S, activeSet } from './state.js';
+import { wire } from './wire.js';
 import { requestRender } from './scene.js';
 import { status } from './status.js';
-import { history, afterStateChange, sameSet } from './history.js';
+import { history } from './history.js';
 
 export function applySelectionDisplay() {
   if (!S.view) return;
   S.view.setTint(S.region, S.rigid);
   $('sel-counts').textContent = `region ${sel.count(S.region) || 'all'} · mask ${sel.count(S.rigid)} faces`;
   requestRender();
-}
-
-export function activeSet() {
-  return S.paintTarget === 'rigid' ? S.rigid : S.region;
 }
 
 export function setActiveSet(set) {
@@ -30,8 +27,8 @@ export function setOp(op) {
   else if (op === 'shrink') next = sel.shrink(cur, S.data.faces, S.vf);
   else if (op === 'invert') next = sel.invert(cur);
   else next = new Uint8Array(S.data.F);
-  if (sameSet(cur, next)) { history.cancelLast(); return; }
+  if (sel.sameSet(cur, next)) { history.cancelLast(); return; }
   setActiveSet(next);
-  afterStateChange();
+  wire.stateChanged();
   status(`${op} ${S.paintTarget === 'rigid' ? 'mask' : 'region'}: ${sel.count(next)} faces`);
 }

@@ -1,9 +1,7 @@
 // Picking: the raycaster for clicks, a face-id render for the brush.
 import * as THREE from 'three';
-import { S } from './state.js';
+import { S, activeSet } from './state.js';
 import { canvas, renderer, camera } from './scene.js';
-import { handleObjects } from './handles.js';
-import { activeSet } from './paint.js';
 
 const raycaster = new THREE.Raycaster();
 
@@ -20,9 +18,9 @@ export function pickSurface(ev) {
   return { face: S.view.hitFace(hit), point: hit.point.toArray() };
 }
 
-export function pickHandle(ev) {
+/** The handle whose marker (of `objs`, handles.js handleObjects) is under the pointer, or -1. */
+export function pickHandle(ev, objs) {
   raycaster.setFromCamera(ndc(ev), camera);
-  const objs = handleObjects();
   const hit = raycaster.intersectObjects(objs, false)[0];
   return hit ? hit.object.userData.handle : -1;
 }

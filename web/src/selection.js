@@ -141,3 +141,16 @@ export function fromRuns(runs, faceCount) {
   }
   return out;
 }
+
+/** Same handles (faces and barycentric weights; the targets may differ). */
+export function sameHandles(a, b) {
+  if (!a || a.length !== b.length) return false;
+  return a.every((h, i) => h.face === b[i].face && h.bary.every((w, k) => w === b[i].bary[k]));
+}
+
+/** Same face set. */
+export function sameSet(a, b) {
+  if (!a || a.length !== b.length) return false;
+  for (let i = 0; i < a.length; i++) if (a[i] !== b[i]) return false;
+  return true;
+}

@@ -49,6 +49,11 @@ export function logPush(list, item, max = 2000) {
   if (list.length > max) list.splice(0, list.length - max);
 }
 
+/** The face set the paint tools change: the region or the rigidity mask. */
+export function activeSet() {
+  return S.paintTarget === 'rigid' ? S.rigid : S.region;
+}
+
 export function isRunning(j) {
   return j && !j.done;
 }
