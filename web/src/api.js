@@ -22,19 +22,28 @@ async function answer(res) {
 /** The message of a request that never reached the server (its status is 0). */
 export const UNREACHABLE = 'the server is unreachable (is dragd3d serve still running?)';
 
+/** The message of a request the server took but did not answer in time (frozen, or stuck). */
+export const NO_ANSWER = 'the server does not answer (is dragd3d serve stopped or stuck?)';
+
 /** fetch, with a request that gets no answer (server gone, network down) as an ApiError of
- *  status 0 and one plain message instead of the browser's "Failed to fetch". */
-export async function request(url, init) {
+ *  status 0 and one plain message instead of the browser's "Failed to fetch"; `timeoutMs` > 0:
+ *  no answer within that long is such an error too (NO_ANSWER). */
+export async function request(url, init = {}, timeoutMs = 0) {
+  const ctl = timeoutMs > 0 ? new AbortController() : null;
+  const timer = ctl ? setTimeout(() => ctl.abort(), timeoutMs) : null;
   try {
-    return await fetch(url, init);
+    return await fetch(url, ctl ? { ...init, signal: ctl.signal } : init);
   } catch (e) {
+    if (ctl && ctl.signal.aborted) throw new ApiError(0, NO_ANSWER);
     if (e && e.name === 'AbortError') throw e;
     throw new ApiError(0, UNREACHABLE);
+  } finally {
+    clearTimeout(timer);
   }
 }
 
-export async function getJSON(url) {
-  return answer(await request(url, { cache: 'no-store' }));
+export async function getJSON(url, { timeoutMs = 0 } = {}) {
+  return answer(await request(url, { cache: 'no-store' }, timeoutMs));
 }
 
 /** The header the server requires on every state-changing request: a page of another origin

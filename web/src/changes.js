@@ -26,6 +26,7 @@ function describeState() {
 
 /** Everything the state feeds: the display, and the running job (targets or a resumed job). */
 export function afterStateChange({ targetsOnly = false } = {}) {
+  if (!targetsOnly) S.runAnyway = false;
   if (targetsOnly) {
     updateHandleVisuals();
     refreshHandleInputs();

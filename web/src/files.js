@@ -104,16 +104,32 @@ export async function openMesh(path, { restore = true } = {}) {
     if (kept) restoreSession(kept);
     applySelectionDisplay();
     rebuildHandles();
-    status(`${path}: ${data.V} vertices, ${data.F} faces` + (kept ? `; restored the last session's ${S.handles.length} handle(s), region, mask, form and view` : ''));
+    const bad = nonFiniteVertices(data.rest);
+    status(`${path}: ${data.V} vertices, ${data.F} faces` + (kept ? `; restored the last session's ${S.handles.length} handle(s), region, mask, form and view` : '') +
+      (bad ? `\n${bad} vertex${bad > 1 ? 'es have' : ' has'} a NaN or infinite coordinate (first: vertex ${firstNonFinite(data.rest)}): ` +
+        'an edit of this mesh fails; `dragd3d info` lists them' : ''), bad > 0);
     S.ready = true;
     if (kept && kept.job && kept.job.id) await reconnect(kept.job.id, kept.job.handles);
     saveSession();
     return true;
   } catch (e) {
     status(`${path}: ${e.message}`, true);
+    $('mesh-select').value = S.data ? S.data.path : '';  // the menu names the mesh still shown
     return false;
   } finally {
     S.loading = false;
     hud();
   }
+}
+
+function firstNonFinite(P) {
+  for (let i = 0; i < P.length; i++) if (!Number.isFinite(P[i])) return Math.floor(i / 3);
+  return -1;
+}
+
+/** How many vertices of positions `P` (#V×3 flat) have a coordinate that is NaN or infinite. */
+function nonFiniteVertices(P) {
+  let n = 0;
+  for (let v = 0; v < P.length; v += 3) if (!(Number.isFinite(P[v]) && Number.isFinite(P[v + 1]) && Number.isFinite(P[v + 2]))) n++;
+  return n;
 }

@@ -117,19 +117,24 @@ export function selectHandle(i, { toggle = false } = {}) {
     if (i >= 0) S.picked.add(i);
     S.selected = i;
   }
-  paintMarkers();
-  attachGizmo();
-  renderHandleList();
-  requestRender();
+  showSelection();
 }
 
 /** Selects every handle (A) or none (Alt+A). */
 export function selectAllHandles(all) {
   S.picked = new Set(all ? S.handles.map((_, i) => i) : []);
   S.selected = all && S.handles.length ? (S.selected >= 0 ? S.selected : 0) : -1;
+  showSelection();
+}
+
+/** The selection on the markers, the gizmo and the list's rows. The rows are marked, not
+ *  rebuilt: a field being clicked into keeps its focus and what is typed in it (issue 37, 1). */
+function showSelection() {
   paintMarkers();
   attachGizmo();
-  renderHandleList();
+  $('handle-list').querySelectorAll('.h').forEach((row, i) => {
+    row.className = 'h' + (i === S.selected ? ' sel' : S.picked.has(i) ? ' picked' : '');
+  });
   requestRender();
 }
 
@@ -204,17 +209,42 @@ export function addHandle(face, point) {
   // radius), so the rest of the mesh holds it in place; "all" would only translate the mesh.
   let region = '';
   if (S.handles.length === 1 && !sel.count(S.region) && !sel.count(S.rigid)) {
-    const radius = Number($('sphere-radius').value) || 0.1 * S.data.diagonal;
-    const c = S.view.pointOn(face, bary, S.data.rest);
-    const faces = sel.sphereFaces(S.data.rest, S.data.faces, c, radius);
-    if (faces.length && faces.length < S.data.F) {
-      for (const f of faces) S.region[f] = 1;
-      S.region[face] = 1;
-      region = `; region: the ${faces.length} faces within ${Number(radius.toPrecision(3))} of it (paint it, or Alt+X to clear)`;
-    }
+    const n = regionAround(S.handles[0]);
+    if (n) region = `; region: the ${n} faces within ${Number(sphereRadius().toPrecision(3))} of it (paint it, or Alt+X to clear)`;
   }
   wire.stateChanged();
-  status(`handle #${S.selected} on face ${face}: drag the gizmo, press G, or type its target${region}`);
+  if (sel.outsideRegion(S.handles, S.region).includes(S.selected)) {
+    status(`handle #${S.selected} on face ${face} is outside the region: Run would refuse it. ` +
+      '"Grow the region to it" (under the status) paints a sphere round it as a region of its own', true);
+  } else {
+    status(`handle #${S.selected} on face ${face}: drag the gizmo, press G, or type its target${region}`);
+  }
+}
+
+function sphereRadius() {
+  return Number($('sphere-radius').value) || 0.1 * S.data.diagonal;
+}
+
+/** Adds the faces within the sphere tool's radius of handle `h` (in the rest pose) and its own
+ *  face to the region; returns how many, 0 when that would be the whole mesh. */
+function regionAround(h) {
+  const c = S.view.pointOn(h.face, h.bary, S.data.rest);
+  const faces = sel.sphereFaces(S.data.rest, S.data.faces, c, sphereRadius());
+  if (faces.length >= S.data.F) return 0;
+  for (const f of faces) S.region[f] = 1;
+  S.region[h.face] = 1;
+  return faces.length;
+}
+
+/** Grows the region to every handle outside it (sel.outsideRegion): a sphere round each (a
+ *  region of several painted areas edits each with its handles, docs/edit.md). */
+export function growRegionToHandles() {
+  const out = sel.outsideRegion(S.handles, S.region);
+  if (!out.length) return;
+  history.push();
+  const n = out.map((i) => regionAround(S.handles[i])).reduce((a, b) => a + b, 0);
+  wire.stateChanged();
+  status(`region grown to handle${out.length > 1 ? 's' : ''} ${out.map((i) => `#${i}`).join(', ')}: ${n} faces added (${sel.count(S.region)} in all)`);
 }
 
 /** Removes the handles `indices` (X / Delete: the selected ones). */

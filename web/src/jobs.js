@@ -7,13 +7,18 @@ import { $, S, logPush, isRunning } from './state.js';
 import {
   arapGroup, requestRender, requestLiveRender, markMeshDirty, markArapDirty, frameCamera,
 } from './scene.js';
-import { status, hud, fmt, plot, jobFigures } from './status.js';
+import { status, hud, fmt, plot, jobFigures, statusShowsError, anchorWarning } from './status.js';
 import { wire } from './wire.js';
 import { currentSpec } from './form.js';
 import { setShowArap } from './tools.js';
 import { saveSession } from './session.js';
+import { applySelectionDisplay } from './paint.js';
 
 const TARGET_POST_MS = 33; // ~30 target updates a second while dragging
+// A running job whose stream has said nothing for this long is asked for its status, and an
+// answer that takes longer than PROBE_MS means the server does not answer (frozen or gone).
+const SILENT_MS = 3000;
+const PROBE_MS = 2500;
 
 export function jobBody(method, resume) {
   const body = { spec: currentSpec(), method };
@@ -26,8 +31,18 @@ export function jobBody(method, resume) {
 export async function run() {
   if (!S.data) { status('open a mesh first', true); return; }
   if (!S.handles.length) { status('add a handle first: click the surface', true); return; }
+  if (S.offline) { status('the server is unreachable (retrying every 2 s): Run once it is back', true); return; }
   if (S.job && isRunning(S.job)) { status('a job is running: Stop it first', true); return; }
   if (S.arap && isRunning(S.arap)) { status('the ARAP job is still running', true); return; }
+  // Nothing holds the mesh (region "all", no mask, one handle): ask once; Run again runs it
+  // (a change of the handles, region or mask asks again: changes.js).
+  const a = anchorWarning();
+  if (a && !S.runAnyway) {
+    S.runAnyway = true;
+    status(`${a}.\nRun again (Enter) to run it anyway`, true);
+    return;
+  }
+  S.runAnyway = false;
   plot.clear();
   const t = performance.now();
   const job = await startEdit(null);
@@ -48,6 +63,7 @@ export async function startEdit(resumeId) {
     }
   } catch (e) {
     status(`Run: ${e.message}`, true);
+    if (e.status === 0) waitForServer();
     return null;
   }
   return attachEdit(created, resumeId);
@@ -73,6 +89,7 @@ function attachEdit(created, resumeId, { reconnected = false } = {}) {
     resumedFrom: resumeId, done: false, warnings: created.warnings || [],
   };
   S.job = job;
+  applySelectionDisplay();  // the last result's flipped faces are not this job's
   if (!reconnected) S.jobsStarted++;
   S.selectionStale = false;
   S.lastProgress = null;
@@ -126,8 +143,11 @@ function attachEdit(created, resumeId, { reconnected = false } = {}) {
         const P = new Float32Array(buf);
         if (P.length === S.view.current.length) { S.view.current.set(P); markMeshDirty(); }
       } catch (e) {
-        status(`job ${job.id}: ${e.message}`, true);
+        if (S.job === job) status(`job ${job.id}: ${e.message}`, true);
       }
+      // A resumed job may have replaced this one while its result was fetched: the buttons,
+      // the status and the metrics are the new job's then (issue 37, 2).
+      if (S.job !== job) return;
       $('stop-btn').disabled = true;
       $('run-btn').disabled = false;
       $('save-btn').disabled = !(d.status === 'done' || d.status === 'stopped');
@@ -178,8 +198,11 @@ async function pullFrame(job) {
 function listen(job, on) {
   const es = new EventSource(`/api/jobs/${job.id}/events?positions=0`);
   job.es = es;
+  job.on = on;
+  job.heard = performance.now();
   for (const name of ['start', 'progress', 'frame', 'preview']) {
     es.addEventListener(name, (ev) => {
+      job.heard = performance.now();
       if (job.done) return;
       let d;
       try { d = JSON.parse(ev.data); } catch { return; }
@@ -208,12 +231,12 @@ async function checkJob(job, on, attempt = 0) {
   if (job.done) return;
   let st;
   try {
-    st = await getJSON(`/api/jobs/${job.id}`);
+    st = await getJSON(`/api/jobs/${job.id}`, { timeoutMs: PROBE_MS });
   } catch (e) {
     if (e.status === 0) {
       if (!S.offline) {
         S.offline = true;
-        status(`the server is unreachable: job ${job.id} may still run there; retrying every 2 s…`, true);
+        status(`${e.message}: job ${job.id} may still run there; retrying every 2 s…`, true);
         hud();
       }
       setTimeout(() => checkJob(job, on, attempt + 1), 2000);
@@ -243,12 +266,52 @@ async function checkJob(job, on, attempt = 0) {
   }
 }
 
+/** A stream that stays silent while its job runs: the server may be frozen (a stopped process
+ *  keeps its connections open, so the stream never breaks). Ask for the job's status; no answer
+ *  makes it a broken stream (checkJob: unreachable, retrying). */
+async function probeSilent(job) {
+  if (job.done || job.probing || S.offline || performance.now() - job.heard < SILENT_MS) return;
+  job.probing = true;
+  try {
+    await getJSON(`/api/jobs/${job.id}`, { timeoutMs: PROBE_MS });
+    job.heard = performance.now();
+  } catch (e) {
+    if (e.status === 0 && !job.done && job.es) {
+      job.es.close();
+      checkJob(job, job.on);
+    }
+  } finally {
+    job.probing = false;
+  }
+}
+setInterval(() => { for (const j of [S.job, S.arap]) if (j && isRunning(j) && j.on) probeSilent(j); }, 1000);
+
+/** After a request that never reached the server with no job to follow: asks every 2 s, and
+ *  says when it is back (the error about it is then out of date). */
+let waiting = false;
+async function waitForServer() {
+  if (waiting) return;
+  waiting = true;
+  S.offline = true;
+  hud();
+  for (;;) {
+    await new Promise((r) => setTimeout(r, 2000));
+    try { await getJSON('/api/files', { timeoutMs: PROBE_MS }); break; } catch (e) { if (e.status !== 0) break; }
+  }
+  waiting = false;
+  S.offline = false;
+  if (statusShowsError()) status('the server is back: Run (Enter) again');
+  wire.filesChanged();
+  hud();
+}
+
 /** GET /api/jobs/ID/metrics into S[key] (the flipped faces and self-intersections shown beside
  *  the handle error). */
 async function fetchMetrics(job, key) {
   try {
     const m = await getJSON(`/api/jobs/${job.id}/metrics`);
     S[key] = m;
+    if (key === 'metrics') applySelectionDisplay();
   } catch (e) {
     S[key] = null;
     if (e.status === 0) status(`job ${job.id}: metrics: ${e.message}`, true);
@@ -435,6 +498,7 @@ export async function runArap() {
       fetchMetrics(job, 'arapMetrics');
       try {
         const P = new Float32Array(await getBinary(`/api/jobs/${job.id}/vertices?format=f32`));
+        if (S.arap !== job) return;
         if (!S.arapView) {
           S.arapView = new MeshView(S.data, textures);
           S.arapView.setFlat($('flat').checked);

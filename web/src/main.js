@@ -10,7 +10,7 @@ import {
 import { status, plot, hud, currentWarnings } from './status.js';
 import { sessionHooks, saveSession, saveSessionSoon, lastMesh } from './session.js';
 import { wire } from './wire.js';
-import { arapMarkerCount, updateArapMarkers, updateHandleVisuals } from './handles.js';
+import { arapMarkerCount, updateArapMarkers, updateHandleVisuals, growRegionToHandles } from './handles.js';
 import { updateWeightPlaceholders } from './form.js';
 import { loadFiles, openMesh } from './files.js';
 import { openSpec, importSpecFile, exportSpec } from './specio.js';
@@ -22,6 +22,7 @@ import './input.js';
 
 wire.stateChanged = afterStateChange;
 wire.filesChanged = () => { loadFiles().catch(() => {}); };
+wire.redraw = requestRender;
 hooks.meshRefreshed = updateHandleVisuals;
 hooks.rendered = () => { plot.draw(); updateLabels(); updateArapMarkers(); };
 sessionHooks.camera = cameraState;
@@ -60,6 +61,7 @@ for (const el of document.querySelectorAll('#panel input, #panel select')) {
   el.addEventListener('change', saveSessionSoon);
 }
 $('run-btn').onclick = run;
+$('grow-to-handles').onclick = growRegionToHandles;
 $('stop-btn').onclick = stopJob;
 $('save-btn').onclick = saveJob;
 $('arap-btn').onclick = runArap;

@@ -1,11 +1,14 @@
 // One mesh on screen: a non-indexed BufferGeometry (three corners per face, faces grouped by
 // material), its live vertex positions, the region/mask tint, and a face-id pass for the brush.
 import * as THREE from 'three';
+import { wire } from './wire.js';
 import { b64Float32, b64Uint32, b64Int32 } from './api.js';
 
 const REGION_TINT = [0.16, 0.46, 1.0];
 const RIGID_TINT = [1.0, 0.42, 0.08];
 const TINT = 0.5;
+// Flipped faces of a result (its metrics): painted over, not tinted, so they stand out anywhere.
+export const FLIPPED_COLOR = [1.0, 0.0, 0.85];
 
 const ID_VERTEX = `
 attribute vec3 fid;
@@ -111,7 +114,8 @@ export class MeshView {
       if (info.texture) {
         let tex = textures.get(info.texture);
         if (!tex) {
-          tex = new THREE.TextureLoader().load(info.texture);
+          // Drawn when it arrives, not at the next unrelated input event (issue 37, 7).
+          tex = new THREE.TextureLoader().load(info.texture, () => wire.redraw());
           tex.colorSpace = THREE.SRGBColorSpace;
           tex.wrapS = tex.wrapT = THREE.RepeatWrapping;
           textures.set(info.texture, tex);
@@ -189,8 +193,9 @@ export class MeshView {
     }
   }
 
-  /** Tints faces of the region (blue) and of the rigidity mask (orange); null = none. */
-  setTint(region, rigid) {
+  /** Tints faces of the region (blue) and of the rigidity mask (orange), and paints the
+   *  `flipped` ones magenta (FLIPPED_COLOR); each a per-face 0/1 array, or null = none. */
+  setTint(region, rigid, flipped = null) {
     const { F, faces } = this.data;
     const col = this.colAttr.array;
     const base = this.baseColor;
@@ -206,6 +211,7 @@ export class MeshView {
         if (m) {
           cr += (RIGID_TINT[0] - cr) * TINT; cg += (RIGID_TINT[1] - cg) * TINT; cb += (RIGID_TINT[2] - cb) * TINT;
         }
+        if (flipped && flipped[f]) [cr, cg, cb] = FLIPPED_COLOR;
         col[o + 3 * k] = cr; col[o + 3 * k + 1] = cg; col[o + 3 * k + 2] = cb;
       }
     }

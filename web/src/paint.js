@@ -9,13 +9,20 @@ import { history } from './history.js';
 
 export function applySelectionDisplay() {
   if (!S.view) return;
-  S.view.setTint(S.region, S.rigid);
+  S.view.setTint(S.region, S.rigid, flippedShown(S.job, S.metrics));
   $('sel-counts').textContent = `region ${sel.count(S.region) || 'all'} · mask ${sel.count(S.rigid)} faces`;
   requestRender();
 }
 
 export function setActiveSet(set) {
   if (S.paintTarget === 'rigid') S.rigid = set; else S.region = set;
+}
+
+/** The flipped faces of the edit's result as a per-face set: those of its metrics (the faces
+ *  `dragd3d metrics` counts), while the mesh shows that result; else null. */
+export function flippedShown(job, metrics) {
+  const list = job && job.done && metrics && metrics.id === job.id && metrics.flipped_faces && metrics.flipped_faces.faces;
+  return list && list.length ? sel.fromList(list, S.data.F) : null;
 }
 
 export function setOp(op) {

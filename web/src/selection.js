@@ -154,3 +154,10 @@ export function sameSet(a, b) {
   for (let i = 0; i < a.length; i++) if (a[i] !== b[i]) return false;
   return true;
 }
+
+/** The handles (by index) whose face is outside `region`, a painted face set; none when nothing
+ *  is painted (the region is then the whole mesh). The server refuses such handles. */
+export function outsideRegion(handles, region) {
+  if (!count(region)) return [];
+  return handles.map((h, i) => (region[h.face] ? -1 : i)).filter((i) => i >= 0);
+}

@@ -3,6 +3,7 @@
 // figures come from one place (jobFigures), so the HUD, the job line and the final message agree.
 import { $, S, isRunning } from './state.js';
 import { Plot } from './plot.js';
+import * as sel from './selection.js';
 
 export const plot = new Plot($('plot'));
 
@@ -46,7 +47,7 @@ export function hud() {
   const j = S.job;
   if (j) {
     const f = jobFigures(j);
-    lines.push(`job ${j.id} ${j.method}: ${j.status}  iteration ${f.iteration}/${j.iterations ?? '?'}`);
+    lines.push(`job ${j.id} ${j.method}: ${shownStatus(j)}  iteration ${f.iteration}/${j.iterations ?? '?'}`);
     if (f.error != null) lines.push(`loss ${fmt(f.loss)}  handle error ${fmt(f.error)} % of diagonal${f.final ? ' (final)' : ''}`);
   }
   if (S.arap) {
@@ -62,11 +63,17 @@ export function hud() {
   renderMetrics();
 }
 
+/** A job's status as far as the page knows it: a running job's is unknown while the server
+ *  does not answer (issue 37, 5). */
+function shownStatus(j) {
+  return S.offline && isRunning(j) ? 'unknown (the server does not answer; retrying)' : j.status;
+}
+
 function jobLine() {
   const el = $('job-line');
   const j = S.job;
   if (S.offline) {
-    el.textContent = 'server unreachable: retrying…';
+    el.textContent = j ? `job ${j.id} ${j.method}: ${shownStatus(j)}` : 'server unreachable: retrying…';
     el.className = 'err';
     return;
   }
@@ -92,7 +99,18 @@ export function currentWarnings() {
   if (S.selectionStale && j && isRunning(j)) out.push('region or mask changed since this job started: Run again to apply it');
   const a = anchorWarning();
   if (a) out.push(a);
+  const o = outsideWarning();
+  if (o) out.push(o);
   return out;
+}
+
+/** Handles outside a painted region: the server refuses them; said as soon as they are placed
+ *  (the Grow button under the warnings offers to paint the region round them). */
+function outsideWarning() {
+  const out = S.data ? sel.outsideRegion(S.handles, S.region) : [];
+  if (!out.length) return null;
+  return `handle${out.length > 1 ? 's' : ''} ${out.map((i) => `#${i}`).join(', ')} outside the region: Run would refuse ` +
+    `${out.length > 1 ? 'them' : 'it'}; "Grow the region to it" adds a sphere round each (or paint it, P)`;
 }
 
 /** Nothing anchors the mesh: the region has no boundary (all of it), no face is rigid and one
@@ -109,6 +127,7 @@ export function anchorWarning() {
 function renderWarnings() {
   const ul = $('warnings');
   const items = currentWarnings();
+  $('grow-to-handles').hidden = !outsideWarning();
   const text = items.join('\n');
   if (ul.dataset.text === text) return;
   ul.dataset.text = text;
@@ -127,8 +146,11 @@ function renderMetrics() {
   const one = (name, m) => {
     if (!m) return;
     const he = m.handle_error || {}, si = m.self_intersections || {};
-    lines.push(`${name}: handle error ${fmt(he.max_pct)} % · flipped faces ${m.flipped_faces ? m.flipped_faces.count : '–'}` +
-      ` · self-intersections ${si.after == null ? '–' : si.after}` + (si.created ? ` (${si.created} new)` : ''));
+    const flips = m.flipped_faces ? m.flipped_faces.count : null;
+    lines.push(`${name}: handle error ${fmt(he.max_pct)} % · flipped faces ${flips ?? '–'}` +
+      (flips && name.startsWith('job') ? ' (magenta on the mesh)' : '') +
+      ` · self-intersections ${si.after == null ? `– (${si.skipped || 'not measured'})` : si.after}` +
+      (si.created ? ` (${si.created} new)` : ''));
   };
   if (S.job && S.metrics && S.metrics.id === S.job.id) one(`job ${S.job.id}`, S.metrics);
   if (S.arap && S.arapMetrics && S.arapMetrics.id === S.arap.id) one(`ARAP job ${S.arap.id}`, S.arapMetrics);

@@ -6,4 +6,6 @@ export const wire = {
   stateChanged: (opts) => {},
   /** The root's files may have changed: refresh the menus (files.js loadFiles). */
   filesChanged: () => {},
+  /** Something drawn changed outside any input event (a texture arrived): render (scene.js). */
+  redraw: () => {},
 };
