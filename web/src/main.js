@@ -15,7 +15,7 @@ import { updateWeightPlaceholders } from './form.js';
 import { loadFiles, openMesh } from './files.js';
 import { openSpec, importSpecFile, exportSpec } from './specio.js';
 import { undo, redo, afterStateChange } from './changes.js';
-import { setOp } from './paint.js';
+import { setOp, flippedShown } from './paint.js';
 import { setTool, setPaintTarget, setErase, setXray, setBrush, toggleHelp, setShowRest, setShowArap } from './tools.js';
 import { run, stopJob, saveJob, runArap, targetsPending } from './jobs.js';
 import './input.js';
@@ -133,6 +133,8 @@ window.dragd3dEditor = Object.freeze({
   get arapMetrics() { return S.arapMetrics ? { ...S.arapMetrics } : null; },
   get arapSummary() { return S.arap && S.arap.summary ? { ...S.arap.summary } : null; },
   get arapMarkers() { return arapMarkerCount(); },
+  /** Faces painted as flipped on the mesh (the edit's metrics' list, while its result shows). */
+  get flippedShown() { const f = flippedShown(S.job, S.metrics); return f ? sel.count(f) : 0; },
   get jobSummary() { return S.job && S.job.summary ? { ...S.job.summary } : null; },
   get resumedFrom() { return S.job ? S.job.resumedFrom ?? null : null; },
   get offline() { return S.offline; },
