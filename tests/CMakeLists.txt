@@ -88,7 +88,12 @@ if(DRAGD3D_NODE)
   add_test(NAME web.editor_ux COMMAND ${DRAGD3D_NODE} ${PROJECT_SOURCE_DIR}/web/test/editor_ux_test.mjs
     --binary $<TARGET_FILE:dragd3d> --root ${DRAGD3D_DATA_DIR}/cgal/meshes --out ${CMAKE_CURRENT_BINARY_DIR}/web_editor_ux)
   set_tests_properties(web.editor_ux PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL TRUE)
-  # The page's pure logic (face-set runs, G / R / S maths, undo history) under `node --test`.
+  # The editor's findings of issue 37, one case per row (a textured mesh the test writes).
+  add_test(NAME web.editor_findings COMMAND ${DRAGD3D_NODE} ${PROJECT_SOURCE_DIR}/web/test/editor_findings_test.mjs
+    --binary $<TARGET_FILE:dragd3d> --root ${DRAGD3D_DATA_DIR}/cgal/meshes --out ${CMAKE_CURRENT_BINARY_DIR}/web_editor_findings)
+  set_tests_properties(web.editor_findings PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL TRUE)
+  # The page's pure logic (face-set runs, G / R / S maths, undo history) and its modules' layers
+  # (no import cycle, no import upwards) under `node --test`.
   add_test(NAME web.unit COMMAND ${DRAGD3D_NODE} --test ${PROJECT_SOURCE_DIR}/web/test/unit/)
   set_tests_properties(web.unit PROPERTIES LABELS web TIMEOUT 120)
 endif()
