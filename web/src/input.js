@@ -8,7 +8,7 @@ import * as sel from './selection.js';
 import * as xf from './xform.js';
 import { $, S, activeSet } from './state.js';
 import {
-  canvas, transform, orbit, gizmoTarget, camera, frameCamera, setOrtho, isOrtho, viewFrom, frameOn,
+  canvas, transform, orbit, gizmoTarget, camera, frameCamera, setOrtho, isOrtho, viewFrom, frameOn, zoomBy,
 } from './scene.js';
 import { status, hud } from './status.js';
 import {
@@ -32,14 +32,45 @@ function canvasXY(ev) {
 }
 
 window.addEventListener('pointermove', (ev) => {
+  if (ctrlZoom != null) { zoomBy(Math.exp((ev.clientY - ctrlZoom) * 0.005)); ctrlZoom = ev.clientY; }
   mouse = [ev.clientX, ev.clientY];
   if (S.modal) updateModal();
+}, true);
+
+// Ctrl+middle drag zooms (Blender): up closer, down away. Before the orbit sees it (it would pan).
+let ctrlZoom = null;
+canvas.addEventListener('pointerdown', (ev) => {
+  if (ev.button !== 1 || !(ev.ctrlKey || ev.metaKey) || S.modal) return;
+  ev.preventDefault();
+  ev.stopImmediatePropagation();
+  ctrlZoom = ev.clientY;
+  canvas.setPointerCapture(ev.pointerId);
+}, true);
+
+// A press on a handle that is not the active one grabs its target: it becomes the active one
+// and follows the mouse until the button is released (the gizmo drags the active one; the
+// orbit never sees the press). Shift+click still adds it to the selection.
+canvas.addEventListener('pointerdown', (ev) => {
+  if (S.modal || ev.button !== 0 || ev.shiftKey || S.tool !== 'handle' || !S.view || transform.axis) return;
+  const hi = pickHandle(ev, handleObjects());
+  if (hi < 0 || hi === S.selected) return;
+  ev.preventDefault();
+  ev.stopImmediatePropagation();
+  selectHandle(hi);
+  mouse = [ev.clientX, ev.clientY];
+  startModal('grab', { drag: true });
+  canvas.setPointerCapture(ev.pointerId);
+}, true);
+
+window.addEventListener('pointerup', (ev) => {
+  if (ev.button === 1) ctrlZoom = null;
+  if (ev.button === 0 && S.modal && S.modal.drag) endModal(true);
 }, true);
 
 // During G / R / S a press ends it, before the gizmo and the orbit see it: left click confirms,
 // right click cancels (as Blender).
 canvas.addEventListener('pointerdown', (ev) => {
-  if (!S.modal) return;
+  if (!S.modal || S.modal.drag) return;
   ev.preventDefault();
   ev.stopImmediatePropagation();
   endModal(ev.button === 0);
@@ -158,7 +189,8 @@ transform.addEventListener('objectChange', () => {
 
 const KINDS = { g: 'grab', r: 'rotate', s: 'scale' };
 
-function startModal(kind) {
+/** G / R / S on the selected targets; `drag`: a press-drag-release grab (ends on release). */
+function startModal(kind, { drag = false } = {}) {
   if (!S.view) return;
   const idx = pickedHandles();
   if (!idx.length) { status(`${kind}: select a handle first (click it; Shift+click adds, A selects all)`, true); return; }
@@ -171,7 +203,7 @@ function startModal(kind) {
     : xf.centroid(start);
   const m = mouse || (() => { const r = canvas.getBoundingClientRect(); return [r.left + r.width / 2, r.top + r.height / 2]; })();
   S.modal = {
-    kind, idx, start, pivot, axis: null, typed: '', mouse0: m.slice(),
+    kind, idx, start, pivot, axis: null, typed: '', mouse0: m.slice(), drag,
     describe() {
       const v = this.typed ? ` ${this.typed}` : '';
       const ax = this.axis == null ? '' : ` along ${'XYZ'[this.axis]}`;
@@ -338,6 +370,11 @@ window.addEventListener('keydown', (ev) => {
   if (mod && (k === '+' || k === '=' || ev.code === 'NumpadAdd')) { ev.preventDefault(); setOp('grow'); return; }
   if (mod && (k === '-' || k === '_' || ev.code === 'NumpadSubtract')) { ev.preventDefault(); setOp('shrink'); return; }
   if (mod && (k === 'i' || k === 'I')) { ev.preventDefault(); setOp('invert'); return; }
+  if (!mod && (ev.code === 'NumpadAdd' || ev.code === 'NumpadSubtract')) {
+    ev.preventDefault();
+    zoomBy(ev.code === 'NumpadAdd' ? 1 / 1.2 : 1.2);
+    return;
+  }
   const view = NUMPAD_VIEWS[ev.code];
   if (view && !ev.altKey) { ev.preventDefault(); viewFrom(view[mod ? 1 : 0]); return; }
   if (ev.code === 'Numpad5') { ev.preventDefault(); setOrtho(!isOrtho()); status(isOrtho() ? 'orthographic view (Numpad 5: perspective)' : 'perspective view (Numpad 5: orthographic)'); return; }

@@ -138,6 +138,19 @@ export function setOrtho(on) {
   requestRender();
 }
 
+/** Zooms by `factor` (< 1: closer) about the orbit target: Numpad + / −, Ctrl+middle drag. */
+export function zoomBy(factor) {
+  if (isOrtho()) {
+    orthoCamera.zoom /= factor;
+    orthoCamera.updateProjectionMatrix();
+  } else {
+    const offset = camera.position.clone().sub(orbit.target);
+    camera.position.copy(orbit.target).addScaledVector(offset, factor);
+  }
+  orbit.update();
+  requestRender();
+}
+
 /** Looks at the orbit target from direction `dir` (Numpad 1 / 3 / 7), at the same distance. */
 export function viewFrom(dir) {
   const d = camera.position.distanceTo(orbit.target);

@@ -176,6 +176,45 @@ CASES.r05_server_frozen_or_gone = async (ctx) => {
   return `frozen: ${JSON.stringify(frozenSeen.split('\n')[0])}; back: ${JSON.stringify(back.split('\n')[0])}`;
 };
 
+CASES.r09_keys = async (ctx) => {
+  const P = await openPage(ctx, ctx.browser);
+  await load(P, ctx.url);
+  const c = await viewCentre(P);
+  const dist = async () => {
+    const cam = await P.ed('camera');
+    return Math.hypot(...cam.position.map((x, k) => x - cam.target[k]));
+  };
+  await P.page.mouse.move(c.x, c.y);
+  const d0 = await dist();
+  await P.page.keyboard.press('NumpadAdd');
+  const d1 = await dist();
+  await P.page.keyboard.press('NumpadSubtract');
+  await P.page.keyboard.press('NumpadSubtract');
+  const d2 = await dist();
+  check(d1 < 0.95 * d0 && d2 > 1.05 * d1 && d2 > d0, `Numpad + / −: distance ${d0} → ${d1} → ${d2}`);
+  // Ctrl+middle drag up: closer.
+  await P.page.mouse.move(c.x, c.y);
+  await P.page.keyboard.down('Control');
+  await P.page.mouse.down({ button: 'middle' });
+  for (let k = 1; k <= 8; k++) await P.page.mouse.move(c.x, c.y - 10 * k);
+  await P.page.mouse.up({ button: 'middle' });
+  await P.page.keyboard.up('Control');
+  const d3 = await dist();
+  check(d3 < 0.9 * d2, `Ctrl+middle drag up 80 px: distance ${d2} → ${d3}`);
+  // A drag on a target that is not the selected one moves it, and the view stays.
+  await placeHandle(P);
+  await placeBeside(P, 0);
+  check(await P.ed('selectedHandle') === 1, 'the second handle is not the selected one');
+  const cam0 = await P.ed('camera');
+  const t0 = (await P.ed('handles'))[0].target;
+  const t1 = await dragTarget(P, 0, 30, -30);
+  const cam1 = await P.ed('camera');
+  check(t1.some((x, k) => Math.abs(x - t0[k]) > 1e-6), "dragging handle #0's target did not move it");
+  check(cam1.position.every((x, k) => Math.abs(x - cam0.position[k]) < 1e-9), 'dragging an unselected target moved the view');
+  check(await P.ed('selectedHandle') === 0, 'the dragged target is not the selected one');
+  return `zoom ${d0.toFixed(3)} → ${d1.toFixed(3)} → ${d2.toFixed(3)} → ${d3.toFixed(3)}; target #0 dragged, view kept`;
+};
+
 CASES.r10_flipped_faces_shown = async (ctx) => {
   const P = await openPage(ctx, ctx.browser);
   // The fold guard leaves a short edit with no flipped face: the metrics the server answers are
