@@ -1,6 +1,6 @@
 // Files: the root's meshes and specs in the menus, and opening a mesh (with the state the last
 // session left on it, from local storage).
-import { getJSON, q } from './api.js';
+import { getJSON, q, basename } from './api.js';
 import { MeshView, decodeMesh, textures } from './meshview.js';
 import * as sel from './selection.js';
 import { $, S, isRunning } from './state.js';
@@ -99,6 +99,7 @@ export async function openMesh(path, { restore = true } = {}) {
     plot.clear();
     $('sphere-radius').value = (0.1 * data.diagonal).toPrecision(3);
     $('mesh-select').value = path;
+    $('prompt').placeholder = `e.g. "a ${basename(path).replace(/\.[^.]+$/, '').replace(/[_\-.]+/g, ' ')}" (what the prior sees)`;
     frameCamera();
     const kept = restore ? loadSession(path, data.F) : null;
     if (kept) restoreSession(kept);

@@ -486,6 +486,7 @@ export async function runArap() {
   const job = {
     id: created.id, method: 'arap', status: 'loading', iteration: 0, done: false, warnings: created.warnings || [],
     handles: S.handles.map((h) => ({ face: h.face, bary: h.bary.slice(), target: h.target.slice() })),
+    region: S.region.slice(), rigid: S.rigid.slice(),
   };
   S.arapMetrics = null;
   S.arap = job;

@@ -99,9 +99,21 @@ export function currentWarnings() {
   if (S.selectionStale && j && isRunning(j)) out.push('region or mask changed since this job started: Run again to apply it');
   const a = anchorWarning();
   if (a) out.push(a);
+  const u = unequalWarning();
+  if (u) out.push(u);
   const o = outsideWarning();
   if (o) out.push(o);
   return out;
+}
+
+/** The ARAP result beside and the edit ran on different regions or masks (one was painted
+ *  again between them): not a like-for-like comparison (issue 37, 8). */
+function unequalWarning() {
+  const j = S.job, r = S.arap;
+  if (!j || !r || !j.region || !r.region) return null;
+  if (sel.sameSet(j.region, r.region) && sel.sameSet(j.rigid, r.rigid)) return null;
+  return `ARAP job ${r.id} and edit job ${j.id} ran on different regions or masks (painted again between them): ` +
+    'not a like-for-like comparison; Run the edit again, then ARAP';
 }
 
 /** Handles outside a painted region: the server refuses them; said as soon as they are placed

@@ -176,6 +176,39 @@ CASES.r05_server_frozen_or_gone = async (ctx) => {
   return `frozen: ${JSON.stringify(frozenSeen.split('\n')[0])}; back: ${JSON.stringify(back.split('\n')[0])}`;
 };
 
+CASES.r06_nan_mesh_and_failed_open = async (ctx) => {
+  fs.writeFileSync(path.join(ctx.root, 'nanmesh.obj'), 'v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n');
+  fs.writeFileSync(path.join(ctx.root, 'broken.off'), 'OFF\n3 1 0\n0 0 0\n1 0 0\n');
+  const P = await openPage(ctx, ctx.browser);
+  await load(P, ctx.url, 'nanmesh.obj');
+  const st = await text(P, '#status');
+  check(/NaN or infinite/.test(st), `the NaN vertex is not said at open: ${JSON.stringify(st)}`);
+  await load(P, ctx.url);
+  await P.page.selectOption('#mesh-select', 'broken.off');
+  await P.until('the failed open', () => /broken\.off:/.test(document.getElementById('status').textContent), null, 20000);
+  const menu = await P.page.inputValue('#mesh-select');
+  check(menu === MESH, `after the failed open the Mesh menu shows ${JSON.stringify(menu)}, the view ${MESH}`);
+  return `${JSON.stringify(st.split('\n').pop())}; menu back on ${menu}`;
+};
+
+CASES.r08_arap_on_another_region = async (ctx) => {
+  const P = await openPage(ctx, ctx.browser);
+  await load(P, ctx.url);
+  await placeHandle(P);
+  await dragTarget(P, 0, 0, -25);
+  await setIterations(P, 100);
+  await P.page.mouse.move(0, 0);
+  await clickRun(P);
+  await waitEnded(P);
+  check(!(await P.ed('warnings')).some((w) => /like-for-like/.test(w)), 'a like-for-like warning before any repaint');
+  await P.page.click('#grow-btn');
+  await P.page.click('#arap-btn');
+  await P.until('the ARAP result', () => window.dragd3dEditor.arapStatus === 'done', null, 60000);
+  const w = (await P.ed('warnings')).find((x) => /like-for-like/.test(x));
+  check(w, `no word that ARAP and the edit ran on different regions: ${JSON.stringify(await P.ed('warnings'))}`);
+  return JSON.stringify(w);
+};
+
 CASES.r09_keys = async (ctx) => {
   const P = await openPage(ctx, ctx.browser);
   await load(P, ctx.url);
@@ -249,6 +282,7 @@ CASES.r10_flipped_faces_shown = async (ctx) => {
     if (r > 120 && b > 100 && g < 0.45 * Math.min(r, b)) magenta++;
   }
   check(magenta > 0, 'no magenta pixel on the mesh');
+
   return `${n} faces painted (${magenta} magenta px), line ${JSON.stringify(line.split('\n')[0])}`;
 };
 
@@ -294,6 +328,8 @@ CASES.r07_texture_drawn = async (ctx) => {
   const o = ((img.h >> 1) * img.w + (img.w >> 1)) * img.bpp;
   const [r, g, b] = [img.px[o], img.px[o + 1], img.px[o + 2]];
   check(r > 90 && r > 2 * g && r > 2 * b, `the view's centre is rgb(${r}, ${g}, ${b}) 4 s after the texture came: not drawn`);
+  const ph = await P.page.getAttribute('#prompt', 'placeholder');
+  check(/quad/.test(ph) && !/elephant/.test(ph), `the prompt's placeholder on quad.obj: ${JSON.stringify(ph)}`);
   return `centre rgb(${r}, ${g}, ${b})`;
 };
 
