@@ -109,6 +109,7 @@ window.dragd3dEditor = Object.freeze({
   get lastProgress() { return S.lastProgress ? { ...S.lastProgress } : null; },
   get progressLog() { return S.progressLog.slice(); },
   get frameLog() { return S.frameLog.slice(); },
+  get renderLog() { return S.renderLog.slice(); },
   get targetLog() { return S.targetLog.slice(); },
   get runLog() { return S.runLog.slice(); },
   get now() { return performance.now(); },

@@ -4,7 +4,7 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { TransformControls } from 'three/addons/controls/TransformControls.js';
-import { $, S } from './state.js';
+import { $, S, logPush } from './state.js';
 
 export const canvas = $('gl');
 export const renderer = new THREE.WebGLRenderer({ canvas, antialias: true });
@@ -86,6 +86,7 @@ function frame() {
   if (meshDirty && S.view) { S.view.refresh(); meshDirty = false; hooks.meshRefreshed(); }
   if (arapDirty && S.arapView) { S.arapView.refresh(); arapDirty = false; }
   renderer.render(scene, camera);
+  logPush(S.renderLog, performance.now(), 500);
   hooks.rendered();
 }
 

@@ -37,6 +37,7 @@ export const S = {
   targetLog: [],         // the last target posts: {t, answered, iteration applied before}
   runLog: [],            // {t, id}: when each Run was clicked and the job it started
   progressLog: [],       // {t, iteration, max_handle_error_pct} of the progress events
+  renderLog: [],         // when each render was drawn (performance.now() ms)
   metrics: null,         // GET /api/jobs/ID/metrics of the edit's last job that ended
   arapMetrics: null,     // the same for the ARAP job
   offline: false,        // the server did not answer: retrying

@@ -286,6 +286,26 @@ CASES.r10_flipped_faces_shown = async (ctx) => {
   return `${n} faces painted (${magenta} magenta px), line ${JSON.stringify(line.split('\n')[0])}`;
 };
 
+CASES.r11_frames_drawn_without_input = async (ctx) => {
+  const P = await openPage(ctx, ctx.browser);
+  await load(P, ctx.url);
+  await placeHandle(P);
+  await dragTarget(P, 0, 0, -40);
+  await setIterations(P, 500000, 0);
+  await P.page.mouse.move(0, 0);
+  await clickRun(P);
+  // No input from here: every frame the page takes in is drawn by itself.
+  await P.until('frames', () => window.dragd3dEditor.frameLog.length >= 6, null, 60000);
+  await P.page.waitForTimeout(1500);
+  const frames = (await P.ed('frameLog')).map((f) => f.t);
+  const renders = await P.ed('renderLog');
+  await P.page.click('#stop-btn').catch(() => {});
+  const lag = frames.slice(0, -1).map((t) => { const r = renders.find((x) => x >= t); return r == null ? Infinity : r - t; });
+  const worst = Math.max(...lag);
+  check(worst < 1500, `a frame taken in waited ${worst} ms for its render (no input meanwhile)`);
+  return `${frames.length} frames, each drawn within ${worst.toFixed(0)} ms`;
+};
+
 // ---------------------------------------------------------------------------------------------
 // The textured mesh: a quad of two triangles, its MTL and a red PNG, written by the test.
 
