@@ -12,7 +12,8 @@ import path from 'node:path';
 import zlib from 'node:zlib';
 import { fail, check, decodePng, stageMesh } from './support.mjs';
 import {
-  MESH, openPage, load, viewCentre, placeHandle, meshInfo, dragTarget, setIterations, clickRun, waitEnded, runCases,
+  MESH, openPage, load, viewCentre, placeHandle, meshInfo, dragTarget, setIterations, clickRun, waitEnded, runEdit,
+  runCases,
 } from './page.mjs';
 
 const CASES = {};
@@ -41,9 +42,7 @@ async function placeFar(P, url) {
 
 /** A long job, running: the edit keeps going until it is stopped. */
 async function runLong(P) {
-  await setIterations(P, 500000, 0);
-  await P.page.mouse.move(0, 0);
-  const id = await clickRun(P);
+  const id = await runEdit(P, 500000, { lrDecay: 0, wait: false });
   await P.until('the job to run', () => window.dragd3dEditor.jobStatus === 'running' && window.dragd3dEditor.iteration > 0, null, 60000);
   return id;
 }
@@ -112,10 +111,7 @@ CASES.r03_handles_in_two_regions = async (ctx) => {
   await dragTarget(P, 1, 0, -30);
   await P.page.click('#handle-list .h:nth-child(1) .name');
   await dragTarget(P, 0, 25, -10);
-  await setIterations(P, 300);
-  await P.page.mouse.move(0, 0);
-  await clickRun(P);
-  await waitEnded(P, 180000);
+  await runEdit(P, 300, { timeout: 180000 });
   const st = await P.ed('jobStatus');
   check(st === 'done', `the two-region edit ended ${st}: ${await text(P, '#status')}`);
   const s = await P.ed('jobSummary');
@@ -196,10 +192,7 @@ CASES.r08_arap_on_another_region = async (ctx) => {
   await load(P, ctx.url);
   await placeHandle(P);
   await dragTarget(P, 0, 0, -25);
-  await setIterations(P, 100);
-  await P.page.mouse.move(0, 0);
-  await clickRun(P);
-  await waitEnded(P);
+  await runEdit(P, 100);
   check(!(await P.ed('warnings')).some((w) => /like-for-like/.test(w)), 'a like-for-like warning before any repaint');
   await P.page.click('#grow-btn');
   await P.page.click('#arap-btn');
@@ -264,10 +257,7 @@ CASES.r10_flipped_faces_shown = async (ctx) => {
   listed = [...new Set([h.face, ...(await P.ed('regionFaces')).slice(0, 2)])];
   while (listed.length < 3) listed.push(listed.length);
   await dragTarget(P, 0, 0, -25);
-  await setIterations(P, 100);
-  await P.page.mouse.move(0, 0);
-  await clickRun(P);
-  await waitEnded(P);
+  await runEdit(P, 100);
   await P.until('the metrics line', () => /flipped faces/.test(document.getElementById('metrics').textContent), null, 20000);
   await P.until('the flipped faces painted', () => window.dragd3dEditor.flippedShown > 0, null, 10000);
   const n = await P.ed('flippedShown');
@@ -291,9 +281,7 @@ CASES.r11_frames_drawn_without_input = async (ctx) => {
   await load(P, ctx.url);
   await placeHandle(P);
   await dragTarget(P, 0, 0, -40);
-  await setIterations(P, 500000, 0);
-  await P.page.mouse.move(0, 0);
-  await clickRun(P);
+  await runEdit(P, 500000, { lrDecay: 0, wait: false });
   // No input from here: every frame the page takes in is drawn by itself.
   await P.until('frames', () => window.dragd3dEditor.frameLog.length >= 6, null, 60000);
   await P.page.waitForTimeout(1500);

@@ -27,6 +27,7 @@ import {
   CHROMIUM, CHROMIUM_ARGS, fail, check, stageMesh, vertexLines, restPositions, startServer, api,
   decodePng, countNonBackground, SKIP, loadChromium, testExitCode,
 } from './support.mjs';
+import { parseArgs as parseBrowserArgs } from './page.mjs';
 
 const ITERATIONS = 500000; // ends by the Stop button, not by itself
 
@@ -34,25 +35,15 @@ const ITERATIONS = 500000; // ends by the Stop button, not by itself
 // Arguments
 
 function parseArgs(argv) {
-  const a = { binary: null, root: null, out: null, meshes: [], webDir: null, timeout: 800, chair: true };
-  for (let i = 0; i < argv.length; i++) {
-    const k = argv[i], v = () => {
-      if (i + 1 >= argv.length) fail(`${k} needs a value`);
-      return argv[++i];
-    };
-    if (k === '--binary') a.binary = path.resolve(v());
-    else if (k === '--root') a.root = path.resolve(v());
-    else if (k === '--out') a.out = path.resolve(v());
-    else if (k === '--mesh') a.meshes.push(v());
-    else if (k === '--web-dir') a.webDir = path.resolve(v());
-    else if (k === '--timeout') a.timeout = Number(v());
-    else if (k === '--no-chair') a.chair = false;
+  const a = parseBrowserArgs(argv, { meshes: [], timeout: 800, chair: true }, (k, v, o) => {
+    if (k === '--mesh') o.meshes.push(v());
+    else if (k === '--no-chair') o.chair = false;
     else if (k === '--help' || k === '-h') {
       console.log('usage: editor_test.mjs --binary DRAGD3D --root DIR --out DIR [--mesh NAME]... [--no-chair] [--web-dir DIR] [--timeout S]');
       process.exit(0);
-    } else fail(`unknown argument ${k}`);
-  }
-  if (!a.binary || !a.root || !a.out) fail('--binary, --root and --out are required');
+    } else return false;
+    return true;
+  });
   if (!a.meshes.length) a.meshes.push('elephant.off');
   // The chair case, when the checkout has ../shared beside it.
   const chair = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '../../../shared/cases/chair/mesh.obj');

@@ -14,7 +14,7 @@ import { fileURLToPath } from 'node:url';
 import { fail, check, api } from './support.mjs';
 import {
   MESH, openPage, load, viewCentre, placeHandle, meshInfo, dragTarget, typeInto, setIterations, clickRun, waitEnded,
-  fmt, inSight, runCases,
+  fmt, inSight, runEdit, runCases,
 } from './page.mjs';
 
 const HERE = path.dirname(fileURLToPath(import.meta.url));
@@ -35,10 +35,7 @@ CASES.p01_feedback_in_sight = async (ctx) => {
     check(!bad, `${w}×${h}: the error after Run: ${bad}`);
     // A job's state is in sight too, while it runs and after.
     await placeHandle(P);
-    await setIterations(P, 400);
-    await P.page.mouse.move(0, 0);
-    await clickRun(P);
-    await waitEnded(P);
+    await runEdit(P, 400);
     const line = await P.page.textContent('#job-line').catch(() => null);
     check(line && /job \d+ edit: (done|stopped)/.test(line), `${w}×${h}: no job line with the job's state (got ${JSON.stringify(line)})`);
     for (const s of ['#job-line', '#status']) {

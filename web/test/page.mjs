@@ -11,8 +11,10 @@ import {
 
 export const MESH = 'elephant.off';
 
-export function parseArgs(argv) {
-  const a = { binary: null, root: null, out: null, webDir: null, only: null, timeout: 900 };
+/** The browser tests' arguments: --binary, --root, --out, --web-dir, --only, --timeout, with
+ *  `defaults` over the usual ones; `more(k, v, a)` takes a test's own (true when it did). */
+export function parseArgs(argv, defaults = {}, more = () => false) {
+  const a = { binary: null, root: null, out: null, webDir: null, only: null, timeout: 900, ...defaults };
   for (let i = 0; i < argv.length; i++) {
     const k = argv[i], v = () => {
       if (i + 1 >= argv.length) fail(`${k} needs a value`);
@@ -24,7 +26,7 @@ export function parseArgs(argv) {
     else if (k === '--web-dir') a.webDir = path.resolve(v());
     else if (k === '--only') a.only = v().split(',');
     else if (k === '--timeout') a.timeout = Number(v());
-    else fail(`unknown argument ${k}`);
+    else if (!more(k, v, a)) fail(`unknown argument ${k}`);
   }
   if (!a.binary || !a.root || !a.out) fail('--binary, --root and --out are required');
   return a;
@@ -172,6 +174,16 @@ export async function clickRun(P) {
 export const ENDED = ['done', 'stopped', 'failed', 'lost'];
 export async function waitEnded(P, timeout = 60000) {
   await P.until('the job to end', (e) => e.includes(window.dragd3dEditor.jobStatus), ENDED, timeout);
+}
+
+/** Sets the iterations (and the learning-rate decay), moves the mouse off the view and clicks
+ *  Run; `wait`: until the job ends. Returns the job's id. */
+export async function runEdit(P, iterations, { lrDecay = null, wait = true, timeout = 60000 } = {}) {
+  await setIterations(P, iterations, lrDecay);
+  await P.page.mouse.move(0, 0);
+  const id = await clickRun(P);
+  if (wait) await waitEnded(P, timeout);
+  return id;
 }
 
 /** The page's 4-significant-digit rendering of a figure (status.js fmt). */
