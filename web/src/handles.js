@@ -226,11 +226,12 @@ function sphereRadius() {
 }
 
 /** Adds the faces within the sphere tool's radius of handle `h` (in the rest pose) and its own
- *  face to the region; returns how many, 0 when that would be the whole mesh. */
+ *  face to the region; returns how many, 0 (and nothing added) when that would be none or the
+ *  whole mesh. */
 function regionAround(h) {
   const c = S.view.pointOn(h.face, h.bary, S.data.rest);
   const faces = sel.sphereFaces(S.data.rest, S.data.faces, c, sphereRadius());
-  if (faces.length >= S.data.F) return 0;
+  if (!faces.length || faces.length >= S.data.F) return 0;
   for (const f of faces) S.region[f] = 1;
   S.region[h.face] = 1;
   return faces.length;
