@@ -73,3 +73,15 @@ test('grow adds the faces sharing a vertex', () => {
   assert.deepEqual([...grow(new Uint8Array([1, 0, 0]), faces, vf)], [1, 1, 0]);
   assert.deepEqual([...grow(new Uint8Array([0, 1, 0]), faces, vf)], [1, 1, 1]);
 });
+
+test('handles outside a painted region; none when nothing is painted', async () => {
+  const { outsideRegion, sameSet, sameHandles } = await import('../../src/selection.js');
+  const region = new Uint8Array(6);
+  const hs = [{ face: 1, bary: [1, 0, 0] }, { face: 4, bary: [0, 1, 0] }, { face: 2, bary: [0, 0, 1] }];
+  assert.deepEqual(outsideRegion(hs, region), []);
+  region[1] = region[2] = 1;
+  assert.deepEqual(outsideRegion(hs, region), [1]);
+  assert.ok(sameSet(region, region.slice()) && !sameSet(region, new Uint8Array(6)));
+  assert.ok(sameHandles(hs, hs.map((h) => ({ ...h, target: [9, 9, 9] }))));
+  assert.ok(!sameHandles(hs, hs.slice(1)));
+});
