@@ -90,7 +90,8 @@ export function formFromSpec(spec) {
     prompt: spec.prompt || '',
     negative_prompt: spec.negative_prompt || '',
     prior: spec.prior || 'dds',
-    model: spec.model || '',
+    // A geometry-only edit has no model: a saved spec names the default one anyway.
+    model: spec.prior === 'none' ? '' : spec.model || '',
     views: spec.views ?? 4,
     resolution: spec.resolution ?? 512,
     iterations: spec.iterations ?? 2000,

@@ -276,6 +276,19 @@ CASES.r10_flipped_faces_shown = async (ctx) => {
   return `${n} faces painted (${magenta} magenta px), line ${JSON.stringify(line.split('\n')[0])}`;
 };
 
+CASES.r10_geometry_only_spec_has_no_model = async (ctx) => {
+  fs.writeFileSync(path.join(ctx.root, 'geo.spec.json'), JSON.stringify({
+    mesh: MESH, prior: 'none', model: 'stabilityai/stable-diffusion-2-1-base',
+    handles: [{ face: 10, barycentric: [1, 0, 0], offset: [0, 0.05, 0] }],
+  }));
+  const P = await openPage(ctx, ctx.browser);
+  await P.page.goto(`${ctx.url}?mesh=geo.spec.json`);
+  await P.until('the spec', () => /opened geo\.spec\.json/.test(document.getElementById('status')?.textContent || ''), null, 60000);
+  const model = await P.page.inputValue('#model');
+  check(model === '', `a reopened geometry-only spec fills in the model ${JSON.stringify(model)}`);
+  return 'model field empty';
+};
+
 CASES.r11_frames_drawn_without_input = async (ctx) => {
   const P = await openPage(ctx, ctx.browser);
   await load(P, ctx.url);

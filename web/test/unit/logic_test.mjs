@@ -85,3 +85,9 @@ test('handles outside a painted region; none when nothing is painted', async () 
   assert.ok(sameHandles(hs, hs.map((h) => ({ ...h, target: [9, 9, 9] }))));
   assert.ok(!sameHandles(hs, hs.slice(1)));
 });
+
+test('a geometry-only spec fills in no model; a prior keeps it', async () => {
+  const { formFromSpec } = await import('../../src/spec.js');
+  assert.equal(formFromSpec({ prior: 'none', model: 'stabilityai/stable-diffusion-2-1-base' }).model, '');
+  assert.equal(formFromSpec({ prior: 'dds', model: './sd' }).model, './sd');
+});
