@@ -26,7 +26,10 @@ function describeState() {
 
 /** Everything the state feeds: the display, and the running job (targets or a resumed job). */
 export function afterStateChange({ targetsOnly = false } = {}) {
-  if (!targetsOnly) S.runAnyway = false;
+  if (!targetsOnly) {
+    S.runAnyway = false;
+    countUnheldAreas();
+  }
   if (targetsOnly) {
     updateHandleVisuals();
     refreshHandleInputs();
@@ -58,4 +61,9 @@ export function afterStateChange({ targetsOnly = false } = {}) {
   S.dirty = true;
   saveSessionSoon();
   hud();
+}
+
+/** S.unheldAreas: the region's painted areas that hold no handle (said before Run). */
+export function countUnheldAreas() {
+  S.unheldAreas = S.data ? sel.areasWithoutHandle(S.region, S.data.faces, S.vf, S.handles.map((h) => h.face)) : 0;
 }

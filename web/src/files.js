@@ -7,6 +7,7 @@ import { $, S, isRunning } from './state.js';
 import { meshGroup, arapGroup, transform, frameCamera } from './scene.js';
 import { status, hud, plot } from './status.js';
 import { history } from './history.js';
+import { countUnheldAreas } from './changes.js';
 import { applySelectionDisplay } from './paint.js';
 import { rebuildHandles } from './handles.js';
 import { loadSession, setFormValues, saveSession, sessionHooks } from './session.js';
@@ -103,6 +104,7 @@ export async function openMesh(path, { restore = true } = {}) {
     frameCamera();
     const kept = restore ? loadSession(path, data.F) : null;
     if (kept) restoreSession(kept);
+    countUnheldAreas();
     applySelectionDisplay();
     rebuildHandles();
     const bad = nonFiniteVertices(data.rest);

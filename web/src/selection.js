@@ -161,3 +161,30 @@ export function outsideRegion(handles, region) {
   if (!count(region)) return [];
   return handles.map((h, i) => (region[h.face] ? -1 : i)).filter((i) => i >= 0);
 }
+
+/** The painted areas of `set` (faces joined through a shared vertex) that hold none of the
+ *  faces `handleFaces`: how many. Nothing painted: 0 (the region is then the whole mesh). */
+export function areasWithoutHandle(set, faces, vf, handleFaces) {
+  const label = new Int32Array(set.length).fill(-1);
+  const held = [];
+  const stack = [];
+  for (let s = 0; s < set.length; s++) {
+    if (!set[s] || label[s] >= 0) continue;
+    const id = held.length;
+    held.push(false);
+    label[s] = id;
+    stack.push(s);
+    while (stack.length) {
+      const f = stack.pop();
+      for (let k = 0; k < 3; k++) {
+        const v = faces[3 * f + k];
+        for (let j = vf.start[v]; j < vf.start[v + 1]; j++) {
+          const g = vf.list[j];
+          if (set[g] && label[g] < 0) { label[g] = id; stack.push(g); }
+        }
+      }
+    }
+  }
+  for (const f of handleFaces) if (label[f] >= 0) held[label[f]] = true;
+  return held.filter((h) => !h).length;
+}

@@ -43,6 +43,7 @@ export const S = {
   offline: false,        // the server did not answer: retrying
   dirty: false,          // edited since the last Save / Export
   modal: null,           // G / R / S in progress (input.js)
+  unheldAreas: 0,         // painted areas of the region with no handle (changes.js keeps it)
   runAnyway: false,      // Run asked about an edit nothing holds in place: the next Run runs it
   resumeWanted: false,   // a target moved after the job ended: resume once the move is over
 };

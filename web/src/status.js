@@ -103,6 +103,10 @@ export function currentWarnings() {
   if (u) out.push(u);
   const o = outsideWarning();
   if (o) out.push(o);
+  // Before any Run, as the job would say it (the job's own warning replaces it once it runs).
+  if (S.unheldAreas && S.handles.length && !(j && j.warnings && j.warnings.some((w) => /component/.test(w)))) {
+    out.push(`region: ${S.unheldAreas} painted area(s) without a handle: they stay put (each area with a handle is edited)`);
+  }
   return out;
 }
 

@@ -289,6 +289,23 @@ CASES.r10_geometry_only_spec_has_no_model = async (ctx) => {
   return 'model field empty';
 };
 
+CASES.r10_region_warning_before_run = async (ctx) => {
+  const P = await openPage(ctx, ctx.browser);
+  await load(P, ctx.url);
+  await placeHandle(P);
+  // A second painted area, far from the handle, with the Sphere tool: said before any Run.
+  const h1 = await placeFar(P, ctx.url);
+  await P.page.keyboard.press('x');  // remove that far handle again: its spot is the second area
+  await P.until('one handle', () => window.dragd3dEditor.handles.length === 1, null, 5000);
+  await P.page.keyboard.press('o');
+  const p = await P.ed(`project(${JSON.stringify(h1.target)})`);
+  await P.page.mouse.click(p.x, p.y);
+  await P.until('the second area', (f) => window.dragd3dEditor.regionFaces.includes(f), h1.face, 5000);
+  await P.until('the warning', () => /painted area\(s\) without a handle/.test(document.getElementById('warnings').textContent), null, 5000);
+  check(await P.ed('jobsStarted') === 0, 'a job ran');
+  return (await P.ed('warnings')).find((w) => /painted area/.test(w));
+};
+
 CASES.r11_frames_drawn_without_input = async (ctx) => {
   const P = await openPage(ctx, ctx.browser);
   await load(P, ctx.url);
