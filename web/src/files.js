@@ -1,18 +1,19 @@
 // Files: the root's meshes and specs in the menus, and opening a mesh (with the state the last
 // session left on it, from local storage).
-import { getJSON, q } from './api.js';
-import { MeshView, decodeMesh } from './meshview.js';
+import { getJSON, q, basename } from './api.js';
+import { MeshView, decodeMesh, textures } from './meshview.js';
 import * as sel from './selection.js';
 import { $, S, isRunning } from './state.js';
 import { meshGroup, arapGroup, transform, frameCamera } from './scene.js';
 import { status, hud, plot } from './status.js';
 import { history } from './history.js';
+import { countUnheldAreas } from './changes.js';
 import { applySelectionDisplay } from './paint.js';
 import { rebuildHandles } from './handles.js';
 import { loadSession, setFormValues, saveSession, sessionHooks } from './session.js';
 import { reconnect } from './jobs.js';
-import { setTool, setPaintTarget, setBrush, setErase, setXray } from './input.js';
-import { updateWeightPlaceholders } from './specio.js';
+import { setTool, setPaintTarget, setBrush, setErase, setXray } from './tools.js';
+import { updateWeightPlaceholders } from './form.js';
 
 export async function loadFiles() {
   S.files = await getJSON('/api/files');
@@ -34,8 +35,6 @@ function fillSelect(select, items, placeholder) {
   }
   if (items.includes(keep)) select.value = keep;
 }
-
-export const textures = new Map();
 
 function restoreSession(st) {
   const F = S.data.F;
@@ -101,21 +100,39 @@ export async function openMesh(path, { restore = true } = {}) {
     plot.clear();
     $('sphere-radius').value = (0.1 * data.diagonal).toPrecision(3);
     $('mesh-select').value = path;
+    $('prompt').placeholder = `e.g. "a ${basename(path).replace(/\.[^.]+$/, '').replace(/[_\-.]+/g, ' ')}" (what the prior sees)`;
     frameCamera();
     const kept = restore ? loadSession(path, data.F) : null;
     if (kept) restoreSession(kept);
+    countUnheldAreas();
     applySelectionDisplay();
     rebuildHandles();
-    status(`${path}: ${data.V} vertices, ${data.F} faces` + (kept ? `; restored the last session's ${S.handles.length} handle(s), region, mask, form and view` : ''));
+    const bad = nonFiniteVertices(data.rest);
+    status(`${path}: ${data.V} vertices, ${data.F} faces` + (kept ? `; restored the last session's ${S.handles.length} handle(s), region, mask, form and view` : '') +
+      (bad ? `\n${bad} vertex${bad > 1 ? 'es have' : ' has'} a NaN or infinite coordinate (first: vertex ${firstNonFinite(data.rest)}): ` +
+        'an edit of this mesh fails; `dragd3d info` lists them' : ''), bad > 0);
     S.ready = true;
     if (kept && kept.job && kept.job.id) await reconnect(kept.job.id, kept.job.handles);
     saveSession();
     return true;
   } catch (e) {
     status(`${path}: ${e.message}`, true);
+    $('mesh-select').value = S.data ? S.data.path : '';  // the menu names the mesh still shown
     return false;
   } finally {
     S.loading = false;
     hud();
   }
+}
+
+function firstNonFinite(P) {
+  for (let i = 0; i < P.length; i++) if (!Number.isFinite(P[i])) return Math.floor(i / 3);
+  return -1;
+}
+
+/** How many vertices of positions `P` (#V×3 flat) have a coordinate that is NaN or infinite. */
+function nonFiniteVertices(P) {
+  let n = 0;
+  for (let v = 0; v < P.length; v += 3) if (!(Number.isFinite(P[v]) && Number.isFinite(P[v + 1]) && Number.isFinite(P[v + 2]))) n++;
+  return n;
 }

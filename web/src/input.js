@@ -6,20 +6,22 @@
 import * as THREE from 'three';
 import * as sel from './selection.js';
 import * as xf from './xform.js';
-import { $, S } from './state.js';
+import { $, S, activeSet } from './state.js';
 import {
-  canvas, transform, orbit, gizmoTarget, arapGroup, camera, requestRender, markMeshDirty, markArapDirty,
-  layoutArap, frameCamera, setOrtho, isOrtho, viewFrom, frameOn,
+  canvas, transform, orbit, gizmoTarget, camera, frameCamera, setOrtho, isOrtho, viewFrom, frameOn, zoomBy,
 } from './scene.js';
 import { status, hud } from './status.js';
 import {
-  selectHandle, selectAllHandles, pickedHandles, addHandle, removeHandles, attachGizmo,
+  selectHandle, selectAllHandles, pickedHandles, addHandle, removeHandles, attachGizmo, handleObjects,
 } from './handles.js';
-import { history, undo, redo, afterStateChange } from './history.js';
-import { applySelectionDisplay, activeSet, setOp } from './paint.js';
+import { history } from './history.js';
+import { undo, redo, afterStateChange } from './changes.js';
+import { applySelectionDisplay, setOp } from './paint.js';
 import { pickSurface, pickHandle, renderFaceIds, prepareXray, dab } from './picking.js';
 import { run, stopJob, saveJob, flushTargets } from './jobs.js';
-import { saveSessionSoon } from './session.js';
+import {
+  setTool, setPaintTarget, setErase, setXray, setBrush, toggleHelp, setShowRest, setShowArap,
+} from './tools.js';
 
 let press = null; // {x, y, t, gizmo, stroke, last}
 let mouse = null; // the last pointer position over the page (client px)
@@ -30,14 +32,45 @@ function canvasXY(ev) {
 }
 
 window.addEventListener('pointermove', (ev) => {
+  if (ctrlZoom != null) { zoomBy(Math.exp((ev.clientY - ctrlZoom) * 0.005)); ctrlZoom = ev.clientY; }
   mouse = [ev.clientX, ev.clientY];
   if (S.modal) updateModal();
+}, true);
+
+// Ctrl+middle drag zooms (Blender): up closer, down away. Before the orbit sees it (it would pan).
+let ctrlZoom = null;
+canvas.addEventListener('pointerdown', (ev) => {
+  if (ev.button !== 1 || !(ev.ctrlKey || ev.metaKey) || S.modal) return;
+  ev.preventDefault();
+  ev.stopImmediatePropagation();
+  ctrlZoom = ev.clientY;
+  canvas.setPointerCapture(ev.pointerId);
+}, true);
+
+// A press on a handle that is not the active one grabs its target: it becomes the active one
+// and follows the mouse until the button is released (the gizmo drags the active one; the
+// orbit never sees the press). Shift+click still adds it to the selection.
+canvas.addEventListener('pointerdown', (ev) => {
+  if (S.modal || ev.button !== 0 || ev.shiftKey || S.tool !== 'handle' || !S.view || transform.axis) return;
+  const hi = pickHandle(ev, handleObjects());
+  if (hi < 0 || hi === S.selected) return;
+  ev.preventDefault();
+  ev.stopImmediatePropagation();
+  selectHandle(hi);
+  mouse = [ev.clientX, ev.clientY];
+  startModal('grab', { drag: true });
+  canvas.setPointerCapture(ev.pointerId);
+}, true);
+
+window.addEventListener('pointerup', (ev) => {
+  if (ev.button === 1) ctrlZoom = null;
+  if (ev.button === 0 && S.modal && S.modal.drag) endModal(true);
 }, true);
 
 // During G / R / S a press ends it, before the gizmo and the orbit see it: left click confirms,
 // right click cancels (as Blender).
 canvas.addEventListener('pointerdown', (ev) => {
-  if (!S.modal) return;
+  if (!S.modal || S.modal.drag) return;
   ev.preventDefault();
   ev.stopImmediatePropagation();
   endModal(ev.button === 0);
@@ -95,7 +128,7 @@ canvas.addEventListener('pointerup', (ev) => {
   const [x, y] = canvasXY(ev);
   if (p.gizmo || Math.hypot(x - p.x, y - p.y) > 4) return; // a drag, not a click
   if (S.tool === 'handle') {
-    const hi = pickHandle(ev);
+    const hi = pickHandle(ev, handleObjects());
     if (hi >= 0) { selectHandle(hi, { toggle: ev.shiftKey }); return; }
     const hit = pickSurface(ev);
     if (hit) addHandle(hit.face, hit.point);
@@ -156,7 +189,8 @@ transform.addEventListener('objectChange', () => {
 
 const KINDS = { g: 'grab', r: 'rotate', s: 'scale' };
 
-function startModal(kind) {
+/** G / R / S on the selected targets; `drag`: a press-drag-release grab (ends on release). */
+function startModal(kind, { drag = false } = {}) {
   if (!S.view) return;
   const idx = pickedHandles();
   if (!idx.length) { status(`${kind}: select a handle first (click it; Shift+click adds, A selects all)`, true); return; }
@@ -169,7 +203,7 @@ function startModal(kind) {
     : xf.centroid(start);
   const m = mouse || (() => { const r = canvas.getBoundingClientRect(); return [r.left + r.width / 2, r.top + r.height / 2]; })();
   S.modal = {
-    kind, idx, start, pivot, axis: null, typed: '', mouse0: m.slice(),
+    kind, idx, start, pivot, axis: null, typed: '', mouse0: m.slice(), drag,
     describe() {
       const v = this.typed ? ` ${this.typed}` : '';
       const ax = this.axis == null ? '' : ` along ${'XYZ'[this.axis]}`;
@@ -281,70 +315,6 @@ function modalKey(ev) {
 // ---------------------------------------------------------------------------------------------
 // Tools and toggles
 
-export function setTool(tool) {
-  S.tool = tool;
-  for (const r of document.querySelectorAll('input[name=tool]')) r.checked = r.value === tool;
-  // Blender's navigation: middle drag orbits (Shift: pans), the wheel zooms; the left button
-  // orbits on empty space too, except in the brush tool, where it paints (the right orbits).
-  if (tool === 'brush') {
-    orbit.mouseButtons = { LEFT: null, MIDDLE: THREE.MOUSE.ROTATE, RIGHT: THREE.MOUSE.ROTATE };
-  } else {
-    orbit.mouseButtons = { LEFT: THREE.MOUSE.ROTATE, MIDDLE: THREE.MOUSE.ROTATE, RIGHT: THREE.MOUSE.PAN };
-    $('brush-cursor').hidden = true;
-  }
-  // The gizmo only in the handle tool, so painting near a target paints.
-  transform.enabled = tool === 'handle';
-  transform.getHelper().visible = tool === 'handle';
-  saveSessionSoon();
-  requestRender();
-}
-
-export function setPaintTarget(t) {
-  S.paintTarget = t;
-  for (const r of document.querySelectorAll('input[name=target]')) r.checked = r.value === t;
-  saveSessionSoon();
-}
-
-export function setErase(on) {
-  S.erase = on;
-  $('erase').checked = on;
-  $('brush-cursor').classList.toggle('erase', on);
-}
-
-export function setXray(on) {
-  S.xray = on;
-  $('xray').checked = on;
-  $('brush-cursor').classList.toggle('xray', on);
-  saveSessionSoon();
-}
-
-export function setBrush(px) {
-  S.brushPx = Math.max(4, Math.min(200, Math.round(px)));
-  $('brush-radius').value = S.brushPx;
-  $('brush-radius-value').textContent = S.brushPx;
-}
-
-export function toggleHelp(show) {
-  $('help').hidden = show === undefined ? !$('help').hidden : !show;
-  if (!$('help').hidden) $('help').focus({ preventScroll: true });
-  else canvas.focus({ preventScroll: true });
-}
-
-export function setShowRest(on) {
-  $('show-rest').checked = on;
-  if (S.view) { S.view.showRest = on; markMeshDirty(); }
-  if (S.arapView) { S.arapView.showRest = on; markArapDirty(); }
-  hud();
-  requestRender();
-}
-
-export function setShowArap(on) {
-  $('show-arap').checked = on;
-  arapGroup.visible = on;
-  layoutArap();
-  requestRender();
-}
-
 function frameSelected() {
   const idx = pickedHandles();
   if (!idx.length) { frameCamera(); return; }
@@ -400,6 +370,11 @@ window.addEventListener('keydown', (ev) => {
   if (mod && (k === '+' || k === '=' || ev.code === 'NumpadAdd')) { ev.preventDefault(); setOp('grow'); return; }
   if (mod && (k === '-' || k === '_' || ev.code === 'NumpadSubtract')) { ev.preventDefault(); setOp('shrink'); return; }
   if (mod && (k === 'i' || k === 'I')) { ev.preventDefault(); setOp('invert'); return; }
+  if (!mod && (ev.code === 'NumpadAdd' || ev.code === 'NumpadSubtract')) {
+    ev.preventDefault();
+    zoomBy(ev.code === 'NumpadAdd' ? 1 / 1.2 : 1.2);
+    return;
+  }
   const view = NUMPAD_VIEWS[ev.code];
   if (view && !ev.altKey) { ev.preventDefault(); viewFrom(view[mod ? 1 : 0]); return; }
   if (ev.code === 'Numpad5') { ev.preventDefault(); setOrtho(!isOrtho()); status(isOrtho() ? 'orthographic view (Numpad 5: perspective)' : 'perspective view (Numpad 5: orthographic)'); return; }

@@ -9,15 +9,20 @@ import {
 } from './scene.js';
 import { status, plot, hud, currentWarnings } from './status.js';
 import { sessionHooks, saveSession, saveSessionSoon, lastMesh } from './session.js';
-import { arapMarkerCount, updateArapMarkers } from './handles.js';
+import { wire } from './wire.js';
+import { arapMarkerCount, updateArapMarkers, updateHandleVisuals, growRegionToHandles } from './handles.js';
+import { updateWeightPlaceholders } from './form.js';
 import { loadFiles, openMesh } from './files.js';
-import { openSpec, importSpecFile, exportSpec, updateWeightPlaceholders } from './specio.js';
-import { updateHandleVisuals } from './handles.js';
-import { undo, redo } from './history.js';
-import { setOp } from './paint.js';
-import { setTool, setPaintTarget, setErase, setXray, setBrush, toggleHelp, setShowRest, setShowArap } from './input.js';
+import { openSpec, importSpecFile, exportSpec } from './specio.js';
+import { undo, redo, afterStateChange } from './changes.js';
+import { setOp, flippedShown } from './paint.js';
+import { setTool, setPaintTarget, setErase, setXray, setBrush, toggleHelp, setShowRest, setShowArap } from './tools.js';
 import { run, stopJob, saveJob, runArap, targetsPending } from './jobs.js';
+import './input.js';
 
+wire.stateChanged = afterStateChange;
+wire.filesChanged = () => { loadFiles().catch(() => {}); };
+wire.redraw = requestRender;
 hooks.meshRefreshed = updateHandleVisuals;
 hooks.rendered = () => { plot.draw(); updateLabels(); updateArapMarkers(); };
 sessionHooks.camera = cameraState;
@@ -56,6 +61,7 @@ for (const el of document.querySelectorAll('#panel input, #panel select')) {
   el.addEventListener('change', saveSessionSoon);
 }
 $('run-btn').onclick = run;
+$('grow-to-handles').onclick = growRegionToHandles;
 $('stop-btn').onclick = stopJob;
 $('save-btn').onclick = saveJob;
 $('arap-btn').onclick = runArap;
@@ -103,6 +109,7 @@ window.dragd3dEditor = Object.freeze({
   get lastProgress() { return S.lastProgress ? { ...S.lastProgress } : null; },
   get progressLog() { return S.progressLog.slice(); },
   get frameLog() { return S.frameLog.slice(); },
+  get renderLog() { return S.renderLog.slice(); },
   get targetLog() { return S.targetLog.slice(); },
   get runLog() { return S.runLog.slice(); },
   get now() { return performance.now(); },
@@ -127,6 +134,8 @@ window.dragd3dEditor = Object.freeze({
   get arapMetrics() { return S.arapMetrics ? { ...S.arapMetrics } : null; },
   get arapSummary() { return S.arap && S.arap.summary ? { ...S.arap.summary } : null; },
   get arapMarkers() { return arapMarkerCount(); },
+  /** Faces painted as flipped on the mesh (the edit's metrics' list, while its result shows). */
+  get flippedShown() { const f = flippedShown(S.job, S.metrics); return f ? sel.count(f) : 0; },
   get jobSummary() { return S.job && S.job.summary ? { ...S.job.summary } : null; },
   get resumedFrom() { return S.job ? S.job.resumedFrom ?? null : null; },
   get offline() { return S.offline; },

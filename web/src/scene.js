@@ -4,7 +4,7 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import { TransformControls } from 'three/addons/controls/TransformControls.js';
-import { $, S } from './state.js';
+import { $, S, logPush } from './state.js';
 
 export const canvas = $('gl');
 export const renderer = new THREE.WebGLRenderer({ canvas, antialias: true });
@@ -86,6 +86,7 @@ function frame() {
   if (meshDirty && S.view) { S.view.refresh(); meshDirty = false; hooks.meshRefreshed(); }
   if (arapDirty && S.arapView) { S.arapView.refresh(); arapDirty = false; }
   renderer.render(scene, camera);
+  logPush(S.renderLog, performance.now(), 500);
   hooks.rendered();
 }
 
@@ -134,6 +135,19 @@ export function setOrtho(on) {
   camera.add(headLight);
   orbit.object = camera;
   transform.camera = camera;
+  orbit.update();
+  requestRender();
+}
+
+/** Zooms by `factor` (< 1: closer) about the orbit target: Numpad + / −, Ctrl+middle drag. */
+export function zoomBy(factor) {
+  if (isOrtho()) {
+    orthoCamera.zoom /= factor;
+    orthoCamera.updateProjectionMatrix();
+  } else {
+    const offset = camera.position.clone().sub(orbit.target);
+    camera.position.copy(orbit.target).addScaledVector(offset, factor);
+  }
   orbit.update();
   requestRender();
 }

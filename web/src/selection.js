@@ -141,3 +141,50 @@ export function fromRuns(runs, faceCount) {
   }
   return out;
 }
+
+/** Same handles (faces and barycentric weights; the targets may differ). */
+export function sameHandles(a, b) {
+  if (!a || a.length !== b.length) return false;
+  return a.every((h, i) => h.face === b[i].face && h.bary.every((w, k) => w === b[i].bary[k]));
+}
+
+/** Same face set. */
+export function sameSet(a, b) {
+  if (!a || a.length !== b.length) return false;
+  for (let i = 0; i < a.length; i++) if (a[i] !== b[i]) return false;
+  return true;
+}
+
+/** The handles (by index) whose face is outside `region`, a painted face set; none when nothing
+ *  is painted (the region is then the whole mesh). The server refuses such handles. */
+export function outsideRegion(handles, region) {
+  if (!count(region)) return [];
+  return handles.map((h, i) => (region[h.face] ? -1 : i)).filter((i) => i >= 0);
+}
+
+/** The painted areas of `set` (faces joined through a shared vertex) that hold none of the
+ *  faces `handleFaces`: how many. Nothing painted: 0 (the region is then the whole mesh). */
+export function areasWithoutHandle(set, faces, vf, handleFaces) {
+  const label = new Int32Array(set.length).fill(-1);
+  const held = [];
+  const stack = [];
+  for (let s = 0; s < set.length; s++) {
+    if (!set[s] || label[s] >= 0) continue;
+    const id = held.length;
+    held.push(false);
+    label[s] = id;
+    stack.push(s);
+    while (stack.length) {
+      const f = stack.pop();
+      for (let k = 0; k < 3; k++) {
+        const v = faces[3 * f + k];
+        for (let j = vf.start[v]; j < vf.start[v + 1]; j++) {
+          const g = vf.list[j];
+          if (set[g] && label[g] < 0) { label[g] = id; stack.push(g); }
+        }
+      }
+    }
+  }
+  for (const f of handleFaces) if (label[f] >= 0) held[label[f]] = true;
+  return held.filter((h) => !h).length;
+}

@@ -37,16 +37,25 @@ export const S = {
   targetLog: [],         // the last target posts: {t, answered, iteration applied before}
   runLog: [],            // {t, id}: when each Run was clicked and the job it started
   progressLog: [],       // {t, iteration, max_handle_error_pct} of the progress events
+  renderLog: [],         // when each render was drawn (performance.now() ms)
   metrics: null,         // GET /api/jobs/ID/metrics of the edit's last job that ended
   arapMetrics: null,     // the same for the ARAP job
   offline: false,        // the server did not answer: retrying
   dirty: false,          // edited since the last Save / Export
   modal: null,           // G / R / S in progress (input.js)
+  unheldAreas: 0,         // painted areas of the region with no handle (changes.js keeps it)
+  runAnyway: false,      // Run asked about an edit nothing holds in place: the next Run runs it
+  resumeWanted: false,   // a target moved after the job ended: resume once the move is over
 };
 
 export function logPush(list, item, max = 2000) {
   list.push(item);
   if (list.length > max) list.splice(0, list.length - max);
+}
+
+/** The face set the paint tools change: the region or the rigidity mask. */
+export function activeSet() {
+  return S.paintTarget === 'rigid' ? S.rigid : S.region;
 }
 
 export function isRunning(j) {
