@@ -100,7 +100,9 @@ TEST(EditConvergence, DefaultConvergesWhereTheReleasedDynamicsCycle) {
   if (!have_elephant()) GTEST_SKIP() << "skipped: data/cgal/meshes/elephant.off missing (scripts/setup.sh --deps-only)";
   // The example as it runs (2000 iterations), the measure and its "no worse".
   constexpr int kExample = 2000;
-  const std::vector<json> def = run_elephant("default", json::object(), kExample);
+  // The optimiser alone (both without the fold guard, whose barriers trade a little of the
+  // handle error for no folds: tests/e2e/folds_test.cpp).
+  const std::vector<json> def = run_elephant("default", {{"fold_guard", false}}, kExample);
   const std::vector<json> adan = run_elephant("adan-ref", {{"optimiser", "adan"}, {"fold_guard", false}}, kExample);
   ASSERT_EQ(def.size(), kExample + 1u);
   ASSERT_EQ(adan.size(), kExample + 1u);

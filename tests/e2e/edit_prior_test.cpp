@@ -81,7 +81,10 @@ TEST(EditPrior, TensorRenderBackendMatchesTheCpuKernelsOverTwentyIterations) {
   for (int i = 0; i < 2; ++i) {
     const std::string backend = i == 0 ? "cpu" : "tensor";
     const auto r = edit(quote(chair_spec()) + " --prior dds --model " + quote(tiny_sd2()) +
-                        " --res 64 --iterations 20 --quiet --no-renders --no-report --render-backend " + backend +
+                        // The backends under the released model: the fold guard's step refusal and
+                        // barrier thresholds would turn their rounding apart into different steps.
+                        " --res 64 --iterations 20 --no-fold-guard --quiet --no-renders --no-report --render-backend " +
+                        backend +
                         " --out " + quote(dir / backend));
     ASSERT_EQ(r.exit_code, 0) << r.out;
     logs[i] = read_log(dir / backend / "log.jsonl");
