@@ -49,9 +49,11 @@ canvas.addEventListener('pointerdown', (ev) => {
 
 // A press on a handle that is not the active one grabs its target: it becomes the active one
 // and follows the mouse until the button is released (the gizmo drags the active one; the
-// orbit never sees the press). Shift+click still adds it to the selection.
+// orbit never sees the press). Shift+click still adds it to the selection. The target wins over
+// the active gizmo's pick zones round it (they reach past their drawn arrows, and a target placed
+// beside the active one often lies in them): what is drawn under the pointer is what it grabs.
 canvas.addEventListener('pointerdown', (ev) => {
-  if (S.modal || ev.button !== 0 || ev.shiftKey || S.tool !== 'handle' || !S.view || transform.axis) return;
+  if (S.modal || ev.button !== 0 || ev.shiftKey || S.tool !== 'handle' || !S.view) return;
   const hi = pickHandle(ev, handleObjects());
   if (hi < 0 || hi === S.selected) return;
   ev.preventDefault();

@@ -5,6 +5,15 @@ import { canvas, renderer, camera } from './scene.js';
 
 const raycaster = new THREE.Raycaster();
 
+// The ray from the camera as it is now, against objects as they are now: a press may come before
+// the next frame (throttled on a software GL) brings the matrices up to date after a zoom, a new
+// handle or a resize of the markers.
+function aim(ev, objs) {
+  camera.updateMatrixWorld();
+  for (const o of objs) o.updateWorldMatrix(true, false);
+  raycaster.setFromCamera(ndc(ev), camera);
+}
+
 function ndc(ev) {
   const r = canvas.getBoundingClientRect();
   return new THREE.Vector2(((ev.clientX - r.left) / r.width) * 2 - 1, -((ev.clientY - r.top) / r.height) * 2 + 1);
@@ -12,7 +21,7 @@ function ndc(ev) {
 
 export function pickSurface(ev) {
   if (!S.view) return null;
-  raycaster.setFromCamera(ndc(ev), camera);
+  aim(ev, [S.view.mesh]);
   const hit = raycaster.intersectObject(S.view.mesh, false)[0];
   if (!hit) return null;
   return { face: S.view.hitFace(hit), point: hit.point.toArray() };
@@ -20,7 +29,7 @@ export function pickSurface(ev) {
 
 /** The handle whose marker (of `objs`, handles.js handleObjects) is under the pointer, or -1. */
 export function pickHandle(ev, objs) {
-  raycaster.setFromCamera(ndc(ev), camera);
+  aim(ev, objs);
   const hit = raycaster.intersectObjects(objs, false)[0];
   return hit ? hit.object.userData.handle : -1;
 }
