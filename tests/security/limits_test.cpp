@@ -1,4 +1,5 @@
-// Rows 7-9 and 12 of issue 34: every body and connection has a limit and a timeout. The timing
+// Rows 7-9 and 12 of issue 34: every body and connection has a limit and a timeout, and every
+// request a deadline for its headers. The timing
 // figures are printed; their bounds leave room for a busy machine (each is stated where it is).
 #include <algorithm>
 #include <thread>
@@ -124,6 +125,52 @@ TEST_F(SecureServer, Row09_SlowClientsAndEventStreamsCannotStarveTheServer) {
   const double held = ms_since(t0);
   std::printf("a body that never arrives held its connection %.0f ms\n", held);
   EXPECT_LT(held, 8000.0);  // the read timeout is 5 s; the old server held it 15 s
+}
+
+// Row 9, the headers: a client that sends its request line a byte at a time, each byte well
+// within the read timeout, is cut off once read_timeout + header_deadline have passed since its
+// accept (cpp-httplib alone held it as long as the bytes kept coming); a kept-alive client that
+// is idle for less than that, and a request that takes longer than that once its headers are
+// in (an event stream), are not.
+TEST_F(SecureServer, Row09_HeadersDrippedAByteAtATimeAreCutOffAtTheDeadline) {
+  start("", [](serve::ServerOptions& o) {
+    o.read_timeout = std::chrono::seconds(2);
+    o.header_deadline = std::chrono::seconds(1);
+  });
+  httplib::Client api("127.0.0.1", port_);
+  api.set_read_timeout(10, 0);
+  api.set_keep_alive(true);
+  const std::string id = start_long_job(*this, api);
+  RawConnection stream(port_);
+  stream.send("GET /api/jobs/" + id + "/events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n");
+
+  RawConnection drip(port_);
+  const std::string line = "GET /api/files HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: " + std::string(200, 'x');
+  const auto t0 = Clock::now();
+  bool open = true;
+  size_t k = 0;
+  while (open && ms_since(t0) < 9000) {
+    open = drip.send(std::string(1, line[k++ % line.size()])) && !drip.closed_within(std::chrono::milliseconds(400));
+  }
+  const double held = ms_since(t0);
+  std::printf("a request line dripped at 2.5 bytes/s: %s after %.0f ms (allowance 3000 ms)\n",
+              open ? "still open" : "cut off", held);
+  EXPECT_FALSE(open) << "still open after " << held << " ms";
+  EXPECT_GT(held, 2500.0);  // not before its allowance
+  EXPECT_LT(held, 6000.0);  // the allowance, the watch's 0.2 s and room for a busy machine
+
+  // The kept-alive client, idle 1.5 s between requests (< the allowance), is answered each time
+  // on the same connection; the event stream (headers in long ago) is still open.
+  for (int i = 0; i < 2; ++i) {
+    const auto r = api.Get("/api/files");
+    ASSERT_TRUE(r) << httplib::to_string(r.error());
+    EXPECT_EQ(r->status, 200);
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  }
+  EXPECT_FALSE(stream.closed_within(std::chrono::milliseconds(200))) << "the event stream was cut off";
+  auto r = api.Post(("/api/jobs/" + id + "/cancel").c_str(), {{"X-DragD3D", "1"}}, "{}", "application/json");
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->status, 200) << r->body;
 }
 
 // Row 12: a request on a kept-alive connection is answered in about the time of a fresh one

@@ -4,6 +4,7 @@
 // client sends (slow headers, chunked and encoded bodies, forged Host and Origin headers).
 #pragma once
 
+#include <functional>
 #include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
@@ -101,7 +102,7 @@ inline int status_of(const std::string& answer) {
 class SecureServer : public ::testing::Test {
  protected:
   /// The server over root_/, with outside_/secret.txt beside it (not under it).
-  void start(const std::string& token = "") {
+  void start(const std::string& token = "", const std::function<void(serve::ServerOptions&)>& adjust = {}) {
     base_ = temp_dir("security");
     root_ = base_ / "root";
     outside_ = base_ / "outside";
@@ -114,6 +115,7 @@ class SecureServer : public ::testing::Test {
     obj_ = slurp(root_ / "grid.obj");
     serve::ServerOptions o = loopback_options(root_, token);
     o.orphan_timeout = std::chrono::seconds(60);
+    if (adjust) adjust(o);
     running_ = std::make_unique<RunningServer>(o);
     port_ = running_->port();
   }

@@ -20,6 +20,7 @@
 #include "dragd3d/mesh/mesh_io.h"
 #include "dragd3d/serve/auth.h"
 #include "dragd3d/serve/file_access.h"
+#include "dragd3d/serve/header_deadline.h"
 #include "dragd3d/diffusion/model_dir.h"
 #include "dragd3d/serve/job_metrics.h"
 #include "dragd3d/serve/jobs.h"
@@ -65,15 +66,21 @@ json parse_body(const std::string& body) {
 }
 
 // One thread per connection, at most kMaxConnections at once: a slow or idle client, or an event
-// stream, holds a thread of its own, never one that other requests queue for.
+// stream, holds a thread of its own, never one that other requests queue for. Each connection's
+// headers are watched from its accept on (header_deadline.h).
 class ConnectionThreads : public httplib::TaskQueue {
  public:
+  ConnectionThreads(HeaderDeadlines* deadlines, const std::atomic<int>* port) : deadlines_(deadlines), port_(port) {}
   void enqueue(std::function<void()> fn) override {
+    const uint64_t id = deadlines_->accepted(port_->load());
     std::unique_lock<std::mutex> lock(m_);
     cv_.wait(lock, [this] { return active_ < kMaxConnections; });
     ++active_;
-    std::thread([this, fn = std::move(fn)] {
+    std::thread([this, id, fn = std::move(fn)] {
+      HeaderDeadlines::bind_thread(id);
       fn();
+      deadlines_->closed();
+      HeaderDeadlines::bind_thread(0);
       std::lock_guard<std::mutex> l(m_);
       --active_;
       cv_.notify_all();
@@ -85,6 +92,8 @@ class ConnectionThreads : public httplib::TaskQueue {
   }
 
  private:
+  HeaderDeadlines* deadlines_;
+  const std::atomic<int>* port_;
   std::mutex m_;
   std::condition_variable cv_;
   int active_ = 0;
@@ -148,6 +157,8 @@ struct EditorServer::Impl {
   Redactor redact;
   RequestGuard guard;
   JobRegistry jobs;
+  HeaderDeadlines deadlines;  // outlives http's connection threads: declared before it
+  std::atomic<int> port{0};   // the bound port (bind())
   httplib::Server http;
   std::unique_ptr<FileAccess> web;  // --web-dir
   std::atomic<int> streams{0};
@@ -157,9 +168,12 @@ struct EditorServer::Impl {
         files(options.root),
         redact(files.root(), hf_hub_cache_dirs()),
         guard(options.host, options.allowed_hosts),
-        jobs(options.orphan_timeout, files.reference_check()) {
+        jobs(options.orphan_timeout, files.reference_check()),
+        deadlines(std::chrono::duration_cast<std::chrono::milliseconds>(options.read_timeout + options.header_deadline)) {
     if (options.web_dir) web = std::make_unique<FileAccess>(*options.web_dir);
-    http.new_task_queue = [] { return new ConnectionThreads(); };
+    http.new_task_queue = [this] { return new ConnectionThreads(&deadlines, &port); };
+    // The next request's headers are watched from the end of each answer (after it is written).
+    http.set_logger([this](const httplib::Request&, const httplib::Response&) { deadlines.answered(); });
     // read_body() enforces max_body and max_upload; past both, httplib answers 413 itself.
     http.set_payload_max_length(std::max({options.max_body, options.max_upload, kDrainLimit}));
     http.set_read_timeout(options.read_timeout);
@@ -295,6 +309,7 @@ struct EditorServer::Impl {
   // Before any route: the request guard (request_guard.h), then the token.
   void pre_routing() {
     http.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
+      deadlines.headers_received();
       RequestHead head{req.method, req.path, req.get_header_value("Host"), req.get_header_value("Origin"),
                        req.get_header_value("Content-Type"), req.get_header_value("Content-Encoding"),
                        req.has_header(kClientHeader)};
@@ -680,6 +695,7 @@ int EditorServer::bind() {
                      "--host {} --port {}: cannot bind (in use, or not an address of this machine?)", o.host, port);
   }
   impl_->options.port = port;
+  impl_->port = port;
   return port;
 }
 

@@ -25,6 +25,9 @@ struct ServerOptions {
   std::size_t max_upload = 48u << 20;
   std::chrono::seconds read_timeout{5};   ///< a connection silent this long (headers, body, keep-alive) is closed
   std::chrono::seconds body_deadline{10}; ///< a body not received in full this long after the headers: 408
+  /// A request's headers not received in full within read_timeout + this of the connection's
+  /// accept or its previous answer: the connection is closed (header_deadline.h).
+  std::chrono::seconds header_deadline{5};
   std::string token;                      ///< non-empty: /api/ requests need `Authorization: Bearer <token>` (401)
 };
 
