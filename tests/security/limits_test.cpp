@@ -1,6 +1,6 @@
 // Rows 7-9 and 12 of issue 34: every body and connection has a limit and a timeout, and every
-// request a deadline for its headers. The timing
-// figures are printed; their bounds leave room for a busy machine (each is stated where it is).
+// request a deadline for its headers. The timing figures are printed; their bounds leave room for
+// a busy machine (each is stated where it is).
 #include <algorithm>
 #include <thread>
 #include <vector>
