@@ -5,14 +5,17 @@
 // per-iteration cost".
 //
 //   ./build/bench/deform_bench --benchmark_counters_tabular=true
+//   FOLD_GUARD=0 ./build/bench/deform_bench ...   (without the fold guard)
 #include <benchmark/benchmark.h>
 #include <spdlog/spdlog.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <torch/torch.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <memory>
+#include <string>
 
 #include "dragd3d/core/threads.h"
 #include "dragd3d/geometry/parallel.h"
@@ -64,12 +67,20 @@ std::unique_ptr<Case> chair_case() {
   return c;
 }
 
+// FOLD_GUARD=0: the A/B of the fold guard (deform/fold_barrier.h) in one binary.
+bool fold_guard() {
+  const char* v = std::getenv("FOLD_GUARD");
+  return !v || std::string(v) != "0";
+}
+
 void run(benchmark::State& state, const std::unique_ptr<Case>& c) {
   if (!c) {
     state.SkipWithError("mesh not found (../shared or data/ from scripts/setup.sh)");
     return;
   }
-  Edit edit(c->mesh.V, c->mesh.F, c->settings);
+  EditSettings settings = c->settings;
+  settings.fold_guard = fold_guard();
+  Edit edit(c->mesh.V, c->mesh.F, settings);
   // The floor: one Poisson forward + adjoint on the same ROI with the same options.
   PoissonOptions po;
   po.boundary = c->settings.boundary;

@@ -15,6 +15,7 @@
 //   ./build/bench/edit_scaling_bench --benchmark_counters_tabular=true
 //   SPLIT_SOLVE_MIN_VERTICES=1000000000 ./build/bench/edit_scaling_bench ...   (without the split solve)
 //   NESTED_DISSECTION_MIN_VERTICES=1000000000 ./build/bench/edit_scaling_bench ...   (AMD at every size)
+//   FOLD_GUARD=0 ./build/bench/edit_scaling_bench ...   (without the fold guard)
 #include <benchmark/benchmark.h>
 #include <spdlog/spdlog.h>
 #include <torch/torch.h>
@@ -25,6 +26,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <string>
 
 #include "dragd3d/core/threads.h"
 #include "dragd3d/deform/edit.h"
@@ -79,6 +81,18 @@ EditSpec elephant_spec(const fs::path& mesh) {
   return spec;
 }
 
+// FOLD_GUARD=0: the A/B of the fold guard (deform/fold_barrier.h) in one binary.
+bool fold_guard() {
+  const char* v = std::getenv("FOLD_GUARD");
+  return !v || std::string(v) != "0";
+}
+
+EditSettings elephant_settings(const fs::path& mesh_path, const Mesh& mesh) {
+  EditSettings s = resolve_edit_spec(elephant_spec(mesh_path), mesh).settings;
+  s.fold_guard = fold_guard();
+  return s;
+}
+
 bool inputs_missing(benchmark::State& state) {
   if (fs::exists(kElephant)) return false;
   state.SkipWithError("data/cgal/meshes/elephant.off not found (run scripts/setup.sh)");
@@ -99,7 +113,9 @@ void BM_TimeToFirstIteration(benchmark::State& state) {
     const ResolvedEdit resolved = resolve_edit_spec(elephant_spec(file->path), mesh);
     resolve = seconds_since(t0);
     t0 = Clock::now();
-    Edit edit(mesh.V, mesh.F, resolved.settings);
+    EditSettings settings = resolved.settings;
+    settings.fold_guard = fold_guard();
+    Edit edit(mesh.V, mesh.F, settings);
     setup = seconds_since(t0);
     t0 = Clock::now();
     benchmark::DoNotOptimize(edit.step());
@@ -126,7 +142,7 @@ void BM_EditIteration(benchmark::State& state) {
   if (inputs_missing(state)) return;
   const RefinedMesh* file = refined(static_cast<int>(state.range(0)));
   const Mesh mesh = read_mesh(file->path);
-  Edit edit(mesh.V, mesh.F, resolve_edit_spec(elephant_spec(file->path), mesh).settings);
+  Edit edit(mesh.V, mesh.F, elephant_settings(file->path, mesh));
   // The floor: one Poisson forward + adjoint solve on the same ROI with the same options (an
   // iteration needs exactly these two), timed before the steps.
   PoissonOptions po;
@@ -145,9 +161,11 @@ void BM_EditIteration(benchmark::State& state) {
   edit.step();  // the first step allocates what the others reuse
   StageTimes sum;
   double ms = 0;
-  int64_t steps = 0;
+  int64_t steps = 0, halvings = 0, guarded = 0;
   for (auto _ : state) {
     const LossTerms t = edit.step();
+    halvings += t.refused_halvings;
+    guarded += t.fold_active_faces + t.fold_active_creases > 0;
     ms += t.milliseconds;
     sum.poisson += t.stages.poisson;
     sum.backward += t.stages.backward;
@@ -166,6 +184,10 @@ void BM_EditIteration(benchmark::State& state) {
   state.counters["solves_ms"] = solves_ms;
   state.counters["factor_nnz"] = solver.factor_nonzeros();
   state.counters["step_over_solves"] = ms / n / solves_ms;
+  // The fold guard: steps halved (an extra solve each) and steps with a face or crease inside
+  // its barrier, per step.
+  state.counters["halvings_per_step"] = static_cast<double>(halvings) / n;
+  state.counters["barrier_active"] = static_cast<double>(guarded) / n;
 }
 
 }  // namespace

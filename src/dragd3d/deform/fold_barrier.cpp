@@ -4,7 +4,9 @@
 #include <torch/torch.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
+#include <functional>
 #include <vector>
 
 #include "dragd3d/core/check.h"
@@ -115,18 +117,21 @@ FoldBarrier::FoldBarrier(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, con
     }
   rest_normal_.assign(3 * m, 0.0);
   inv_area2_.assign(m, 0.0);
-  solved_normals(rest.data());  // unit normals and lengths of the rest pose
+  solved_normals(rest.data());  // the doubled-area normals of the rest pose
   weight_.resize(m);
   double total = 0;
   for (int64_t i = 0; i < m; ++i) {
-    const double a2 = length_[i];
+    const Eigen::Map<const Eigen::Vector3d> Ni(normals_.data() + 3 * i);
+    const double a2 = Ni.norm();
     DRAGD3D_CHECK(a2 > 0 && std::isfinite(a2), "fold guard: region face {} has zero area", i);
-    for (int q = 0; q < 3; ++q) rest_normal_[3 * i + q] = normals_[3 * i + q];
+    for (int q = 0; q < 3; ++q) rest_normal_[3 * i + q] = Ni[q] / a2;
     inv_area2_[i] = 1 / a2;
     weight_[i] = a2;
     total += a2;
   }
   for (double& w : weight_) w /= total;
+  fixed_tensor_ = torch::empty({static_cast<int64_t>(fixed.rows()), 3}, kF64);
+  std::copy(fixed_.begin(), fixed_.end(), fixed_tensor_.data_ptr<double>());
   const FaceGraph graph = face_graph(all);
   const int64_t E = graph.num_pairs();
   const int64_t* pp = graph.pairs.data_ptr<int64_t>();
@@ -143,26 +148,34 @@ FoldBarrier::FoldBarrier(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, con
   }
 }
 
-void FoldBarrier::solved_normals(const double* v) const {
+FoldBarrier::FaceScan FoldBarrier::solved_normals(const double* v) const {
   const int64_t m = num_faces();
   normals_.resize(3 * m);
-  length_.resize(m);
   c_.resize(m);
   double* N = normals_.data();
+  double* c = c_.data();
   const double* fx = fixed_.data();
   const int64_t n = n_;
+  const double eps = epsilon_;
   auto point = [&](int64_t i) { return Eigen::Map<const Eigen::Vector3d>(i < n ? v + 3 * i : fx + 3 * (i - n)); };
-  at::parallel_for(0, m, 2048, [&](int64_t begin, int64_t end) {
-    for (int64_t i = begin; i < end; ++i) {
-      const int64_t* f = faces_.data() + 3 * i;
-      const Eigen::Vector3d q0 = point(f[0]);
-      const Eigen::Vector3d Ni = (point(f[1]) - q0).cross(point(f[2]) - q0);
-      const double l = Ni.norm();
-      length_[i] = l;
-      c_[i] = Ni.dot(Eigen::Map<const Eigen::Vector3d>(rest_normal_.data() + 3 * i)) * inv_area2_[i];
-      Eigen::Map<Eigen::Vector3d>(N + 3 * i) = l > 0 ? Eigen::Vector3d(Ni / l) : Eigen::Vector3d::Zero();
-    }
-  });
+  return at::parallel_reduce(
+      0, m, 4096, FaceScan{},
+      [&](int64_t begin, int64_t end, FaceScan r) {
+        for (int64_t i = begin; i < end; ++i) {
+          const int64_t* f = faces_.data() + 3 * i;
+          const Eigen::Vector3d q0 = point(f[0]);
+          const Eigen::Vector3d Ni = (point(f[1]) - q0).cross(point(f[2]) - q0);
+          const double ci = Ni.dot(Eigen::Map<const Eigen::Vector3d>(rest_normal_.data() + 3 * i)) * inv_area2_[i];
+          c[i] = ci;
+          Eigen::Map<Eigen::Vector3d>(N + 3 * i) = Ni;
+          r.min_c = std::min(r.min_c, ci);
+          r.folded += ci <= 0;
+          r.flipped += ci < 0;
+          r.active += ci < eps;
+        }
+        return r;
+      },
+      [](const FaceScan& a, const FaceScan& b) { return a + b; });
 }
 
 at::Tensor FoldBarrier::orientation(const at::Tensor& Vin) const {
@@ -175,39 +188,51 @@ at::Tensor FoldBarrier::orientation(const at::Tensor& Vin) const {
 at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
   check_vertices(Vin, n_);
   const at::Tensor V = Vin.detach().contiguous();
-  solved_normals(data_of(V));
+  const FaceScan scan = solved_normals(data_of(V));
   const int64_t m = num_faces(), E = static_cast<int64_t>(pair_eps_.size());
-  auto unit = [&](int64_t i) { return Eigen::Map<const Eigen::Vector3d>(normals_.data() + 3 * i); };
-  FoldStats st;
+  auto normal = [&](int64_t i) { return Eigen::Map<const Eigen::Vector3d>(normals_.data() + 3 * i); };
+  const std::vector<double>& c = c_;
+  const double eps = epsilon_;
+  // Creases. k_e < ε_e ≤ 1/2 needs cos(N_i, N_j) < 2ε_e − 1 ≤ 0, so a pair whose normals have a
+  // non-negative dot product is outside its barrier: the pass over every pair is one dot product
+  // (no square root), and only the pairs turned past 90° are looked at further.
+  std::vector<double>& dot = k_;
+  dot.resize(E);
+  const int64_t turned = at::parallel_reduce(
+      0, E, 8192, int64_t{0}, [&](int64_t begin, int64_t end, int64_t r) {
+        for (int64_t e = begin; e < end; ++e) {
+          dot[e] = normal(pairs_[2 * e]).dot(normal(pairs_[2 * e + 1]));
+          r += dot[e] < 0;
+        }
+        return r;
+      },
+      std::plus<int64_t>());
   double value = 0;
   std::vector<int64_t> active_faces;
-  const std::vector<double>& c = c_;
-  for (int64_t i = 0; i < m; ++i) {
-    st.min_c = std::min(st.min_c, c[i]);
-    if (c[i] <= 0) ++st.folded_faces;
-    if (c[i] < 0) ++st.flipped_faces;
-    if (c[i] < epsilon_) {
-      active_faces.push_back(i);
-      value += weight_[i] * fold_barrier_value(c[i], epsilon_);
-    }
-  }
-  // Creases: k_e of every pair (in parallel), then the few inside their barrier.
-  std::vector<double>& k = k_;
-  k.resize(E);
-  at::parallel_for(0, E, 4096, [&](int64_t begin, int64_t end) {
-    for (int64_t e = begin; e < end; ++e) {
+  active_faces.reserve(scan.active);
+  if (scan.active > 0)
+    for (int64_t i = 0; i < m; ++i)
+      if (c[i] < eps) {
+        active_faces.push_back(i);
+        value += weight_[i] * fold_barrier_value(c[i], eps);
+      }
+  std::vector<int64_t> active_pairs;  // k_ holds k_e (no longer the dot product) of these
+  if (turned > 0)
+    for (int64_t e = 0; e < E; ++e) {
+      if (dot[e] >= 0) continue;
       const int64_t i = pairs_[2 * e], j = pairs_[2 * e + 1];
-      // A collapsed face (zero normal) has no crease: the face term's business.
-      k[e] = length_[i] > 0 && length_[j] > 0 ? 0.5 * (1 + unit(i).dot(unit(j))) : 1.0;
+      const double k = 0.5 * (1 + dot[e] / (normal(i).norm() * normal(j).norm()));
+      if (k < pair_eps_[e]) {
+        dot[e] = k;
+        active_pairs.push_back(e);
+        value += pair_weight_[e] * fold_barrier_value(k, pair_eps_[e]);
+      }
     }
-  });
-  std::vector<int64_t> active_pairs;
-  for (int64_t e = 0; e < E; ++e)
-    if (k[e] < pair_eps_[e]) {
-      active_pairs.push_back(e);
-      value += pair_weight_[e] * fold_barrier_value(k[e], pair_eps_[e]);
-    }
-  st.active_faces = static_cast<int>(active_faces.size());
+  FoldStats st;
+  st.min_c = scan.min_c;
+  st.folded_faces = scan.folded;
+  st.flipped_faces = scan.flipped;
+  st.active_faces = scan.active;
   st.active_creases = static_cast<int>(active_pairs.size());
   if (stats) *stats = st;
   if (active_faces.empty() && active_pairs.empty()) return torch::zeros({}, kF64);  // inert: no node
@@ -226,13 +251,13 @@ at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
     return g[slot[i]];
   };
   for (int64_t i : active_faces)
-    grad(i) += weight_[i] * fold_barrier_derivative(c[i], epsilon_) * inv_area2_[i] *
+    grad(i) += weight_[i] * fold_barrier_derivative(c[i], eps) * inv_area2_[i] *
                Eigen::Map<const Eigen::Vector3d>(rest_normal_.data() + 3 * i);
   for (int64_t e : active_pairs) {
     const int64_t i = pairs_[2 * e], j = pairs_[2 * e + 1];
-    const double li = length_[i], lj = length_[j];
-    const Eigen::Vector3d ni = unit(i), nj = unit(j);
-    const double w = pair_weight_[e] * fold_barrier_derivative(k[e], pair_eps_[e]) * 0.5;
+    const double li = normal(i).norm(), lj = normal(j).norm();
+    const Eigen::Vector3d ni = normal(i) / li, nj = normal(j) / lj;
+    const double w = pair_weight_[e] * fold_barrier_derivative(k_[e], pair_eps_[e]) * 0.5;
     // ∂k/∂N_i = (I − n_i n_iᵀ) n_j / (2|N_i|)
     grad(i) += w * (nj - ni.dot(nj) * ni) / li;
     grad(j) += w * (ni - ni.dot(nj) * nj) / lj;
@@ -246,10 +271,7 @@ at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
       corners.data_ptr<int64_t>()[3 * r + q] = faces_[3 * touched[r] + q];
       gN.data_ptr<double>()[3 * r + q] = g[r][q];
     }
-  const at::Tensor fixed = torch::from_blob(const_cast<double*>(fixed_.data()),
-                                            {static_cast<int64_t>(fixed_.size() / 3), 3}, kF64)
-                               .clone();
-  return FoldBarrierFn::apply(Vin, torch::full({}, value, kF64), corners, gN, fixed);
+  return FoldBarrierFn::apply(Vin, torch::full({}, value, kF64), corners, gN, fixed_tensor_);
 }
 
 }  // namespace dragd3d

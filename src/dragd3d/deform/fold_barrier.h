@@ -64,13 +64,22 @@ class FoldBarrier {
   int64_t num_faces() const { return static_cast<int64_t>(faces_.size() / 3); }
 
  private:
-  // Of every face of the solved vertices `V`: the unit normal (normals_, #faces×3 row-major, 0
-  // for a collapsed face), |N_i| (length_) and c_i (c_).
-  void solved_normals(const double* V) const;
+  // What the pass over the faces finds (FoldStats without the creases).
+  struct FaceScan {
+    double min_c = 1;
+    int folded = 0, flipped = 0, active = 0;
+    FaceScan operator+(const FaceScan& o) const {
+      return {min_c < o.min_c ? min_c : o.min_c, folded + o.folded, flipped + o.flipped, active + o.active};
+    }
+  };
+  // Of every face of the solved vertices `V`: the doubled-area normal N_i (normals_, #faces×3
+  // row-major) and c_i (c_), in one pass that also counts what FaceScan holds.
+  FaceScan solved_normals(const double* V) const;
 
   int64_t n_ = 0;                    // ROI vertices; corner indices ≥ n_ are rows of fixed_
   std::vector<int64_t> faces_;       // 3 per face: ROI faces, then the collar
   std::vector<double> fixed_;        // 3 per fixed point
+  at::Tensor fixed_tensor_;          // the same, #K×3 (saved by the backward)
   std::vector<double> rest_normal_;  // 3 per face, unit
   std::vector<double> inv_area2_;    // per face: 1 / rest doubled area
   std::vector<double> weight_;       // per face: A_i / A
@@ -79,7 +88,7 @@ class FoldBarrier {
   std::vector<double> pair_eps_;     // per pair: ε_e
   double epsilon_ = 0.25;
   // Per-evaluation scratch, kept so an iteration allocates nothing of the mesh's size.
-  mutable std::vector<double> normals_, length_, c_, k_;
+  mutable std::vector<double> normals_, c_, k_;
   mutable std::vector<int64_t> slot_;
 };
 
