@@ -112,11 +112,21 @@ function attachEdit(created, resumeId, { reconnected = false } = {}) {
       S.lastProgress = d;
       logPush(S.progressLog, { t: performance.now(), id: job.id, iteration: d.iteration, max_handle_error_pct: d.max_handle_error_pct });
       job.iteration = Math.max(job.iteration, d.iteration ?? 0);
-      plot.add(d);
+      if ((d.iteration ?? 0) > (job.plotted ?? -1)) {
+        plot.add(d);
+        job.plotted = d.iteration ?? 0;
+      }
       requestLiveRender();
     },
     start: (d) => {
       job.status = 'running';
+      // The loss curve from the job's first iteration, however late this stream opened (a short
+      // job may be hundreds of iterations in); a stream opened again adds only what is new.
+      for (const [iteration, loss, err] of d.history || []) {
+        if (iteration <= (job.plotted ?? -1)) continue;
+        plot.add({ iteration, loss, max_handle_error_pct: err });
+        job.plotted = iteration;
+      }
       if (d.warnings) job.warnings = d.warnings;
       if (d.roi_vertices) job.roi = b64Uint32(d.roi_vertices);
       if (d.iterations) job.iterations = d.iterations;

@@ -108,6 +108,8 @@ window.dragd3dEditor = Object.freeze({
   get lastFrameTime() { return S.lastFrameTime; },
   get lastProgress() { return S.lastProgress ? { ...S.lastProgress } : null; },
   get progressLog() { return S.progressLog.slice(); },
+  /** The loss plot's points: [x (iteration, after the previous job's when resumed), loss]. */
+  get plotPoints() { return plot.points.map((p) => [p.x, p.loss]); },
   get frameLog() { return S.frameLog.slice(); },
   get renderLog() { return S.renderLog.slice(); },
   get targetLog() { return S.targetLog.slice(); },

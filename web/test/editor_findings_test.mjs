@@ -276,6 +276,27 @@ CASES.r10_flipped_faces_shown = async (ctx) => {
   return `${n} faces painted (${magenta} magenta px), line ${JSON.stringify(line.split('\n')[0])}`;
 };
 
+CASES.r10_loss_plot_from_the_first_iteration = async (ctx) => {
+  const P = await openPage(ctx, ctx.browser);
+  // The event stream opens 1.5 s late, as on a busy machine or a slow link: the job is hundreds
+  // of iterations in by then, and the plot must still start at its beginning.
+  await P.page.route('**/api/jobs/*/events*', async (route) => {
+    await new Promise((r) => setTimeout(r, 1500));
+    await route.continue();
+  });
+  await load(P, ctx.url);
+  await placeHandle(P);
+  await dragTarget(P, 0, 0, -25);
+  await runEdit(P, 1500);
+  await P.until('the plot', () => window.dragd3dEditor.plotPoints.length > 0, null, 20000);
+  const pts = await P.ed('plotPoints');
+  const xs = pts.map((p) => p[0]);
+  check(xs[0] <= 1, `the loss plot starts at iteration ${xs[0]}`);
+  check(xs.every((x, i) => i === 0 || x > xs[i - 1]), `the plot's iterations are not increasing: ${xs.slice(0, 20)}`);
+  check(xs[xs.length - 1] >= 1400, `the plot ends at iteration ${xs[xs.length - 1]} of 1500`);
+  return `${pts.length} points, iterations ${xs[0]}…${xs[xs.length - 1]}`;
+};
+
 CASES.r10_geometry_only_spec_has_no_model = async (ctx) => {
   fs.writeFileSync(path.join(ctx.root, 'geo.spec.json'), JSON.stringify({
     mesh: MESH, prior: 'none', model: 'stabilityai/stable-diffusion-2-1-base',

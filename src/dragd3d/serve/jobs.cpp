@@ -102,6 +102,13 @@ std::vector<Eigen::Vector3d> ServerJob::targets() const {
   return targets_;
 }
 
+json ServerJob::history() const {
+  std::lock_guard<std::mutex> lock(m_);
+  json out = json::array();
+  for (const auto& p : history_) out.push_back({static_cast<int64_t>(p[0]), p[1], p[2]});
+  return out;
+}
+
 std::vector<TargetChange> ServerJob::target_schedule() const {
   std::lock_guard<std::mutex> lock(m_);
   return schedule_;
@@ -265,12 +272,21 @@ void ServerJob::work(std::shared_ptr<ServerJob> resume_from) {
         target_changed_ = true;
         return t;
       };
-      hooks.on_iteration = [&](Edit& e, const LossTerms&, const json& line) {
+      hooks.on_iteration = [&](Edit& e, const LossTerms& t, const json& line) {
         bool frame = false;
         {
           std::lock_guard<std::mutex> lock(m_);
           state_.last_line = line;
           state_.iteration = e.iteration();
+          if (t.iteration % history_stride_ == 0) {
+            history_.push_back({static_cast<double>(t.iteration), t.total, t.max_handle_error_pct});
+            if (history_.size() > kHistoryPoints) {  // keep every other point, and take every other from now
+              size_t k = 0;
+              for (size_t i = 0; i < history_.size(); i += 2) history_[k++] = history_[i];
+              history_.resize(k);
+              history_stride_ *= 2;
+            }
+          }
           ++state_.line_seq;
           frame = target_changed_ || Clock::now() - last_frame_ >= kFrameInterval;
         }

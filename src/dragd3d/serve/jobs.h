@@ -6,6 +6,7 @@
 // timeout.
 #pragma once
 
+#include <array>
 #include <Eigen/Core>
 #include <atomic>
 #include <chrono>
@@ -87,6 +88,11 @@ class ServerJob {
   std::vector<Eigen::Vector3d> targets() const;
   /// The targets applied so far, as the spec's target_schedule.
   std::vector<TargetChange> target_schedule() const;
+  /// The loss curve so far: [iteration, loss, max_handle_error_pct] of every iteration while
+  /// there are at most kHistoryPoints, then of every 2nd, 4th, … (a page that opens its event
+  /// stream late still plots the whole run: the stream's start event carries it).
+  nlohmann::json history() const;
+  static constexpr size_t kHistoryPoints = 2048;
 
   void cancel() { cancel_.store(true); }
   /// An event stream opened / closed (the orphan timeout counts from the last close).
@@ -124,6 +130,8 @@ class ServerJob {
   std::vector<Eigen::Vector3d> targets_;
   std::optional<std::vector<Eigen::Vector3d>> pending_targets_;
   std::vector<TargetChange> schedule_;
+  std::vector<std::array<double, 3>> history_;  // see history()
+  int64_t history_stride_ = 1;
   nlohmann::json resolved_spec_;
   int streams_ = 0;
   std::chrono::steady_clock::time_point last_stream_ = std::chrono::steady_clock::now();

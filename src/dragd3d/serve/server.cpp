@@ -635,7 +635,8 @@ struct EditorServer::Impl {
                                      {"iterations", job->spec().iterations},
                                      {"vertex_count", job->mesh().num_vertices()},
                                      {"roi_vertices", base64_u32(job->roi_vertices())},
-                                     {"warnings", s.warnings}});
+                                     {"warnings", s.warnings},
+                                     {"history", job->history()}});
           }
           // Progress is throttled: while it is, only frames, previews and the end wake us.
           const auto since = Clock::now() - st->last_progress;
