@@ -10,6 +10,8 @@
 #include <cstring>
 #include <random>
 #include <sstream>
+#include <spdlog/sinks/ostream_sink.h>
+#include <spdlog/spdlog.h>
 
 #include "dragd3d/core/error.h"
 #include "dragd3d/mesh/gltf_io.h"
@@ -382,6 +384,32 @@ TEST(PlyIo, AnElementWithoutPropertiesIsSkippedWhateverItsCount) {
   EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 1.0);
   EXPECT_EQ(m.num_vertices(), 3);
   EXPECT_EQ(m.num_faces(), 1);
+  fs::remove_all(dir);
+}
+
+// Exporters write free text in the header ("Created by ..."); MeshLab and Blender read such files,
+// so dragd3d does too: a comment, with one warning naming the first such line.
+TEST(PlyIo, AHeaderLineThatIsNoKeywordIsACommentWithAWarning) {
+  const fs::path dir = test::temp_dir("ply-created-by");
+  write_text(dir / "c.ply",
+             "ply\nformat ascii 1.0\nCreated by SomeScanner 2.1\nelement vertex 3\nproperty float x\n"
+             "property float y\nproperty float z\nExported 2026-12-01\nelement face 1\n"
+             "property list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  std::ostringstream captured;
+  auto sink = std::make_shared<spdlog::sinks::ostream_sink_mt>(captured);
+  spdlog::default_logger()->sinks().push_back(sink);
+  Mesh m;
+  EXPECT_NO_THROW(m = read_mesh(dir / "c.ply"));
+  spdlog::default_logger()->sinks().pop_back();
+  EXPECT_EQ(m.num_vertices(), 3);
+  EXPECT_EQ(m.num_faces(), 1);
+  EXPECT_NE(captured.str().find("c.ply: header line 3 ('Created') and 1 more lines are not PLY keywords; read as "
+                                "comments"),
+            std::string::npos)
+      << captured.str();
+  // A header without end_header is still an error, free text or not.
+  write_text(dir / "d.ply", "ply\nformat ascii 1.0\nCreated by x\nelement vertex 0\n");
+  EXPECT_THROW(read_mesh(dir / "d.ply"), IoError);
   fs::remove_all(dir);
 }
 

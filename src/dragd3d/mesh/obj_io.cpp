@@ -3,6 +3,7 @@
 #include <tiny_obj_loader.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cctype>
 #include <fstream>
 #include <map>
@@ -198,6 +199,24 @@ RawNumbers scan_numbers(const fs::path& path, std::string_view text) {
       DRAGD3D_CHECK_AS(IoError, tok.size() - 1 <= 255,
                        "{}:{}: face has {} corners (at most 255 supported)", path.string(),
                        line_no, tok.size() - 1);
+      // tinyobjloader's own message for an index 0 ("Failed parse `f' line(e.g. zero value for
+      // face index. line 4.)") names neither the file nor the corner.
+      for (size_t k = 1; k < tok.size(); ++k) {
+        const std::string_view corner = tok[k];
+        size_t start = 0;
+        for (int part = 0; part < 3 && start <= corner.size(); ++part) {
+          const size_t slash = std::min(corner.find('/', start), corner.size());
+          const std::string_view field = corner.substr(start, slash - start);
+          long long index = 1;
+          const auto [end, ec] = std::from_chars(field.data(), field.data() + field.size(), index);
+          DRAGD3D_CHECK_AS(IoError, field.empty() || ec != std::errc() || end != field.data() + field.size() || index != 0,
+                           "{}:{}: face corner {} ('{}') has a {} index 0; OBJ indices start at 1 (negative ones "
+                           "count back from the last line)",
+                           path.string(), line_no, k, std::string(corner),
+                           part == 0 ? "vertex" : part == 1 ? "texture coordinate" : "normal");
+          start = slash + 1;
+        }
+      }
       ++r.f_lines;
     }
   });

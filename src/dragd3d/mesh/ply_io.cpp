@@ -146,7 +146,8 @@ Mesh read_ply(const fs::path& path) {
   std::vector<PlyElement> elements;
   bool ended = false;
   std::vector<std::string_view> tok;
-  size_t line_no = 0;
+  size_t line_no = 0, unknown_lines = 0;
+  std::string first_unknown;
   while (pos < header_limit && !ended) {
     size_t eol = bytes.find('\n', pos);
     DRAGD3D_CHECK_AS(IoError, eol != std::string::npos && eol < header_limit,
@@ -189,11 +190,17 @@ Mesh read_ply(const fs::path& path) {
       }
       elements.back().props.push_back(std::move(prop));
     } else {
-      throw IoError(fmt::format("{}: header line {}: unknown keyword '{}'", p, line_no,
-                                std::string(key.substr(0, 32))));
+      // Exporters write free text ("Created by ...") without `comment`; MeshLab and Blender read
+      // such files, so it is a comment here too, with one warning once the header is whole.
+      if (unknown_lines++ == 0) first_unknown = fmt::format("header line {} ('{}')", line_no, std::string(key.substr(0, 32)));
     }
   }
   DRAGD3D_CHECK_AS(IoError, ended, "{}: PLY header has no end_header line", p);
+  if (unknown_lines > 0)
+    log::warn("{}: {}{}; read as {}", p, first_unknown,
+              unknown_lines == 1 ? std::string(" is not a PLY keyword")
+                                 : fmt::format(" and {} more lines are not PLY keywords", unknown_lines - 1),
+              unknown_lines == 1 ? "a comment" : "comments");
   DRAGD3D_CHECK_AS(IoError, enc.has_value(), "{}: PLY header has no format line", p);
 
   const std::string_view data(bytes.data() + pos, bytes.size() - pos);
