@@ -87,6 +87,22 @@ void check_not_source(const Mesh& mesh, const fs::path& path) {
   }
 }
 
+void check_mesh_writable(const Mesh& mesh, const fs::path& path) {
+  if (mesh.source_path.empty()) return;
+  const fs::path dir = path.parent_path().empty() ? fs::path(".") : path.parent_path();
+  std::vector<fs::path> outputs{path};
+  if (mesh_format_from_path(path) == MeshFormat::Obj && !mesh.materials.empty())
+    outputs.push_back(dir / (path.stem().string() + ".mtl"));
+  for (const fs::path& out : outputs) {
+    const bool mesh_file = same_file(out, mesh.source_path);
+    const bool mtl_file =
+        !mesh.mtllib.empty() && same_file(out, (mesh.source_path.parent_path() / mesh.mtllib).lexically_normal());
+    DRAGD3D_CHECK_AS(IoError, !mesh_file && !mtl_file,
+                     "output = {}: writing {} there would overwrite the input {}; choose another output folder",
+                     dir.string(), out.filename().string(), mesh_file ? "mesh" : "material library");
+  }
+}
+
 void check_mesh_arrays(const Mesh& m, const char* context) {
   const Eigen::Index nf = m.F.rows(), nv = m.V.rows();
   DRAGD3D_CHECK(m.V.cols() == 3 || nv == 0, "{}: V must be #V×3, got {}×{}", context, nv, m.V.cols());

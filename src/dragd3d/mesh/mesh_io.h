@@ -34,6 +34,11 @@ void write_mesh(const Mesh& mesh, const std::filesystem::path& path);
 /// mesh was read from (its material library). Used by every writer.
 void check_not_source(const Mesh& mesh, const std::filesystem::path& path);
 
+/// Throws IoError, before any work is done, when write_mesh(mesh, path) would refuse: `path`, or
+/// the material library an OBJ writes beside it, is one of the files the mesh was read from (an
+/// output folder that is the input's own folder). The message names the output folder.
+void check_mesh_writable(const Mesh& mesh, const std::filesystem::path& path);
+
 /// Checks that a mesh's arrays agree with each other (F indices in range, FUV/FN/per-face
 /// arrays sized #F, ...). \throw InvalidInput naming the array and index.
 void check_mesh_arrays(const Mesh& mesh, const char* context);

@@ -175,4 +175,33 @@ void check_mesh_usable(const Mesh& mesh, const std::string& context, const Usabl
   }
 }
 
+void check_finite_coordinates(const Mesh& mesh, const std::string& file) {
+  const std::vector<int> bad = non_finite_vertices(mesh.V);
+  if (bad.empty()) return;
+  const int v = bad[0];
+  throw InvalidInput(fmt::format("{}: NaN or infinite coordinate at {} vert{} (first: {} = ({}, {}, {})); fix or "
+                                 "remove those vertices (`dragd3d info {}` lists them)",
+                                 file, bad.size(), bad.size() == 1 ? "ex" : "ices", v, mesh.V(v, 0), mesh.V(v, 1),
+                                 mesh.V(v, 2), file));
+}
+
+std::vector<std::string> check_mesh_editable(const Mesh& mesh, const std::string& file) {
+  check_mesh_arrays(mesh, file.c_str());
+  check_finite_coordinates(mesh, file);
+  const auto dup = duplicate_faces(mesh.F);
+  if (!dup.empty())
+    throw TopologyError(fmt::format(
+        "{}: {} duplicate face{} (first: face {} repeats face {}, vertices {} {} {}); remove them first (MeshLab: "
+        "Cleaning and Repairing > Remove Duplicate Faces; Blender: Merge by Distance)",
+        file, dup.size(), dup.size() == 1 ? "" : "s", dup[0][1], dup[0][0], mesh.F(dup[0][0], 0),
+        mesh.F(dup[0][0], 1), mesh.F(dup[0][0], 2)));
+  std::vector<std::string> warnings;
+  const std::vector<std::array<int, 2>> fins = non_manifold_edges(mesh.F);
+  if (!fins.empty())
+    warnings.push_back(fmt::format("{}: {} edges have three or more faces (the edge {}-{} first); the regulariser's "
+                                   "neighbours and the boundary are those of a manifold mesh there",
+                                   file, fins.size(), fins[0][0], fins[0][1]));
+  return warnings;
+}
+
 }  // namespace dragd3d

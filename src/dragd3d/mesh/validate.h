@@ -60,4 +60,19 @@ struct UsableOptions {
 /// the file name) and names the first offending indices.
 void check_mesh_usable(const Mesh& mesh, const std::string& context, const UsableOptions& options = {});
 
+/// Refuses a mesh with a NaN or infinite coordinate before any work is done on it, as `dragd3d
+/// info` reports it: "FILE: NaN or infinite coordinate at 2 vertices (first: 7 = (nan, 0, 1), ...)".
+/// Every command that loads a mesh for work (edit, arap, render, metrics) calls it first.
+/// \throw InvalidInput starting with `file`.
+void check_finite_coordinates(const Mesh& mesh, const std::string& file);
+
+/// What `dragd3d edit` (every front end's EditJob) and `dragd3d arap` require of a mesh
+/// (docs/mesh.md "What an edit accepts"): finite coordinates (check_finite_coordinates) and no
+/// duplicate face (the same three vertices twice: two sets of parameters for one triangle, and
+/// its edges non-manifold), both refused; a non-manifold edge that is not from a duplicate face
+/// (a fin) is accepted and returned as a warning (the regulariser takes every face on the edge as
+/// a neighbour of the others; ARAP refuses a fin in its region, as CGAL's mesh cannot hold it).
+/// \throw InvalidInput, TopologyError starting with `file` and naming the first faces.
+std::vector<std::string> check_mesh_editable(const Mesh& mesh, const std::string& file);
+
 }  // namespace dragd3d
