@@ -18,6 +18,7 @@
 #include "dragd3d/core/log.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/mesh/validate.h"
 #include "dragd3d/render/contact_sheet.h"
 #include "dragd3d/render/overlay.h"
 #include "dragd3d/render/renderer.h"
@@ -58,6 +59,7 @@ int run_render(const RenderArgs& a) {
   DRAGD3D_CHECK(a.background == "white" || a.background == "black", "--background must be white or black, got '{}'",
                 a.background);
   const Mesh mesh = read_mesh(a.mesh);
+  check_finite_coordinates(mesh, a.mesh);
   Normalisation normalisation = bounding_box_normalisation(mesh.V);
   Overlays ov;
   if (!a.spec.empty()) ov = overlays_from_spec(a.spec, mesh, normalisation);
@@ -106,16 +108,19 @@ int run_render(const RenderArgs& a) {
         const std::vector<int> ids = face_id_buffer(r.rast, static_cast<int>(b));
         if (!ov.region.empty()) tint_faces(img, ids, ov.region, kRoiColor, 0.45);
         if (!ov.rigid.empty()) tint_faces(img, ids, ov.rigid, kRigidColor, 0.55);
+        // Depth-tested: a marker the mesh hides in this view is drawn faded, not over the mesh.
+        const std::vector<char> hs = points_visible(r.rast, static_cast<int>(b), cams[b], ov.handles),
+                                ts = points_visible(r.rast, static_cast<int>(b), cams[b], ov.targets);
         for (size_t h = 0; h < ov.handles.size(); ++h) {
           const Eigen::Vector2d p = project_to_pixel(cams[b], ov.handles[h]);
           const Eigen::Vector2d q = project_to_pixel(cams[b], ov.targets[h]);
-          draw_line(img, p.x(), p.y(), q.x(), q.y(), Rgb{70, 70, 200}, std::max(1.0, 2.0 * s));
+          if (hs[h] || ts[h]) draw_line(img, p.x(), p.y(), q.x(), q.y(), Rgb{70, 70, 200}, std::max(1.0, 2.0 * s));
         }
         for (size_t h = 0; h < ov.handles.size(); ++h) {
           const Eigen::Vector2d q = project_to_pixel(cams[b], ov.targets[h]);
-          draw_disc(img, q.x(), q.y(), std::max(2.0, 5.0 * s), kTargetColor);
+          draw_disc(img, q.x(), q.y(), std::max(2.0, 5.0 * s), kTargetColor, true, ts[h] ? 1.0 : kHiddenMarkerOpacity);
           const Eigen::Vector2d p = project_to_pixel(cams[b], ov.handles[h]);
-          draw_disc(img, p.x(), p.y(), std::max(2.0, 5.0 * s), kHandleColor);
+          draw_disc(img, p.x(), p.y(), std::max(2.0, 5.0 * s), kHandleColor, true, hs[h] ? 1.0 : kHiddenMarkerOpacity);
         }
       }
       tiles.push_back(std::move(img));

@@ -11,6 +11,7 @@
 
 #include "dragd3d/mesh/mesh_io.h"
 #include "support/fixtures.h"
+#include "support/mesh_gen.h"
 
 #define STB_IMAGE_STATIC
 #define STB_IMAGE_IMPLEMENTATION
@@ -106,6 +107,41 @@ TEST(RenderCli, ChairContactSheetWithOverlays) {
   const unsigned char* q = img.at(4 + static_cast<int>(tx.x()), 4 + static_cast<int>(tx.y()));
   EXPECT_LT(q[0], 60) << "at " << tx.transpose();
   EXPECT_GT(q[2], 200);
+}
+
+// A handle on the front of a sphere is drawn red in the front view, and not through the sphere in
+// the back view: the overlay is depth-tested (a hidden marker is faded, never opaque).
+TEST(RenderCli, HandlesHiddenByTheMeshAreNotDrawnOverItInBackViews) {
+  const auto tmp = test::temp_dir("render_cli_hidden_handle");
+  Eigen::MatrixXd V;
+  Eigen::MatrixXi F;
+  test::sphere_mesh(3, V, F);
+  int front = 0;
+  for (Eigen::Index i = 0; i < V.rows(); ++i)
+    if (V(i, 2) > V(front, 2)) front = static_cast<int>(i);
+  {
+    std::ofstream off(tmp / "sphere.off");
+    off << "OFF\n" << V.rows() << " " << F.rows() << " 0\n";
+    off.precision(17);
+    for (Eigen::Index i = 0; i < V.rows(); ++i) off << V(i, 0) << " " << V(i, 1) << " " << V(i, 2) << "\n";
+    for (Eigen::Index f = 0; f < F.rows(); ++f) off << "3 " << F(f, 0) << " " << F(f, 1) << " " << F(f, 2) << "\n";
+    std::ofstream(tmp / "spec.json") << R"({"mesh": "sphere.off", "handles": [{"vertex": )" << front
+                                     << R"(, "offset": [0, 0, 0.3]}]})";
+  }
+  const auto r = test::run_command(test::dragd3d_binary().string() + " render " + (tmp / "sphere.off").string() +
+                                   " --spec " + (tmp / "spec.json").string() +
+                                   " --views front,back --res 256 --paper-distance --out " + (tmp / "s.png").string());
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  auto red = [](const unsigned char* p) { return p[0] > 200 && p[1] < 60 && p[2] < 60; };
+  const Eigen::Vector3d handle = V.row(front).transpose();  // the unit sphere: normalisation is the identity
+  const Png f = load_png(tmp / "s_front.png"), b = load_png(tmp / "s_back.png");
+  ASSERT_EQ(f.w, 256);
+  ASSERT_EQ(b.w, 256);
+  const Eigen::Vector2d pf = project(handle, 15, 0, 3, 256), pb = project(handle, 15, -180, 3, 256);
+  EXPECT_TRUE(red(f.at(static_cast<int>(pf.x()), static_cast<int>(pf.y())))) << "front at " << pf.transpose();
+  const unsigned char* p = b.at(static_cast<int>(pb.x()), static_cast<int>(pb.y()));
+  EXPECT_FALSE(red(p)) << "back at " << pb.transpose() << ": " << int(p[0]) << " " << int(p[1]) << " " << int(p[2]);
+  EXPECT_GT(p[1], 20) << "the sphere shows through the faded marker";
 }
 
 TEST(RenderCli, TurntableAndErrors) {

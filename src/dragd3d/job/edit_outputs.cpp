@@ -40,21 +40,25 @@ at::Tensor positions_tensor(const Eigen::MatrixXd& V, const Normalisation& n) {
   return at::from_blob(const_cast<double*>(Vn.data()), {Vn.rows(), 3}, at::kDouble).to(at::kFloat);
 }
 
-// Handles red, targets blue, a line between them; sizes scale with the view's resolution.
-void draw_markers(Image& img, const Camera& cam, const std::vector<Eigen::Vector3d>& handles,
-                  const std::vector<Eigen::Vector3d>& targets) {
+// Handles red, targets blue, a line between them; sizes scale with the view's resolution. A
+// marker the mesh hides in this view (`rast`: its rasterisation) is drawn faded, not over it.
+void draw_markers(Image& img, const at::Tensor& rast, int view, const Camera& cam,
+                  const std::vector<Eigen::Vector3d>& handles, const std::vector<Eigen::Vector3d>& targets) {
   const double s = cam.width / 512.0;
+  const std::vector<char> handle_seen = points_visible(rast, view, cam, handles),
+                          target_seen = points_visible(rast, view, cam, targets);
+  auto opacity = [](char seen) { return seen ? 1.0 : kHiddenMarkerOpacity; };
   for (size_t h = 0; h < handles.size() && h < targets.size(); ++h) {
     const Eigen::Vector2d p = project_to_pixel(cam, handles[h]), q = project_to_pixel(cam, targets[h]);
-    draw_line(img, p.x(), p.y(), q.x(), q.y(), Rgb{70, 70, 200}, std::max(1.0, 2.0 * s));
+    if (handle_seen[h] || target_seen[h]) draw_line(img, p.x(), p.y(), q.x(), q.y(), Rgb{70, 70, 200}, std::max(1.0, 2.0 * s));
   }
-  for (const Eigen::Vector3d& t : targets) {
-    const Eigen::Vector2d q = project_to_pixel(cam, t);
-    draw_disc(img, q.x(), q.y(), std::max(2.5, 5.0 * s), kTargetColor);
+  for (size_t t = 0; t < targets.size(); ++t) {
+    const Eigen::Vector2d q = project_to_pixel(cam, targets[t]);
+    draw_disc(img, q.x(), q.y(), std::max(2.5, 5.0 * s), kTargetColor, true, opacity(target_seen[t]));
   }
-  for (const Eigen::Vector3d& h : handles) {
-    const Eigen::Vector2d p = project_to_pixel(cam, h);
-    draw_disc(img, p.x(), p.y(), std::max(2.5, 5.0 * s), kHandleColor);
+  for (size_t h = 0; h < handles.size(); ++h) {
+    const Eigen::Vector2d p = project_to_pixel(cam, handles[h]);
+    draw_disc(img, p.x(), p.y(), std::max(2.5, 5.0 * s), kHandleColor, true, opacity(handle_seen[h]));
   }
 }
 
@@ -133,7 +137,7 @@ struct EditOutputs::Impl {
         if (!roi_faces.empty()) tint_faces(img, ids, roi_faces, kRoiColor, 0.3);
         if (!rigid_faces.empty()) tint_faces(img, ids, rigid_faces, kRigidColor, 0.35);
       }
-      draw_markers(img, cameras[b], handles, targets);
+      draw_markers(img, r.rast, static_cast<int>(b), cameras[b], handles, targets);
       tiles.push_back(std::move(img));
     }
     return tiles;
@@ -304,15 +308,20 @@ void EditOutputs::finish(Edit& edit, const Mesh& result, const json& summary, co
       // One framing for before and after: both fit.
       const std::vector<Camera> cams = frame_views(canonical_views(kViews, options_.final_resolution),
                                                    {m.input_n, apply_normalisation(result.V, m.normalisation)});
-      std::vector<Image> before = render_images(m.mesh, cams, preview_options());
-      std::vector<Image> after =
-          render_images(m.mesh.with_positions(positions_tensor(result.V, m.normalisation)), cams, preview_options());
+      const RenderResult rb = render_full(m.mesh, cams, preview_options());
+      const RenderResult ra =
+          render_full(m.mesh.with_positions(positions_tensor(result.V, m.normalisation)), cams, preview_options());
+      std::vector<Image> before, after;
+      for (size_t b = 0; b < cams.size(); ++b) {
+        before.push_back(tensor_to_image(rb.image[static_cast<int64_t>(b)]));
+        after.push_back(tensor_to_image(ra.image[static_cast<int64_t>(b)]));
+      }
       write_png(out_ / "before.png", contact_sheet(before, 4));
       write_png(out_ / "after.png", contact_sheet(after, 4));
       const std::vector<Eigen::Vector3d> tracked = m.normalised(edit.handle_positions());
       for (size_t b = 0; b < cams.size(); ++b) {
-        draw_markers(before[b], cams[b], m.rest_handles, m.targets);
-        draw_markers(after[b], cams[b], tracked, m.targets);
+        draw_markers(before[b], rb.rast, static_cast<int>(b), cams[b], m.rest_handles, m.targets);
+        draw_markers(after[b], ra.rast, static_cast<int>(b), cams[b], tracked, m.targets);
       }
       before.insert(before.end(), after.begin(), after.end());
       write_png(out_ / "before_after.png", contact_sheet(before, 4));

@@ -2,6 +2,8 @@
 
 #include <ATen/ATen.h>
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
 #include <cmath>
 #include <unordered_set>
@@ -44,15 +46,15 @@ void tint_faces(Image& image, const std::vector<int>& face_ids, const std::vecto
     }
 }
 
-void draw_disc(Image& image, double cx, double cy, double radius, Rgb color, bool outline) {
+void draw_disc(Image& image, double cx, double cy, double radius, Rgb color, bool outline, double opacity) {
   const double ro = outline ? radius + 1.0 : radius;
   const int x0 = static_cast<int>(std::floor(cx - ro - 1)), x1 = static_cast<int>(std::ceil(cx + ro + 1));
   const int y0 = static_cast<int>(std::floor(cy - ro - 1)), y1 = static_cast<int>(std::ceil(cy + ro + 1));
   for (int y = y0; y <= y1; ++y)
     for (int x = x0; x <= x1; ++x) {
       const double d = std::hypot(x + 0.5 - cx, y + 0.5 - cy);
-      if (outline) blend(image, x, y, Rgb{255, 255, 255}, std::clamp(ro + 0.5 - d, 0.0, 1.0));
-      blend(image, x, y, color, std::clamp(radius + 0.5 - d, 0.0, 1.0));
+      if (outline) blend(image, x, y, Rgb{255, 255, 255}, opacity * std::clamp(ro + 0.5 - d, 0.0, 1.0));
+      blend(image, x, y, color, opacity * std::clamp(radius + 0.5 - d, 0.0, 1.0));
     }
 }
 
@@ -70,6 +72,34 @@ void draw_line(Image& image, double xa, double ya, double xb, double yb, Rgb col
       const double d = std::hypot(px - (xa + t * (xb - xa)), py - (ya + t * (yb - ya)));
       blend(image, x, y, color, std::clamp(width / 2 + 0.5 - d, 0.0, 1.0));
     }
+}
+
+}  // namespace dragd3d
+
+namespace dragd3d {
+
+std::vector<char> points_visible(const at::Tensor& rast, int view, const Camera& camera,
+                                 const std::vector<Eigen::Vector3d>& points, double tolerance) {
+  DRAGD3D_CHECK(rast.defined() && rast.dim() == 4 && rast.size(3) == 4 && view >= 0 && view < rast.size(0),
+                "points_visible: rast must be [B, H, W, 4] with view < B");
+  const at::Tensor r = rast[view].detach().to(at::kCPU, at::kDouble).contiguous();
+  const int64_t H = r.size(0), W = r.size(1);
+  const double* d = r.data_ptr<double>();
+  const Eigen::Matrix4d P = camera.projection(), Vw = camera.view();
+  std::vector<char> out(points.size(), 1);
+  for (size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector2d px = project_to_pixel(camera, points[i]);
+    const auto x = static_cast<int64_t>(std::floor(px.x())), y = static_cast<int64_t>(std::floor(px.y()));
+    if (x < 0 || y < 0 || x >= W || y >= H) continue;
+    const double* p = d + 4 * (y * W + x);
+    if (p[3] <= 0) continue;  // background
+    // Distances along the view axis: the point's from the view matrix, the surface's from its NDC
+    // depth z/w through the projection (z_ndc = (A·z_e + B)/(−z_e) ⇒ −z_e = B/(z_ndc + A)).
+    const double point_depth = -(Vw * points[i].homogeneous()).z();
+    const double surface_depth = P(2, 3) / (p[2] + P(2, 2));
+    out[i] = surface_depth >= point_depth * (1.0 - tolerance);
+  }
+  return out;
 }
 
 }  // namespace dragd3d
