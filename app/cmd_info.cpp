@@ -5,12 +5,14 @@
 // vertices, duplicate or zero-area faces, NaN coordinates, duplicate or unreferenced vertices,
 // several components), with one line on stderr naming every problem and its first index;
 // 1 the file cannot be read (missing, empty, truncated, corrupt, indices out of range), with
-// the usual one-line `dragd3d: error: FILE: ...`. Boundary loops alone are not a problem.
+// the usual one-line `dragd3d: error: FILE: ...` (with --json also {"file", "error", "readable":
+// false} on stdout). Boundary loops alone are not a problem.
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <string>
 
 #include "command.h"
+#include "dragd3d/core/error.h"
 #include "dragd3d/mesh/mesh_io.h"
 #include "dragd3d/mesh/validate.h"
 
@@ -84,7 +86,18 @@ Registrar reg(90, [](CLI::App& parent) {
   sub->add_option("MESH", args->mesh, "Mesh file (.obj, .ply, .off, .gltf, .glb)")->required();
   sub->add_flag("--json", args->json, "Print the report as JSON on stdout");
   return std::make_pair(sub, Action([args]() {
-    const Mesh mesh = read_mesh(args->mesh);
+    Mesh mesh;
+    try {
+      mesh = read_mesh(args->mesh);
+    } catch (const Error& e) {
+      // --json: a script reads stdout, so the error is there too, as an object (and on stderr).
+      if (args->json) {
+        std::printf("%s\n", nlohmann::json{{"file", args->mesh}, {"error", e.what()}, {"readable", false}}
+                                  .dump(2).c_str());
+        std::fflush(stdout);
+      }
+      throw;
+    }
     const MeshReport r = validate_mesh(mesh);
     if (args->json)
       std::printf("%s\n", report_json(args->mesh, mesh, r).dump(2).c_str());

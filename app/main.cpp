@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <exception>
 #include <map>
+#include <string>
 
 #include "command.h"
 #include "version.h"
@@ -33,6 +34,23 @@ int main(int argc, char** argv) {
   for (const auto& setup : dragd3d::app::registered_commands()) {
     auto [sub, action] = setup(cli);
     actions[sub] = std::move(action);
+  }
+  // "dragd3d nosuch": CLI11 would say "A subcommand is required"; name the word and the commands.
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg.empty() || arg[0] == '-') continue;  // the global options take no values
+    bool known = false;
+    std::string names;
+    for (const CLI::App* sub : cli.get_subcommands([](CLI::App*) { return true; })) {  // in --help's order
+      known = known || sub->check_name(arg);
+      names += (names.empty() ? "" : ", ") + sub->get_name();
+    }
+    if (!known) {
+      std::fprintf(stderr, "dragd3d: error: unknown command '%s'; commands: %s (dragd3d --help)\n", arg.c_str(),
+                   names.c_str());
+      return 2;
+    }
+    break;
   }
   try {
     cli.parse(argc, argv);
