@@ -168,7 +168,7 @@ json execute_run(const BatchManifest& m, const BatchRun& r, const BatchOptions& 
     marker["output"] = relative_to(mesh_path, o.out);
     if (fs::exists(dir / "report.html")) marker["report"] = relative_to(dir / "report.html", o.out);
     try {  // a measurement or a picture that fails is noted, the run is still done
-      const EditMetrics em = compute_edit_metrics(input.V, input.F, result, input.F, metrics_options(resolved));
+      const EditMetrics em = compute_edit_metrics(input.V, input.F, result, input.F, metrics_options(resolved, input));
       marker["metrics"] = em.to_json();
       write_text_atomic(dir / "metrics.json", marker["metrics"].dump(1) + "\n");
     } catch (const std::exception& e) {

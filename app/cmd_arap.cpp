@@ -19,7 +19,9 @@
 #include "dragd3d/core/atomic_file.h"
 #include "dragd3d/core/check.h"
 #include "dragd3d/deform/edit_spec.h"
+#include "dragd3d/core/log.h"
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/mesh/validate.h"
 #include "dragd3d/mesh/topology.h"
 
 namespace dragd3d::app {
@@ -49,6 +51,8 @@ int run_arap(const ArapArgs& a) {
   check_output_folder(spec.output);
 
   const Mesh mesh = read_mesh(spec.mesh);
+  for (const std::string& w : check_mesh_editable(mesh, spec.mesh.string())) log::warn("{}", w);
+  check_mesh_writable(mesh, spec.output / mesh.source_path.filename());
   const ResolvedEdit resolved = resolve_edit_spec(spec, mesh);
   const ArapJobResult r = run_arap_job(mesh, resolved, spec.name, opt);
   const json& line = r.summary;

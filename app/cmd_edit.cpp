@@ -14,6 +14,7 @@
 #include <atomic>
 #include <chrono>
 #include <csignal>
+#include <filesystem>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -38,20 +39,24 @@ extern "C" void on_sigint(int) { g_interrupted.store(true); }
 struct EditArgs {
   std::string spec;
   std::string prior, out, boundary, mode, device, reg_norm, parameterisation, view_sampling, optimiser;
-  std::string model, negative, dtype, render_backend, rasterizer;
+  std::string model, negative, dtype, render_backend, rasterizer, model_config, tokenizer, prediction;
+  std::vector<double> weld;  // --weld [EPS]: empty when given without a value
+  bool no_weld = false;
   int iterations = 0, preview_every = 0, frame_every = 0, views = 0, res = 0;
   double guidance_scale = 0, grad_scale = 0, prior_weight = 0;
   std::vector<double> t_range;
   bool vae_checkpointing = false, no_texture = false, no_regulariser = false, no_fold_guard = false;
   long long seed = 0;
   bool quiet = false;
-  bool renders = true, report = true;
+  bool no_renders = false, no_report = false;
   CLI::Option *o_prior = nullptr, *o_iterations = nullptr, *o_out = nullptr, *o_seed = nullptr,
               *o_boundary = nullptr, *o_mode = nullptr, *o_device = nullptr, *o_reg_norm = nullptr;
   CLI::Option *o_preview_every = nullptr, *o_frame_every = nullptr;
   CLI::Option *o_model = nullptr, *o_negative = nullptr, *o_dtype = nullptr, *o_views = nullptr, *o_res = nullptr,
               *o_guidance_scale = nullptr, *o_grad_scale = nullptr, *o_prior_weight = nullptr, *o_t_range = nullptr,
               *o_vae_checkpointing = nullptr;
+  CLI::Option *o_model_config = nullptr, *o_tokenizer = nullptr, *o_prediction = nullptr, *o_weld = nullptr,
+              *o_no_weld = nullptr;
   CLI::Option *o_optimiser = nullptr, *o_render_backend = nullptr, *o_rasterizer = nullptr;
   CLI::Option *o_parameterisation = nullptr, *o_view_sampling = nullptr, *o_no_texture = nullptr,
               *o_no_regulariser = nullptr, *o_no_fold_guard = nullptr;
@@ -83,6 +88,13 @@ json flag_overrides(const EditArgs& a) {
   if (a.o_preview_every->count()) o["preview_every"] = a.preview_every;
   if (a.o_frame_every->count()) o["frame_every"] = a.frame_every;
   if (a.o_model->count()) o["model"] = a.model;
+  // Paths given on the command line are relative to the current folder (the spec's own to its folder).
+  if (a.o_model_config->count()) o["model_config"] = std::filesystem::absolute(a.model_config).string();
+  if (a.o_tokenizer->count()) o["tokenizer"] = std::filesystem::absolute(a.tokenizer).string();
+  if (a.o_prediction->count()) o["prediction"] = a.prediction;
+  DRAGD3D_CHECK(!(a.o_weld->count() && a.o_no_weld->count()), "--weld and --no-weld: give one of them");
+  if (a.o_weld->count()) o["weld"] = a.weld.empty() ? json(true) : json(a.weld[0]);
+  if (a.o_no_weld->count()) o["weld"] = false;
   if (a.o_negative->count()) o["negative_prompt"] = a.negative;
   if (a.o_dtype->count()) o["dtype"] = a.dtype;
   if (a.o_views->count()) o["views"] = a.views;
@@ -159,8 +171,8 @@ int run_edit(const EditArgs& a) {
   const bool quiet = a.quiet || spdlog::get_level() > spdlog::level::info;
   const EditSpec spec = load_edit_spec(a.spec, flag_overrides(a));
   EditJobOptions options;
-  options.renders = a.renders;
-  options.report = a.report;
+  options.renders = !a.no_renders;
+  options.report = !a.no_report;
   options.quiet = quiet;
   if (!quiet)
     options.info = [](const std::string& line) {
@@ -210,6 +222,24 @@ const Registrar registrar(10, [](CLI::App& parent) {
                                   "Stable Diffusion weights: a diffusers folder on disk, or ORG/NAME found in the "
                                   "local Hugging Face cache; nothing is downloaded (default: the spec's, else "
                                   "stabilityai/stable-diffusion-2-1-base)");
+  args->o_model_config = sub->add_option(
+      "--model-config", args->model_config,
+      "For a single-file --model: a folder with diffusers config files (unet/, vae/, text_encoder/, scheduler/; any "
+      "SD diffusers folder) replacing the built-in presets (default: the spec's model_config, else none)");
+  args->o_tokenizer = sub->add_option("--tokenizer", args->tokenizer,
+                                      "Tokenizer folder for --model (default: the spec's, else the model's own, or a "
+                                      "tokenizer/ folder beside a single file)");
+  args->o_prediction = sub->add_option("--prediction", args->prediction,
+                                       "epsilon | v: override the model's prediction type (default: the spec's, else "
+                                       "the model's)");
+  args->o_weld = sub->add_option("--weld", args->weld,
+                                 "Weld coincident vertices before the edit, within EPS times the bounding-box diagonal "
+                                 "(default EPS 1e-6); the output keeps the file's vertices and faces, coincident "
+                                 "vertices moving together (docs/mesh.md \"Triangle soups\") (default: the spec's "
+                                 "weld, else auto: a clear triangle soup is welded, with a warning)")
+                     ->expected(0, 1)
+                     ->type_name("[EPS]");
+  args->o_no_weld = sub->add_flag("--no-weld", args->no_weld, "Never weld, not even a triangle soup");
   args->o_negative = sub->add_option("--negative", args->negative, "Negative prompt (default: the spec's, else \"\")");
   args->o_views = sub->add_option("--views", args->views, "Random cameras per iteration (default: the spec's, else 4)");
   args->o_res = sub->add_option("--res", args->res,
@@ -285,10 +315,11 @@ const Registrar registrar(10, [](CLI::App& parent) {
   args->o_frame_every = sub->add_option("--frame-every", args->frame_every,
                                         "Write frames/frame_N.png every N iterations and edit.mp4 at the end when "
                                         "ffmpeg is on PATH, 0: none (default: the spec's, else 0)");
-  sub->add_flag("!--no-renders", args->renders,
+  // Plain flags (not CLI11's "!--no-x" form, whose help shows "--no-renders{false}").
+  sub->add_flag("--no-renders", args->no_renders,
                 "Write no images: no previews, frames, video, before.png / after.png / before_after.png "
                 "(default: written)");
-  sub->add_flag("!--no-report", args->report, "Do not write report.html (default: written)");
+  sub->add_flag("--no-report", args->no_report, "Do not write report.html (default: written)");
   return std::pair<CLI::App*, Action>{sub, [args] { return run_edit(*args); }};
 });
 

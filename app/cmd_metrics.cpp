@@ -9,6 +9,7 @@
 // meshes and bad specifications.
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -17,11 +18,14 @@
 #include "dragd3d/core/check.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/mesh/validate.h"
 #include "dragd3d/metrics/edit_metrics.h"
 #include "spec_metrics.h"
 
 namespace dragd3d::app {
 namespace {
+
+namespace fs = std::filesystem;
 
 struct MetricsArgs {
   std::string input, result, spec;
@@ -92,8 +96,28 @@ int run_metrics(const MetricsArgs& a) {
                 "{}: {} faces, but the input {} has {}: a result must keep its input's faces", a.result,
                 result.num_faces(), a.input, input.num_faces());
 
+  check_finite_coordinates(input, a.input);
+  check_finite_coordinates(result, a.result);
   MetricsOptions opt;
-  if (!a.spec.empty()) opt = metrics_options(resolve_edit_spec(parse_edit_spec(a.spec), input));
+  if (!a.spec.empty()) {
+    const EditSpec spec = parse_edit_spec(a.spec);
+    // The spec must be about INPUT: the same file, or a copy with the same vertices and faces
+    // (an output folder's input/ copy); measuring another mesh's handles means nothing.
+    std::error_code ec;
+    if (!fs::equivalent(spec.mesh, a.input, ec)) {
+      const Mesh spec_mesh = read_mesh(spec.mesh);
+      DRAGD3D_CHECK(spec_mesh.num_vertices() == input.num_vertices() && spec_mesh.num_faces() == input.num_faces(),
+                    "--spec {}: its mesh {} has {} vertices and {} faces, but INPUT {} has {} and {}: the spec is "
+                    "for another mesh",
+                    a.spec, spec.mesh.string(), spec_mesh.num_vertices(), spec_mesh.num_faces(), a.input,
+                    input.num_vertices(), input.num_faces());
+      DRAGD3D_CHECK(spec_mesh.V == input.V && spec_mesh.F == input.F,
+                    "--spec {}: its mesh {} has the vertex and face counts of INPUT {} but other positions or "
+                    "faces: the spec is for another mesh",
+                    a.spec, spec.mesh.string(), a.input);
+    }
+    opt = metrics_options(resolve_edit_spec(spec, input), input);
+  }
   opt.self_intersections = !a.no_self_intersections;
   const EditMetrics m = compute_edit_metrics(input.V, input.F, result.V, result.F, opt);
   if (a.json) {

@@ -8,9 +8,10 @@
 
 namespace dragd3d::app {
 
-/// The metrics inputs of `resolved` (resolve_edit_spec against the input mesh): every handle as
-/// face + barycentric + absolute target (input frame), the region's faces (empty: all) and the
-/// rigid faces.
-MetricsOptions metrics_options(const ResolvedEdit& resolved);
+/// The metrics inputs of `resolved` (resolve_edit_spec against `input`): every handle as
+/// face + barycentric + absolute target (input frame), the region's faces as the edit moves them
+/// (the edge-connected parts of the region that hold a handle, extract_submesh as Edit does, so
+/// the count is `dragd3d edit`'s; empty: all) and the rigid faces.
+MetricsOptions metrics_options(const ResolvedEdit& resolved, const Mesh& input);
 
 }  // namespace dragd3d::app

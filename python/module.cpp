@@ -391,8 +391,7 @@ class PyEdit {
       options.quiet = true;
       options.info = [](const std::string& line) { log::info("{}", line); };  // to `logging` (model loading)
       py::gil_scoped_release release;
-      job_ = std::make_unique<EditJob>(std::move(es), options);
-      warn_about_mesh();
+      job_ = std::make_unique<EditJob>(std::move(es), options);  // logs its warnings (job/edit_warnings.h)
     });
   }
 
@@ -446,7 +445,9 @@ class PyEdit {
     });
   }
 
-  py::array_t<double> vertices() { return to_numpy(locked([&] { return job_->edit().vertices(); })); }
+  py::array_t<double> vertices() {
+    return to_numpy(locked([&] { return job_->output_vertices(job_->edit().vertices()); }));
+  }
   py::array_t<double> handle_positions() { return to_numpy(locked([&] { return job_->edit().handle_positions(); })); }
   py::dict evaluate() { return terms_dict(locked([&] { return edit_log_line(job_->edit().evaluate()); })); }
   py::dict summary() {
@@ -514,9 +515,8 @@ class PyEdit {
       for (const json& line : lines_) log += line.dump() + "\n";
       log += summary.dump() + "\n";
       const fs::path name = job_->mesh().source_path.filename();
-      write_mesh(job_->mesh(), out / "input" / name);
-      Mesh result = job_->mesh();
-      result.V = edit.vertices();
+      write_mesh(job_->input_mesh(), out / "input" / name);
+      const Mesh result = job_->output_mesh(edit.vertices());  // the file's mesh, normals recomputed
       write_mesh(result, out / name);
       write_text_atomic(out / "spec.resolved.json", spec.dump(1) + "\n");
       outputs.finish(edit, result, summary, spec, partial);
@@ -547,38 +547,6 @@ class PyEdit {
   }
 
  private:
-  // What the edit accepts but a user would want to know (docs/python.md "Warnings").
-  void warn_about_mesh() const {
-    const Mesh& mesh = job_->mesh();
-    const std::vector<int> loose = unreferenced_vertices(mesh.F, mesh.num_vertices());
-    if (!loose.empty() && !job_->spec().normalisation)
-      log::warn("mesh: {} vertices are in no face (V[{}] first); the normalisation (the bounding box of every vertex) "
-                "counts them, so they change the edit: drop them, or give normalisation=", loose.size(), loose[0]);
-    const std::vector<std::array<int, 2>> fins = non_manifold_edges(mesh.F);
-    if (!fins.empty())
-      log::warn("mesh: {} edges have three or more faces (the edge {}-{} first); the regulariser's neighbours and the "
-                "boundary are those of a manifold mesh there", fins.size(), fins[0][0], fins[0][1]);
-    const std::vector<SurfaceHandle>& handles = job_->resolved().settings.handles;
-    for (size_t k = 0; k < handles.size(); ++k)
-      for (size_t l = 0; l < k; ++l)
-        if (handles[k].face == handles[l].face && handles[k].barycentric == handles[l].barycentric &&
-            handles[k].target != handles[l].target)
-          log::warn("handles {} and {} are the same surface point with different targets: the edit pulls it to the "
-                    "mean of the two", l, k);
-    if (job_->spec().boundary != BoundaryMode::Hard) return;
-    const SubMesh& roi = job_->edit().roi();
-    for (size_t k = 0; k < handles.size(); ++k) {
-      bool fixed = true;  // every corner the handle's point depends on is a (fixed) boundary vertex
-      for (int c = 0; c < 3; ++c)
-        if (handles[k].barycentric[c] != 0)
-          fixed = fixed && std::binary_search(roi.boundary_vertices.begin(), roi.boundary_vertices.end(),
-                                              roi.vertex_from_full[mesh.F(handles[k].face, c)]);
-      if (fixed)
-        log::warn("boundary \"hard\": handle {} lies on the region's boundary, which stays where it is, so it cannot "
-                  "move towards its target; grow the region around it or use boundary \"soft\"", k);
-    }
-  }
-
   // `fn` as a call of the module (its threads, its messages) without the GIL, holding the lock.
   template <class Fn>
   auto locked(Fn&& fn) -> decltype(fn()) {
@@ -656,7 +624,7 @@ py::object metrics(py::handle rest, py::handle result, py::handle F, py::handle 
   if (!spec.is_none()) {
     const EditSpec es = load_spec(spec, py::dict());
     spec_name = es.spec_path.empty() ? es.name : es.spec_path.string();
-    opt = app::metrics_options(resolve_edit_spec(es, input));
+    opt = app::metrics_options(resolve_edit_spec(es, input), input);
   }
   opt.self_intersections = self_intersections;
   json j;

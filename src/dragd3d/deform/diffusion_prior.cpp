@@ -12,6 +12,7 @@
 
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/log.h"
+#include "dragd3d/diffusion/model_source.h"
 #include "dragd3d/diffusion/attention_backend.h"
 #include "dragd3d/diffusion/noise_schedule.h"
 #include "dragd3d/diffusion/pipeline.h"
@@ -176,7 +177,10 @@ DiffusionPrior::DiffusionPrior(const Mesh& mesh, const Normalisation& normalisat
   if (s.prompt.empty())
     log::warn("prompt is empty: the prior only sees \", front view\" etc.; give the object's name (e.g. \"an armchair\")");
 
-  StableDiffusionPipeline pipe = StableDiffusionPipeline::from_pretrained(s.model_dir);
+  const ModelOptions& mo = s.model_options;
+  StableDiffusionPipeline pipe = mo.model_config.empty() && mo.tokenizer.empty() && mo.prediction.empty()
+                                     ? StableDiffusionPipeline::from_pretrained(s.model_dir)
+                                     : StableDiffusionPipeline::from_source(ModelSource::open(s.model_dir.string(), mo));
   pipe.to(device, dtype);
   // The prompts are encoded once; the text encoder is freed with `pipe` (UNet and VAE handles share
   // their weights with it).

@@ -19,6 +19,7 @@
 #include "dragd3d/diffusion/guidance.h"
 #include "dragd3d/diffusion/noise_schedule.h"
 #include "dragd3d/diffusion/perp_neg.h"
+#include "dragd3d/diffusion/single_file.h"
 #include "dragd3d/diffusion/unet_2d_condition.h"
 #include "dragd3d/render/camera.h"
 #include "dragd3d/render/renderer.h"
@@ -29,6 +30,7 @@ struct Mesh;
 
 struct DiffusionPriorSettings {
   std::filesystem::path model_dir;  ///< a diffusers folder (diffusion/model_dir.h resolves ids) or a single-file checkpoint
+  ModelOptions model_options;       ///< what a single file lacks (--model-config, --tokenizer, --prediction)
   std::string prompt, negative_prompt;
   GuidanceOptions guidance;
   PerpNegOptions perp_neg;

@@ -267,7 +267,7 @@ const std::map<std::string, std::vector<std::string>>& edit_spec_key_sets() {
       {"",
        {"$schema", "description", "mesh", "prompt", "negative_prompt", "handles", "reference_view", "normalisation",
         "region", "rigid", "mode", "front_azimuth_deg", "weights", "reg_norm", "parameterisation", "regulariser", "fold_guard",
-        "boundary", "prior", "view_sampling", "texture", "model", "views", "resolution", "guidance_scale", "grad_scale", "t_range", "dtype",
+        "boundary", "prior", "view_sampling", "texture", "model", "model_config", "tokenizer", "prediction", "weld", "views", "resolution", "guidance_scale", "grad_scale", "t_range", "dtype",
         "vae_checkpointing", "render_backend", "rasterizer", "iterations", "target_schedule", "seed", "device", "learning_rate", "lr_decay", "optimiser",
         "preview_every",
         "frame_every", "output"}},
@@ -427,6 +427,35 @@ EditSpec parse_edit_spec_text(const std::string& text, const fs::path& base_dir,
   if (j.contains("texture")) s.texture = boolean("texture");
   if (j.contains("prior")) s.prior = r.string(j["prior"], "prior");
   if (j.contains("model")) s.model = r.string(j["model"], "model");
+  auto spec_path = [&](const char* key) {
+    const std::string v = r.string(j[key], key);
+    if (v.empty()) r.fail(key, " must not be empty");
+    return fs::path(v).is_absolute() ? fs::path(v) : (base_dir / v).lexically_normal();
+  };
+  if (j.contains("model_config")) s.model_config = spec_path("model_config");
+  if (j.contains("tokenizer")) s.tokenizer = spec_path("tokenizer");
+  if (j.contains("prediction")) {
+    s.prediction = r.string(j["prediction"], "prediction");
+    if (s.prediction != "epsilon" && s.prediction != "v" && s.prediction != "v_prediction")
+      r.fail("prediction", fmt::format(" = \"{}\": expected \"epsilon\" or \"v\"", s.prediction));
+  }
+  if (j.contains("weld")) {
+    const json& w = j["weld"];
+    if (w.is_boolean()) {
+      s.weld = w.get<bool>() ? "on" : "off";
+    } else if (w.is_string() && w.get<std::string>() == "auto") {
+      s.weld = "auto";
+    } else if (w.is_number()) {
+      s.weld = "on";
+      s.weld_tolerance = r.non_negative(w, "weld");
+      if (s.weld_tolerance >= 0.1)
+        r.fail("weld", fmt::format(" = {}: expected a tolerance relative to the bounding-box diagonal below 0.1 "
+                                   "(default {})", s.weld_tolerance, kDefaultWeldTolerance));
+    } else {
+      r.fail("weld", fmt::format(" must be \"auto\", true, false or a tolerance relative to the bounding-box "
+                                 "diagonal (true: {})", kDefaultWeldTolerance));
+    }
+  }
   auto count = [&](const char* key, int64_t lo, int64_t hi) {
     const int64_t k = r.integer(j[key], key);
     if (k < lo || k > hi) r.fail(key, fmt::format(" = {}: expected an integer in [{}, {}]", k, lo, hi));
@@ -745,6 +774,11 @@ json resolved_spec_json(const EditSpec& spec, const ResolvedEdit& res) {
   j["view_sampling"] = spec.fixed_views ? "fixed" : "random";
   j["texture"] = spec.texture;
   j["model"] = spec.model;
+  if (!spec.model_config.empty()) j["model_config"] = fs::absolute(spec.model_config).lexically_normal().string();
+  if (!spec.tokenizer.empty()) j["tokenizer"] = fs::absolute(spec.tokenizer).lexically_normal().string();
+  if (!spec.prediction.empty()) j["prediction"] = spec.prediction;
+  // What was applied ("auto" resolved by the job: job/edit_job.cpp overwrites it), so a rerun welds alike.
+  j["weld"] = spec.weld == "off" ? json(false) : spec.weld == "on" ? json(spec.weld_tolerance) : json("auto");
   j["views"] = spec.views;
   j["resolution"] = spec.resolution;
   j["guidance_scale"] = spec.guidance_scale;

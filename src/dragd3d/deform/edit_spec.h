@@ -72,6 +72,10 @@ struct TargetChange {
   std::vector<Eigen::Vector3d> targets;
 };
 
+/// The default weld tolerance, relative to the bounding-box diagonal: far below any edge of a real
+/// mesh, far above the rounding of coordinates a float32 exporter wrote (≈ 6e-8 relative).
+inline constexpr double kDefaultWeldTolerance = 1e-6;
+
 /// A parsed specification (defaults filled in, nothing resolved against the mesh yet).
 struct EditSpec {
   std::filesystem::path spec_path;  ///< the file (for messages); empty for in-memory text
@@ -96,6 +100,15 @@ struct EditSpec {
   double weight_prior = 1;    ///< weights.prior: scales the prior's gradient (0: geometry-only result)
   std::string prior = "dds";  ///< "dds", "sds" or "none"
   std::string model = "stabilityai/stable-diffusion-2-1-base";
+  /// What a single-file `model` does not hold (diffusion/single_file.h ModelOptions; `--model-config`,
+  /// `--tokenizer`, `--prediction`): paths resolved against the spec's folder, empty: none.
+  std::filesystem::path model_config, tokenizer;
+  std::string prediction;  ///< "" (the model's), "epsilon" or "v"
+  /// Welding coincident vertices before the edit (docs/mesh.md "Triangle soups"): "auto" (weld a
+  /// clear triangle soup, with a warning), "on" (weld), "off"; within weld_tolerance × the
+  /// bounding-box diagonal.
+  std::string weld = "auto";
+  double weld_tolerance = kDefaultWeldTolerance;
   // The diffusion prior (DESIGN §1.4–1.6).
   int views = 4;                   ///< random cameras per iteration
   bool fixed_views = false;        ///< view_sampling "fixed": the paper's four canonical views, elevation 0

@@ -584,8 +584,9 @@ std::unique_ptr<SingleFileCheckpoint::Impl> settle(std::unique_ptr<Store> store,
   if ((unet_cfg.empty() || vae_cfg.empty() || text_cfg.empty()) && !known)
     throw ModelLoadError(fmt::format(
         "{}: an SD {}.x-layout checkpoint of non-standard size (UNet widths [{}], text width {}, {} text blocks), whose "
-        "attention heads and GroupNorm groups the weights do not tell; pass --model-config DIR, a folder with the "
-        "diffusers config files (unet/config.json, vae/config.json, text_encoder/config.json)",
+        "attention heads and GroupNorm groups the weights do not tell; pass --model-config DIR (an edit "
+        "specification's \"model_config\"), a folder with the diffusers config files (unet/config.json, "
+        "vae/config.json, text_encoder/config.json)",
         origin, sd2 ? 2 : 1, fmt::join(d.channels, ", "), d.text_width, d.text_blocks));
 
   // Prediction type: --prediction, else the scheduler config, else the file's modelspec metadata,

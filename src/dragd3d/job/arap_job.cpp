@@ -7,6 +7,7 @@
 #include "dragd3d/core/atomic_file.h"
 #include "dragd3d/core/check.h"
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/mesh/normals.h"
 #include "dragd3d/mesh/topology.h"
 
 namespace dragd3d {
@@ -107,8 +108,7 @@ std::filesystem::path write_arap_outputs(const std::filesystem::path& out_dir, c
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
   DRAGD3D_CHECK_AS(IoError, !ec, "output = {}: cannot create the folder ({})", out_dir.string(), ec.message());
-  Mesh out_mesh = mesh;
-  out_mesh.V = result.vertices;
+  const Mesh out_mesh = with_positions(mesh, result.vertices);  // normals recomputed
   const std::filesystem::path path = out_dir / mesh.source_path.filename();
   write_mesh(out_mesh, path);
   write_text_atomic(out_dir / "spec.resolved.json", resolved_spec_json(spec, resolved).dump(1) + "\n");

@@ -13,8 +13,14 @@
 #include "dragd3d/core/error.h"
 #include "dragd3d/deform/diffusion_prior.h"
 #include "dragd3d/diffusion/model_dir.h"
+#include "dragd3d/core/log.h"
 #include "dragd3d/job/edit_outputs.h"
+#include "dragd3d/job/edit_warnings.h"
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/mesh/normals.h"
+#include "dragd3d/mesh/topology.h"
+#include "dragd3d/mesh/validate.h"
+#include "dragd3d/mesh/weld.h"
 #include "dragd3d/render/render_backend.h"
 
 namespace dragd3d {
@@ -89,6 +95,9 @@ std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mes
   } catch (const ModelLoadError& e) {
     throw ModelLoadError(fmt::format("{}: {}", spec.name, e.what()));
   }
+  ps.model_options.model_config = spec.model_config;
+  ps.model_options.tokenizer = spec.tokenizer;
+  ps.model_options.prediction = spec.prediction;
   ps.prompt = spec.prompt;
   ps.negative_prompt = spec.negative_prompt;
   ps.guidance.mode = parse_score_distillation(spec.prior);
@@ -203,15 +212,62 @@ EditJob::EditJob(EditSpec spec, EditJobOptions options)
   validate_edit_spec(spec_);
   if (options_.write_outputs) check_output_folder(spec_.output);
   mesh_ = read_mesh(spec_.mesh, options_.reference_check);
-  resolved_ = resolve_edit_spec(spec_, mesh_);
+  // Before any work: where the result goes, and what the mesh must be (finite; welded if it is
+  // a triangle soup; no duplicate faces).
+  const std::string file = spec_.mesh.string();
+  if (options_.write_outputs) check_mesh_writable(mesh_, spec_.output / mesh_.source_path.filename());
+  check_finite_coordinates(mesh_, file);
+  std::optional<double> weld_applied;
+  if (spec_.weld == "on" || (spec_.weld == "auto" && is_triangle_soup(mesh_.F))) {
+    const double diagonal = bounding_box_diagonal(mesh_.V);
+    int components_before = 0, components_after = 0;
+    connected_components(mesh_.F, &components_before);
+    WeldResult w = weld_vertices(mesh_.V, mesh_.F, spec_.weld_tolerance * diagonal);
+    if (w.merged > 0) {
+      for (Eigen::Index f = 0; f < w.F.rows(); ++f)
+        DRAGD3D_CHECK(w.F(f, 0) != w.F(f, 1) && w.F(f, 1) != w.F(f, 2) && w.F(f, 0) != w.F(f, 2),
+                      "{}: welding within {} of the bounding-box diagonal collapses face {} (vertices {} {} {}); give a "
+                      "smaller tolerance (--weld EPS) or --no-weld",
+                      file, spec_.weld_tolerance, f, mesh_.F(f, 0), mesh_.F(f, 1), mesh_.F(f, 2));
+      connected_components(w.F, &components_after);
+      const std::string what = fmt::format(
+          "{}: welded {} coincident vertices (within {} of the bounding-box diagonal): {} connected components "
+          "become {}; the result keeps the file's vertices and faces, each welded vertex moving with the one it "
+          "joins",
+          file, w.merged, spec_.weld_tolerance, components_before, components_after);
+      if (spec_.weld == "auto")
+        log::warn("{} (a triangle soup: most faces share no edge; weld: false / --no-weld edits it as it is)", what);
+      else
+        log::info("{}", what);
+      input_ = mesh_;
+      mesh_.F = std::move(w.F);
+      representative_ = std::move(w.representative);
+      welded_ = true;
+    }
+    weld_applied = spec_.weld_tolerance;
+  }
+  for (const std::string& w : check_mesh_editable(mesh_, file)) log::warn("{}", w);
+  resolved_ = resolve_edit_spec(spec_, input_mesh());
   resolved_json_ = resolved_spec_json(spec_, resolved_);
+  // The weld as applied, so that a rerun from spec.resolved.json welds (or not) alike.
+  resolved_json_["weld"] = weld_applied ? json(*weld_applied) : json(false);
   EditSettings settings = resolved_.settings;
   if (spec_.prior != "none") {
     prior_ = make_prior(spec_, mesh_, settings.normalisation, options_);
     settings.prior = prior_->term();
   }
   edit_ = std::make_unique<Edit>(mesh_.V, mesh_.F, settings);
+  for (const std::string& w : edit_warnings(mesh_, input_mesh(), spec_, resolved_, *edit_)) log::warn("{}", w);
 }
+
+Eigen::MatrixXd EditJob::output_vertices(const Eigen::MatrixXd& V) const {
+  if (!welded_) return V;
+  Eigen::MatrixXd out = V;
+  for (Eigen::Index i = 0; i < out.rows(); ++i) out.row(i) = V.row(representative_[i]);
+  return out;
+}
+
+Mesh EditJob::output_mesh(const Eigen::MatrixXd& V) const { return with_positions(input_mesh(), output_vertices(V)); }
 
 EditJob::~EditJob() = default;
 
@@ -261,15 +317,14 @@ EditJobResult EditJob::run(const EditJobHooks& hooks) {
   result.iterations_done = edit.iteration();
   const json summary = summary_line(edit, result.final_terms, result.flipped_faces, result.partial);
   result.summary = summary;
-  result.vertices = edit.vertices();
+  result.vertices = output_vertices(edit.vertices());
   if (!write) return result;
 
   log << summary.dump() << '\n';
   log.flush();
   DRAGD3D_CHECK_AS(IoError, log.good(), "{}: write failed (disk full?)", log_path.string());
   log.close();
-  Mesh out_mesh = mesh_;
-  out_mesh.V = result.vertices;
+  const Mesh out_mesh = with_positions(input_mesh(), result.vertices);  // normals recomputed
   write_mesh(out_mesh, spec_.output / mesh_.source_path.filename());
   write_text_atomic(spec_.output / "spec.resolved.json", resolved_json_.dump(1) + "\n");
   outputs->finish(edit, out_mesh, summary, resolved_json_, result.partial);

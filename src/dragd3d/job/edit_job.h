@@ -104,7 +104,16 @@ class EditJob {
   nlohmann::json summary(bool partial);
 
   const EditSpec& spec() const { return spec_; }
+  /// The mesh the edit works on: the file's, with its faces on the weld's representatives when
+  /// it was welded (the same vertices, the welded-away ones in no face).
   const Mesh& mesh() const { return mesh_; }
+  /// The mesh as the file holds it.
+  const Mesh& input_mesh() const { return welded_ ? input_ : mesh_; }
+  /// Vertices of mesh() (#V×3, e.g. Edit::vertices()) as the file's: each welded-away vertex at
+  /// its representative's position. Without a weld, `V` itself.
+  Eigen::MatrixXd output_vertices(const Eigen::MatrixXd& V) const;
+  /// The file's mesh at output_vertices(V), its normals recomputed (mesh/normals.h): what is written.
+  Mesh output_mesh(const Eigen::MatrixXd& V) const;
   const ResolvedEdit& resolved() const { return resolved_; }
   const nlohmann::json& resolved_json() const { return resolved_json_; }
   Edit& edit() { return *edit_; }
@@ -115,6 +124,9 @@ class EditJob {
   EditSpec spec_;
   EditJobOptions options_;
   Mesh mesh_;
+  Mesh input_;                     ///< the file's mesh when welded (mesh_ holds the welded faces)
+  bool welded_ = false;
+  Eigen::VectorXi representative_; ///< the weld's (mesh/weld.h), when welded
   ResolvedEdit resolved_;
   nlohmann::json resolved_json_;
   std::unique_ptr<DiffusionPrior> prior_;

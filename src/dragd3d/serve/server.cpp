@@ -18,6 +18,7 @@
 #include "dragd3d/job/edit_job.h"
 #include "dragd3d/job/report.h"
 #include "dragd3d/mesh/mesh_io.h"
+#include "dragd3d/mesh/normals.h"
 #include "dragd3d/serve/auth.h"
 #include "dragd3d/serve/file_access.h"
 #include "dragd3d/diffusion/model_dir.h"
@@ -588,8 +589,9 @@ struct EditorServer::Impl {
       note = "saved by dragd3d serve from an ARAP run: `dragd3d arap` on this file reproduces the saved mesh";
     }
     spec["description"] = note;
-    Mesh out = job->mesh();
-    out.V = job->vertices();
+    // The file's mesh (a welded soup's own faces), its normals recomputed.
+    const EditJob* edit_job = job->edit_job();
+    Mesh out = edit_job ? edit_job->output_mesh(job->vertices()) : with_positions(job->mesh(), job->vertices());
     const SavedFiles saved = save_result(std::move(out), dir, stem, input.extension().string(),
                                          spec.dump(1, ' ', false, json::error_handler_t::replace) + "\n");
     send_json(res, json{{"mesh", files.relative(saved.mesh)}, {"spec", files.relative(saved.spec)}, {"note", note}}, 201);

@@ -35,6 +35,8 @@ fs::path cached_model(const std::string& model) {
 void confine(const FileAccess& files, const fs::path& base, json& j) {
   if (!j.is_object()) return;
   if (j.contains("mesh") && j["mesh"].is_string()) files.require(j["mesh"].get<std::string>(), base, "mesh");
+  for (const char* key : {"model_config", "tokenizer"})  // a single file's companions, confined like the model
+    if (j.contains(key) && j[key].is_string()) j[key] = files.require(j[key].get<std::string>(), base, key).string();
   if (j.contains("model") && j["model"].is_string()) {
     const std::string model = j["model"];
     const fs::path p = files.require(model, base, "model");
