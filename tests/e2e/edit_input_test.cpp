@@ -29,6 +29,15 @@ using test::read_text;
 
 test::CommandResult run(const std::string& args) { return test::run_command(quote(test::dragd3d_binary()) + " " + args); }
 
+// `dragd3d ARGS REDIRECTIONS` in a subshell, so that its redirections apply before run_command's 2>&1
+// (built by appending: GCC 12 warns falsely, -Wrestrict, on "(" + std::string).
+test::CommandResult run_redirected(const std::string& args, const std::string& redirections) {
+  std::string line = "(";
+  line += quote(test::dragd3d_binary());
+  line += " " + args + " " + redirections + ")";
+  return test::run_command(line);
+}
+
 void write(const fs::path& p, const std::string& s) { std::ofstream(p, std::ios::binary) << s; }
 
 int lines(const std::string& s) { return static_cast<int>(std::count(s.begin(), s.end(), '\n')); }
@@ -178,7 +187,9 @@ TEST_F(EditInput, ATriangleSoupIsWeldedWithAWarningAndKeepsTheFilesVertices) {
   // Coincident vertices stay coincident (the soup stays closed) and the centre's six copies moved.
   for (int i = 0; i < 24; ++i)
     for (int j = 0; j < i; ++j)
-      if ((in.V.row(i) - in.V.row(j)).norm() < 1e-12) EXPECT_EQ(out.V.row(i), out.V.row(j)) << i << " " << j;
+      if ((in.V.row(i) - in.V.row(j)).norm() < 1e-12) {
+        EXPECT_EQ(out.V.row(i), out.V.row(j)) << i << " " << j;
+      }
   int moved_centre = 0;
   for (int i = 0; i < 24; ++i)
     if ((in.V.row(i) - Eigen::RowVector3d(0.5, 0.5, 0)).norm() < 1e-12) moved_centre += out.V(i, 2) > 0.1;
@@ -203,6 +214,15 @@ TEST_F(EditInput, ATriangleSoupIsWeldedWithAWarningAndKeepsTheFilesVertices) {
   EXPECT_EQ(json::parse(read_text(dir_ / "weld" / "spec.resolved.json"))["weld"], 1e-4);
   const Mesh t = read_mesh(dir_ / "weld" / "two.off");
   EXPECT_EQ(t.V.row(1), t.V.row(4));  // welded across the seam: they moved together
+  // A vertex welded onto one only within the tolerance keeps its own offset from it: a triangle
+  // beside the grid whose vertex 9 is 1e-7 from the grid's corner 8 (welded at 1e-4).
+  write(dir_ / "near.off", grid_off("0", "1 1.0000001 0\n1.5 1 0\n1.5 1.5 0\n", "3 9 10 11\n", 3, 1));
+  const fs::path s3 = spec("near.off", R"(, "region": {"faces": [0, 1, 2, 3, 4, 5, 6, 7]})", R"([{"vertex": 4, "offset": [0, 0, 0.1]}])", 100);
+  const auto nr = edit(quote(s3) + " --out " + quote(dir_ / "near") + " -q --weld 1e-4");
+  ASSERT_EQ(nr.exit_code, 0) << nr.out;
+  const Mesh near_in = read_mesh(dir_ / "near.off"), near = read_mesh(dir_ / "near" / "near.off");
+  EXPECT_GT(near.V(4, 2), 0.01);  // the handle moved
+  EXPECT_LT((near.V.row(9) - near.V.row(8) - (near_in.V.row(9) - near_in.V.row(8))).norm(), 1e-15);
   const auto bad = edit(quote(s2) + " --out " + quote(dir_ / "bad") + " --weld 0.5");
   EXPECT_EQ(bad.exit_code, 1) << bad.out;
   EXPECT_NE(bad.out.find("weld = 0.5: expected a tolerance"), std::string::npos) << bad.out;
@@ -295,6 +315,12 @@ TEST_F(EditInput, WarningsNameTheHandlesAndFacesConcerned) {
                       " --out " + quote(dir_ / "p") + " -q");
   ASSERT_EQ(p.exit_code, 0) << p.out;
   EXPECT_EQ(p.out.find("separate part"), std::string::npos) << p.out;
+  // A part that touches the rest at a vertex is held there: no such warning.
+  write(dir_ / "touch.off", grid_off("0", "1.5 1 0\n1.5 1.5 0\n", "3 8 9 10\n", 2, 1));
+  const auto t = edit(quote(spec("touch.off", "", R"([{"vertex": 10, "offset": [0, 0, 0.5]}])")) + " --out " +
+                      quote(dir_ / "t") + " -q");
+  ASSERT_EQ(t.exit_code, 0) << t.out;
+  EXPECT_EQ(t.out.find("separate part"), std::string::npos) << t.out;
   // The grid's part with a region that ends on it: no such warning either.
   const auto g = edit(quote(spec("two.off", R"(, "region": {"faces": [0, 1, 2, 3]})")) + " --out " + quote(dir_ / "g") + " -q");
   ASSERT_EQ(g.exit_code, 0) << g.out;
@@ -320,8 +346,9 @@ TEST_F(EditInput, MetricsRefusesASpecForAnotherMeshAndCountsTheRegionAsEditDoes)
   std::smatch m;
   ASSERT_TRUE(std::regex_search(e.out, m, std::regex("region (\\d+) faces"))) << e.out;
   EXPECT_EQ(m[1], "8");
-  const auto mj = test::run_command("(" + quote(test::dragd3d_binary()) + " metrics " + quote(dir_ / "two.off") + " " +
-                                    quote(dir_ / "out" / "two.off") + " --spec " + quote(s) + " --json 2>/dev/null)");
+  const auto mj = run_redirected("metrics " + quote(dir_ / "two.off") + " " + quote(dir_ / "out" / "two.off") +
+                                     " --spec " + quote(s) + " --json",
+                                 "2>/dev/null");
   ASSERT_EQ(mj.exit_code, 0) << mj.out;
   EXPECT_EQ(json::parse(mj.out)["region_faces"], 8) << mj.out;
 
@@ -384,13 +411,13 @@ TEST(CliPolish, InfoJsonOnAnUnreadableFilePrintsAJsonError) {
   const auto dir = test::temp_dir("info-json-error");
   write(dir / "broken.off", "OFF\n4 4 0\n0 0 0\n");
   for (const fs::path& p : {dir / "broken.off", dir / "missing.obj"}) {
-    const auto out = test::run_command("(" + quote(test::dragd3d_binary()) + " info --json " + quote(p) + " 2>/dev/null)");
+    const auto out = run_redirected("info --json " + quote(p), "2>/dev/null");
     EXPECT_EQ(out.exit_code, 1) << out.out;
     const json j = json::parse(out.out);  // stdout is one JSON object
     EXPECT_EQ(j["file"], p.string());
     EXPECT_EQ(j["readable"], false);
     EXPECT_NE(j["error"].get<std::string>().find(p.filename().string()), std::string::npos) << j.dump();
-    const auto both = test::run_command("(" + quote(test::dragd3d_binary()) + " info --json " + quote(p) + " 2>&1 >/dev/null)");
+    const auto both = run_redirected("info --json " + quote(p), "2>&1 >/dev/null");
     EXPECT_EQ(both.out.rfind("dragd3d: error: ", 0), 0u) << both.out;  // and the usual line on stderr
   }
 }

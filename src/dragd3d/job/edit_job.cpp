@@ -262,8 +262,16 @@ EditJob::EditJob(EditSpec spec, EditJobOptions options)
 
 Eigen::MatrixXd EditJob::output_vertices(const Eigen::MatrixXd& V) const {
   if (!welded_) return V;
+  // A vertex welded onto an exact copy takes its position (the copies stay bit-for-bit coincident);
+  // one welded within the tolerance takes its displacement, so a vertex outside the region keeps
+  // its own position exactly.
   Eigen::MatrixXd out = V;
-  for (Eigen::Index i = 0; i < out.rows(); ++i) out.row(i) = V.row(representative_[i]);
+  const Eigen::MatrixXd& rest = mesh_.V;
+  for (Eigen::Index i = 0; i < out.rows(); ++i) {
+    const int r = representative_[i];
+    if (r == i) continue;
+    out.row(i) = rest.row(i) == rest.row(r) ? V.row(r) : Eigen::RowVector3d(rest.row(i) + (V.row(r) - rest.row(r)));
+  }
   return out;
 }
 

@@ -110,7 +110,8 @@ class EditJob {
   /// The mesh as the file holds it.
   const Mesh& input_mesh() const { return welded_ ? input_ : mesh_; }
   /// Vertices of mesh() (#V×3, e.g. Edit::vertices()) as the file's: each welded-away vertex at
-  /// its representative's position. Without a weld, `V` itself.
+  /// its representative's position (moved by its displacement where it was only within the
+  /// tolerance of it). Without a weld, `V` itself.
   Eigen::MatrixXd output_vertices(const Eigen::MatrixXd& V) const;
   /// The file's mesh at output_vertices(V), its normals recomputed (mesh/normals.h): what is written.
   Mesh output_mesh(const Eigen::MatrixXd& V) const;

@@ -64,8 +64,8 @@ std::vector<std::string> edit_warnings(const Mesh& mesh, const Mesh& input, cons
                                 k));
     }
 
-  // A part of its own wholly inside the region: no boundary holds it, so (without a pin) its
-  // translation is free and the handles carry it off the rest of the mesh.
+  // A part of its own wholly inside the region, touching the rest nowhere: no boundary holds it,
+  // so (without a pin) its translation is free and the handles carry it off the rest of the mesh.
   int ncomp = 0;
   const Eigen::VectorXi comp = connected_components(mesh.F, &ncomp);
   if (ncomp > 1) {
@@ -73,11 +73,18 @@ std::vector<std::string> edit_warnings(const Mesh& mesh, const Mesh& input, cons
     std::vector<int> faces(static_cast<size_t>(ncomp), 0), in_roi(static_cast<size_t>(ncomp), 0),
         first_face(static_cast<size_t>(ncomp), -1);
     std::vector<char> pinned(static_cast<size_t>(ncomp), 0), warned(static_cast<size_t>(ncomp), 0);
+    std::vector<char> on_boundary(static_cast<size_t>(roi.V.rows()), 0);
+    for (int v : roi.boundary_vertices) on_boundary[static_cast<size_t>(v)] = 1;
     for (Eigen::Index f = 0; f < comp.size(); ++f) {
       const auto c = static_cast<size_t>(comp[f]);
       ++faces[c];
       in_roi[c] += roi.face_from_full[f] >= 0;
       if (first_face[c] < 0) first_face[c] = static_cast<int>(f);
+      // A part that meets the rest at a vertex shares it with a face outside: the ROI's boundary holds it.
+      for (int k = 0; k < 3; ++k) {
+        const int v = roi.vertex_from_full[mesh.F(f, k)];
+        if (v >= 0 && on_boundary[static_cast<size_t>(v)]) pinned[c] = 1;
+      }
     }
     for (const SurfaceHandle& h : handles)  // Edit's pin rule (kPinTolerance = 1e-9 of the diagonal)
       if ((h.target - rest_point(mesh, h)).norm() <= 1e-9 * diagonal) pinned[static_cast<size_t>(comp[h.face])] = 1;

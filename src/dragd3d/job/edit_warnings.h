@@ -19,7 +19,8 @@ namespace dragd3d {
 /// - a rigidity mask none of whose faces is in the region (it has no effect);
 /// - `boundary: hard` with a handle whose corners are all fixed boundary vertices;
 /// - a handle on a connected component of a multi-component mesh that lies wholly inside the
-///   region with no pin on it: that part has no boundary, so it moves as a whole with its
+///   region, with no pin on it and no vertex shared with a face outside the region (a part that
+///   touches the rest at a vertex is held there): that part has no boundary, so it moves as a whole with its
 ///   handles and can come off the rest (a leg modelled as its own closed part); the warning names
 ///   the component and says what to do (pin it, weld it, or narrow the region).
 /// `mesh` is the mesh the edit works on, `input` the file's (they differ when welded).
