@@ -244,7 +244,7 @@ TEST(ObjIo, BrokenFilesGiveOneLineErrorsNamingTheFile) {
   const fs::path dir = test::temp_dir("obj-broken");
   const std::vector<std::pair<std::string, std::string>> cases = {
       {"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", "refers to vertex 4"},
-      {"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n", "zero value"},
+      {"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 0\n", "case1.obj:4: face corner 3 ('0') has a vertex index 0"},  // not tinyobjloader's "zero value"
       {"v 0 0 0\nv 1 0\n", "vertex 1 has 2 coordinates"},
       {"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n", "face has 2 corners"},
       {"v 0 0 x\n", "'x' is not a number"},
