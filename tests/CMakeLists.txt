@@ -112,6 +112,10 @@ add_test(NAME batch.slurm_harness COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slur
 add_test(NAME batch.slurm COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slurm_batch_test.sh $<TARGET_FILE:dragd3d> ${DRAGD3D_DATA_DIR})
 set_tests_properties(batch.slurm_harness batch.slurm PROPERTIES LABELS "batch;slurm" SKIP_RETURN_CODE 77 TIMEOUT 600)
 
+# scripts/test.sh runs every phase even when one fails, then exits non-zero (stub cmake/ctest).
+add_test(NAME scripts.test_sh COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_sh_test.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(scripts.test_sh PROPERTIES LABELS scripts TIMEOUT 60)
+
 # The Python module's pytest files (label python; skipped at configure time without the module).
 add_subdirectory(python)
 

@@ -2,18 +2,26 @@
 // busy makes the count drop to the cores left free, and its end gives them back; the dragd3d
 // executable does it on its own and says so, and log.jsonl records the count of each iteration.
 // A geometry-only result does not depend on the count (the prior's does: docs/edit.md).
-// These tests measure the machine, so CTest runs them alone (RUN_SERIAL, tests/CMakeLists.txt).
+// These tests measure the machine, so CTest runs them alone (RUN_SERIAL, tests/CMakeLists.txt);
+// one that needs a quiet machine measures the other processes' load first and skips, saying so,
+// when they keep a core busy (the suite passes while another process keeps a core busy).
 #include <gtest/gtest.h>
 #include <sched.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <time.h>
+
 #include <chrono>
+#include <cstdio>
 #include <fstream>
 #include <iterator>
 #include <string>
 #include <thread>
+#include <vector>
+#include <algorithm>
+#include <cstdlib>
 
 #include "dragd3d/core/threads.h"
 #include "support/fixtures.h"
@@ -44,6 +52,37 @@ struct BusyChild {
   ~BusyChild() { stop(); }
 };
 
+/// The cores of this process's affinity mask that other processes kept busy during `seconds`
+/// (/proc/stat's busy time minus this process's own CPU time, as adapt_threads measures it).
+double cores_busy_with_other_processes(double seconds) {
+  cpu_set_t mask;
+  CPU_ZERO(&mask);
+  std::vector<int> cpus;
+  if (sched_getaffinity(0, sizeof mask, &mask) == 0)
+    for (int c = 0; c < CPU_SETSIZE; ++c)
+      if (CPU_ISSET(c, &mask)) cpus.push_back(c);
+  const double tck = static_cast<double>(sysconf(_SC_CLK_TCK));
+  auto sample = [&](double& own) {
+    std::ifstream in("/proc/stat");
+    const std::string text((std::istreambuf_iterator<char>(in)), {});
+    timespec ts{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    own = (static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec)) * tck;
+    return parse_proc_stat(text, cpus);
+  };
+  double own0 = 0, own1 = 0;
+  const CpuTicks a = sample(own0);
+  std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+  const CpuTicks b = sample(own1);
+  const double total = b.total - a.total;
+  if (total <= 0) return 0;
+  return std::clamp((b.busy - a.busy - (own1 - own0)) / total, 0.0, 1.0) * static_cast<double>(cpus.size());
+}
+
+/// The load above which adapt_threads gives a thread up (threads_for_free_cores: a core counts
+/// from 0.6 free), less a margin.
+constexpr double kQuietLoad = 0.3;
+
 int g_count = 0;
 int get_count() { return g_count; }
 void set_count(int n) { g_count = n; }
@@ -64,6 +103,10 @@ TEST(AdaptiveThreadsUnderLoad, ABusyCoreIsGivenUpAndTakenBack) {
   if (n < 2) GTEST_SKIP() << "needs two CPUs or more in the affinity mask, has " << n;
   ::unsetenv("DRAGD3D_THREADS");
   ::unsetenv("DRAGD3D_ADAPTIVE_THREADS");
+  // It needs a quiet machine: measured first, as adapt_threads measures it.
+  if (const double others = cores_busy_with_other_processes(1.0); others > kQuietLoad)
+    GTEST_SKIP() << "the machine is busy: other processes kept " << others << " of " << n
+                 << " cores busy during 1 s (this test needs them below " << kQuietLoad << ")";
   // A quiet machine keeps the count. Another process's burst (a test's teardown, the VM's steal
   // time) may drop it for a moment, and rightly so; a drop in each of three windows is a fault.
   int drops = 0;
@@ -73,6 +116,10 @@ TEST(AdaptiveThreadsUnderLoad, ABusyCoreIsGivenUpAndTakenBack) {
     if (wait_for_count(n - 1, 0.5)) ++drops;
     disable_adaptive_threads();
   }
+  if (drops == 3)
+    if (const double others = cores_busy_with_other_processes(1.0); others > kQuietLoad)
+      GTEST_SKIP() << "the machine became busy: other processes kept " << others << " of " << n
+                   << " cores busy (the count rightly dropped in each of 3 windows of 0.5 s)";
   EXPECT_LT(drops, 3) << "the count dropped on a quiet machine, in each of 3 windows of 0.5 s";
   g_count = n;
   ASSERT_TRUE(enable_adaptive_threads(get_count, set_count));
@@ -80,7 +127,15 @@ TEST(AdaptiveThreadsUnderLoad, ABusyCoreIsGivenUpAndTakenBack) {
     BusyChild busy;
     EXPECT_TRUE(wait_for_count(n - 1, 2.0)) << "one busy core, " << n << " CPUs: count " << g_count;
     busy.stop();
-    EXPECT_TRUE(wait_for_count(n, 2.0)) << "the busy process ended: count " << g_count;
+    if (!wait_for_count(n, 2.0)) {
+      const double others = cores_busy_with_other_processes(1.0);
+      if (others > kQuietLoad) {
+        disable_adaptive_threads();
+        GTEST_SKIP() << "the machine became busy after the busy child ended: other processes kept " << others
+                     << " of " << n << " cores busy (count " << g_count << ")";
+      }
+      ADD_FAILURE() << "the busy process ended: count " << g_count;
+    }
   }
   disable_adaptive_threads();
 }
@@ -100,14 +155,14 @@ TEST(AdaptiveThreadsUnderLoad, TheEditDropsAThreadAndLogsIt) {
   std::ifstream log(dir / "log.jsonl");
   std::string line, last;
   int fewer = 0;
+  // Fewer than n, not n - 1: another process keeping a core busy as well rightly takes one more.
   while (std::getline(log, line)) {
     if (line.find("\"final\"") != std::string::npos) break;
-    if (line.find("\"threads\":" + std::to_string(n - 1) + ",") != std::string::npos ||
-        line.find("\"threads\":" + std::to_string(n - 1) + "}") != std::string::npos)
-      ++fewer;
+    const size_t at = line.find("\"threads\":");
+    if (at != std::string::npos && std::atoi(line.c_str() + at + 10) < n) ++fewer;
     last = line;
   }
-  EXPECT_GT(fewer, 1000) << "of 2000 iterations ran with " << n - 1 << " threads; last: " << last;
+  EXPECT_GT(fewer, 1000) << "of 2000 iterations ran with fewer than " << n << " threads; last: " << last;
 }
 
 TEST(AdaptiveThreadsUnderLoad, GeometryOnlyResultIsTheSameOnOneAndTwoThreads) {
