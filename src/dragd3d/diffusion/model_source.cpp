@@ -21,6 +21,10 @@ ModelSource ModelSource::open(const std::string& model, const ModelOptions& opti
     return s;
   }
   s.path_ = resolve_model_dir(model);
+  if (fs::is_regular_file(s.path_, ec)) {  // a cached repository of single files (model_dir.h)
+    s.single_ = SingleFileCheckpoint::open(s.path_, options);
+    return s;
+  }
   if (!options.model_config.empty())
     throw InvalidInput(fmt::format("--model-config {}: only for a single-file checkpoint; {} is a diffusers folder, "
                                    "which has its own config files",
