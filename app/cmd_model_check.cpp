@@ -22,8 +22,8 @@ Registrar reg(60, [](CLI::App& parent) {
   };
   auto args = std::make_shared<Args>();
   CLI::App* sub = parent.add_subcommand(
-      "model-check", "Compare the diffusion components with a golden case file (max|Δ|/max|golden| per output; "
-                     "exit 3 above tolerance)");
+      "model-check", "Compare the diffusion components with a golden case file (max|Δ|/max|golden| per output, "
+                     "held to a tolerance scaled by the magnitudes that produced it; exit 3 above tolerance)");
   sub->add_option("--model", args->model,
                   "Diffusers model folder (or Hugging Face id in the local cache), or single-file checkpoint, the "
                   "case was made with; for tokenizer cases a tokenizer folder")
@@ -33,9 +33,11 @@ Registrar reg(60, [](CLI::App& parent) {
   return std::make_pair(sub, Action([args]() {
     const auto results = check_case(ModelSource::open(args->model, args->options), args->case_file);
     int failed = 0;
-    std::printf("%-40s %12s %10s\n", "output", "rel_error", "tolerance");
+    // scale: the largest term that produced the output over the output (docs/diffusion.md).
+    std::printf("%-40s %12s %10s %8s\n", "output", "rel_error", "tolerance", "scale");
     for (const auto& r : results) {
-      std::printf("%-40s %12.3e %10.1e  %s\n", r.name.c_str(), r.rel_error, r.tolerance, r.passed() ? "ok" : "FAIL");
+      std::printf("%-40s %12.3e %10.2e %8.3g  %s\n", r.name.c_str(), r.rel_error, r.tolerance, r.scale,
+                  r.passed() ? "ok" : "FAIL");
       if (!r.passed()) ++failed;
     }
     std::fflush(stdout);

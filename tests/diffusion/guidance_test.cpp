@@ -45,6 +45,44 @@ TEST(GuidanceGolden, SdsStepBothWeightSetsDdsAndSdsBothGradScales) {
   for (const char* k : {"wA.grad_sds.gs1", "wB.grad_sds.gs1", "text_embeddings"}) std::printf("%s: %.2e\n", k, by_name[k]);
 }
 
+// Issue 38 row 12: the guidance sum ε_u + s·Σ w·δ with s = 100 cancels to a result far smaller
+// than its terms (the issue's case: max UNet output 3.16, max result 0.74), so float32 rounding of
+// the UNet outputs alone leaves the result off by more than a fixed 1e-5 of it; the tolerance
+// scaled by the largest term accepts that, and still fails a real error (one UNet output off by
+// 1e-3 of the largest).
+TEST(ModelCheckTolerance, TheGuidanceSumIsHeldToItsLargestTerm) {
+  torch::manual_seed(0);
+  const int64_t B = 2, K = 3;
+  const double s = 100;
+  // ε_0 = ε_u + (r − ε_u)/s, so ε̂ = ε_u + s·δ_0 = r: UNet outputs up to 3.16, a result up to 0.74.
+  at::Tensor eps_u = torch::randn({B, 4, 8, 8}, torch::kFloat64);
+  eps_u = eps_u * (3.16 / eps_u.abs().max().item<double>());
+  at::Tensor r = torch::randn({B, 4, 8, 8}, torch::kFloat64);
+  r = r * (0.74 / r.abs().max().item<double>());
+  const at::Tensor eps_0 = eps_u + (r - eps_u) / s;
+  const at::Tensor out = torch::cat({eps_u, eps_0, eps_u, eps_u});  // [(1 + K)·B, ...]
+  const at::Tensor weights = torch::tensor({1.0, 1.0, 0.0, 0.0, 0.0, 0.0}, torch::kFloat64);
+  const at::Tensor golden = guided_noise_prediction(out, weights, s);  // float64
+  ASSERT_NEAR(golden.abs().max().item<double>(), 0.74, 1e-9);
+  // The same in float32 from the outputs rounded to float32: what an exact port in float32 gives.
+  const at::Tensor actual = guided_noise_prediction(out.to(torch::kFloat32), weights.to(torch::kFloat32), s);
+  const double terms = guidance_sum_terms(out, weights, s);
+  EXPECT_NEAR(terms, 316, 1e-6);
+  const CheckResult fixed{"noise_pred", relative_error(actual, golden), 1e-5};
+  const CheckResult scaled = compare_output("noise_pred", actual, golden, 1e-5, terms);
+  EXPECT_FALSE(fixed.passed()) << "the sum must cancel for this test: " << fixed.rel_error;
+  EXPECT_TRUE(scaled.passed()) << scaled.rel_error << " > " << scaled.tolerance << " (scale " << scaled.scale << ")";
+  EXPECT_NEAR(scaled.scale, 316 / 0.74, 1e-6);
+  // A real error: one UNet output off by 1e-3 of the largest.
+  at::Tensor wrong = out.clone();
+  wrong[B][0][3][3] += 1e-3 * 3.16;
+  const CheckResult bad = compare_output("noise_pred", guided_noise_prediction(wrong.to(torch::kFloat32), weights, s),
+                                         golden, 1e-5, terms);
+  EXPECT_FALSE(bad.passed()) << bad.rel_error << " <= " << bad.tolerance;
+  // A network's own output (no terms) keeps the plain tolerance.
+  EXPECT_EQ(compare_output("x", actual, golden).tolerance, 1e-5);
+}
+
 TEST(GuidanceGolden, UnetBatchLeavesOutExactlyTheSkippedNegatives) {
   DRAGD3D_REQUIRE_DATA(test::golden_sd_dir(), "golden SD data");
   SafeTensorsFile c(sds_case());

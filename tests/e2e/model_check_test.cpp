@@ -101,6 +101,36 @@ TEST(ModelCheckCli, MissingConfigJson) {
   EXPECT_NE(r.out.find((model / "text_encoder/config.json").string()), std::string::npos) << r.out;
 }
 
+// Issue 38 row 12: the scaled tolerances still catch a real error: one UNet weight moved by a tenth
+// of its tensor's largest weight fails the sds_step and unet cases (exit 3) that the untouched model
+// passes.
+TEST(ModelCheckCli, OnePerturbedUNetWeightFailsTheGoldenCases) {
+  DRAGD3D_REQUIRE_DATA(golden(), "golden/sd");
+  for (const char* c : {"cases/sds_step_tiny-sd2.safetensors", "cases/unet_tiny-sd2.safetensors"}) {
+    const auto r = model_check(golden() / "models/tiny-sd2", golden() / c);
+    EXPECT_EQ(r.exit_code, 0) << c << ": " << r.out;
+  }
+  auto model = copy_model("tiny-sd2", "mc-perturbed");
+  const auto w = model / "unet/diffusion_pytorch_model.safetensors";
+  const std::string key = "conv_in.weight";
+  std::vector<std::pair<std::string, at::Tensor>> tensors;
+  {
+    SafeTensorsFile f(w);
+    for (const auto& k : f.keys()) {
+      at::Tensor t = f.tensor(k).clone();
+      if (k == key) t.view({-1}).narrow(0, 0, 1).add_(0.1 * t.abs().max().item<double>());  // one weight
+      tensors.emplace_back(k, t);
+    }
+  }
+  fs::remove(w);
+  write_safetensors(w, tensors);
+  for (const char* c : {"cases/sds_step_tiny-sd2.safetensors", "cases/unet_tiny-sd2.safetensors"}) {
+    const auto r = model_check(model, golden() / c);
+    EXPECT_EQ(r.exit_code, 3) << c << ": " << r.out;
+    EXPECT_NE(r.out.find("FAIL"), std::string::npos) << r.out;
+  }
+}
+
 TEST(ModelCheckCli, UnknownCaseKind) {
   auto dir = test::temp_dir("mc-kind");
   std::ofstream(dir / "mystery_case.safetensors") << "";

@@ -1,6 +1,7 @@
 // `dragd3d model-check` dispatch and the shared comparison.
 #include "dragd3d/diffusion/model_check.h"
 
+#include <algorithm>
 #include <limits>
 #include <torch/torch.h>
 
@@ -20,6 +21,30 @@ double relative_error(const at::Tensor& actual, const at::Tensor& golden) {
   const double diff = (a - g).abs().max().item<double>();
   const double scale = g.abs().max().item<double>();
   return scale > 0 ? diff / scale : diff;
+}
+
+double max_abs(const at::Tensor& x) {
+  if (x.numel() == 0) return 0;
+  return x.detach().to(torch::kCPU, torch::kFloat64).abs().max().item<double>();
+}
+
+CheckResult compare_output(const std::string& name, const at::Tensor& actual, const at::Tensor& golden,
+                           double base_tolerance, double terms) {
+  CheckResult r{name, relative_error(actual, golden), base_tolerance, 1};
+  if (golden.is_floating_point() && terms > 0) {
+    const double out = max_abs(golden);
+    r.scale = out > 0 ? std::max(1.0, terms / out) : 1.0;
+    r.tolerance = base_tolerance * r.scale;
+  }
+  return r;
+}
+
+double guidance_sum_terms(const at::Tensor& unet_out, const at::Tensor& weights, double guidance_scale) {
+  const int64_t KB = weights.size(0), B = unet_out.size(0) - KB;
+  DRAGD3D_CHECK(B > 0 && KB % B == 0, "guidance_sum_terms: {} outputs for {} weights", unet_out.size(0), KB);
+  const at::Tensor w = weights.detach().to(torch::kCPU, torch::kFloat64).abs().reshape({KB / B, B});
+  const double sum_w = std::max(1.0, w.sum(0).max().item<double>());
+  return std::abs(guidance_scale) * sum_w * max_abs(unet_out);
 }
 
 std::vector<CheckResult> check_case(const std::filesystem::path& model_dir, const std::filesystem::path& case_file) {

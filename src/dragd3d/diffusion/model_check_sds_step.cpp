@@ -7,6 +7,8 @@
 #include <nlohmann/json.hpp>
 #include <torch/torch.h>
 
+#include <algorithm>
+#include <cmath>
 #include <regex>
 
 #include "dragd3d/core/check.h"
@@ -38,8 +40,9 @@ std::vector<CheckResult> check_sds_step_case(const ModelSource& model, const Saf
   const double guidance_scale = info.at("guidance_scale").get<double>();
   DRAGD3D_CHECK(K == kPerpNegSlots, "{}: K = {}, expected {}", c.path().string(), K, kPerpNegSlots);
   std::vector<CheckResult> results;
-  auto add = [&](const std::string& key, const at::Tensor& actual, double tol = 1e-5) {
-    results.push_back({key, relative_error(actual, c.tensor(key)), tol});
+  // `terms`: the largest term the output is a sum of, on the golden values (compare_output).
+  auto add = [&](const std::string& key, const at::Tensor& actual, double terms = 0) {
+    results.push_back(compare_output(key, actual, c.tensor(key), 1e-5, terms));
   };
 
   // The schedule, the noised latents and the full UNet batch as the reference ran it.
@@ -48,7 +51,7 @@ std::vector<CheckResult> check_sds_step_case(const ModelSource& model, const Saf
   for (const std::string side : {"pred", "ref"}) {
     const auto z = c.tensor("latents_" + side);
     const auto zt = schedule.add_noise(z, noise, t);
-    add(side + ".latents_noisy", zt);
+    add(side + ".latents_noisy", zt, std::max(max_abs(z), max_abs(noise)));  // √ā·z + √(1−ā)·ε, ā ≤ 1
     add(side + ".unet_out", unet.forward(zt.repeat({1 + K, 1, 1, 1}), t.repeat({1 + K}), emb));
   }
 
@@ -64,15 +67,22 @@ std::vector<CheckResult> check_sds_step_case(const ModelSource& model, const Saf
                                .text_embeddings);
   }
 
+  const double w_t_max = max_abs(1 - schedule.alpha_cumprod_at(t, c.tensor("latents_pred")));
   for (const std::string set : {"wA", "wB"}) {
     const auto weights = c.tensor(set + ".weights");
-    // Perp-Neg on the stored UNet outputs.
+    // The magnitudes of each side's sums, from the golden UNet outputs (docs/diffusion.md): δ =
+    // ε_k − ε_u has terms of |ε|; the aggregation δ_0 + Σ w_k·perp(δ_k, δ_0) terms of Σ|w|·|ε|;
+    // the guided ε̂ = ε_u + s·aggregation terms of s·Σ|w|·|ε| (guidance_sum_terms).
+    double guided_terms = 0;
     for (const std::string side : {"pred", "ref"}) {
       const auto out = c.tensor(side + ".unet_out");
-      add(set + "." + side + ".delta", out.slice(0, B) - out.slice(0, 0, B).repeat({K, 1, 1, 1}));
+      const double eps_terms = std::max(max_abs(out), guidance_sum_terms(out, weights, guidance_scale));
+      guided_terms = std::max(guided_terms, eps_terms);
+      add(set + "." + side + ".delta", out.slice(0, B) - out.slice(0, 0, B).repeat({K, 1, 1, 1}), max_abs(out));
       at::Tensor aggregated;
-      add(set + "." + side + ".noise_pred", guided_noise_prediction(out, weights, guidance_scale, 1e-4, &aggregated));
-      add(set + "." + side + ".aggregated", aggregated);
+      add(set + "." + side + ".noise_pred", guided_noise_prediction(out, weights, guidance_scale, 1e-4, &aggregated),
+          eps_terms);
+      add(set + "." + side + ".aggregated", aggregated, guidance_sum_terms(out, weights, 1.0));
     }
     // The whole step, with its own (skipping) UNet batch: every "<set>.grad_<mode>.gs<scale>" key.
     static const std::regex grad_re(R"((dds|sds)\.gs(.+))");
@@ -87,10 +97,14 @@ std::vector<CheckResult> check_sds_step_case(const ModelSource& model, const Saf
       GuidanceInputs in{c.tensor("latents_pred"), c.tensor("latents_ref"), noise, t, emb, weights};
       const GuidanceResult r = score_distillation(unet, schedule, in, o);
       const bool dds = o.mode == ScoreDistillation::DDS;
-      add(key, r.grad, dds ? 2e-4 : 1e-5);
+      // g = grad_scale·w(t)·(ε̂ − target): terms of grad_scale·w(t)·max(|ε̂|'s terms, |ε|).
+      add(key, r.grad, std::abs(o.grad_scale) * w_t_max * std::max(guided_terms, max_abs(noise)));
       if (dds && o.grad_scale == 1.0) {
-        results.push_back({set + ".pred.aggregated (own batch)", relative_error(r.aggregated, c.tensor(set + ".pred.aggregated"))});
-        results.push_back({set + ".ref.aggregated (own batch)", relative_error(r.aggregated_ref, c.tensor(set + ".ref.aggregated"))});
+        for (const std::string side : {"pred", "ref"})
+          results.push_back(compare_output(set + "." + side + ".aggregated (own batch)",
+                                           side == "pred" ? r.aggregated : r.aggregated_ref,
+                                           c.tensor(set + "." + side + ".aggregated"), 1e-5,
+                                           guidance_sum_terms(c.tensor(side + ".unet_out"), weights, 1.0)));
         add("w_t", r.w_t);
       }
     }
