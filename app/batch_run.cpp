@@ -9,6 +9,7 @@
 
 #include "dragd3d/core/atomic_file.h"
 #include "dragd3d/core/check.h"
+#include "dragd3d/core/interrupt.h"
 #include "dragd3d/job/arap_job.h"
 #include "dragd3d/job/edit_job.h"
 #include "dragd3d/job/thumbnail.h"
@@ -115,6 +116,7 @@ RunNeed run_need(const BatchManifest& m, const BatchRun& r, const BatchOptions& 
   const json marker = read_run_marker(o, r);
   if (marker.is_null()) return RunNeed::Run;
   if (marker["status"] == "done") return RunNeed::Skip;
+  if (marker["status"] == "interrupted") return RunNeed::Run;
   if (o.retry_failed) return RunNeed::Run;
   return marker.value("fingerprint", "") == run_fingerprint(m, r, o) ? RunNeed::SkipFailed : RunNeed::Run;
 }
@@ -139,6 +141,7 @@ json execute_run(const BatchManifest& m, const BatchRun& r, const BatchOptions& 
   json marker{{"case", r.case_->name}, {"method", r.method->name}, {"index", r.index},
               {"fingerprint", run_fingerprint(m, r, o)}, {"host", host_name()}, {"started", utc_now()}};
   const auto t0 = std::chrono::steady_clock::now();
+  bool interrupted = false;
   try {
     const EditSpec spec = load_edit_spec(r.case_->spec, run_overrides(m, r, o));
     Mesh input;
@@ -155,7 +158,10 @@ json execute_run(const BatchManifest& m, const BatchRun& r, const BatchOptions& 
       EditJobOptions eo;
       eo.quiet = true;
       EditJob job(spec, eo);
-      const EditJobResult e = job.run();
+      EditJobHooks hooks;  // a signal (forwarded by the local batch) stops it, partial result kept
+      hooks.cancelled = [] { return interrupt_requested(); };
+      const EditJobResult e = job.run(hooks);
+      interrupted = e.partial;
       input = job.mesh();
       resolved = job.resolved();
       result = e.vertices;
@@ -163,8 +169,10 @@ json execute_run(const BatchManifest& m, const BatchRun& r, const BatchOptions& 
       marker["iterations"] = e.iterations_done;
       marker["loop_seconds"] = e.seconds;
     }
-    marker["status"] = "done";
-    marker["error"] = nullptr;
+    marker["status"] = interrupted ? "interrupted" : "done";
+    marker["error"] = interrupted ? json("interrupted (Ctrl-C or SIGTERM): the outputs are the partial result; "
+                                         "the next batch call redoes it")
+                                  : json(nullptr);
     marker["output"] = relative_to(mesh_path, o.out);
     if (fs::exists(dir / "report.html")) marker["report"] = relative_to(dir / "report.html", o.out);
     try {  // a measurement or a picture that fails is noted, the run is still done

@@ -61,7 +61,9 @@ std::string read_bytes(const fs::path& p) {
   return ss.str();
 }
 
-int status_rank(const std::string& s) { return s == "failed" ? 0 : s == "incomplete" ? 1 : s == "pending" ? 2 : 3; }
+int status_rank(const std::string& s) {
+  return s == "failed" ? 0 : s == "incomplete" || s == "interrupted" ? 1 : s == "pending" ? 2 : 3;
+}
 
 }  // namespace
 

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <deque>
@@ -26,6 +27,7 @@
 #include "command.h"
 #include "dragd3d/core/atomic_file.h"
 #include "dragd3d/core/check.h"
+#include "dragd3d/core/interrupt.h"
 #include "dragd3d/deform/edit_spec.h"
 
 namespace dragd3d::app {
@@ -166,7 +168,24 @@ int run_local(const BatchArgs& a, const BatchManifest& m, const BatchOptions& o)
   std::map<pid_t, Child> running;
   std::vector<std::string> free_devices = devices.empty() ? std::vector<std::string>{""} : devices;
   int finished = 0, geometry_running = 0;
+  // Ctrl-C / SIGTERM (to batch alone or to its process group): start nothing more, pass the signal
+  // on to the running children once (they stop after their iteration and keep their partial
+  // result), wait for them, then write the summary of what finished.
+  InterruptHandledScope handled;
+  bool forwarded = false;
   while (!geometry.empty() || !prior.empty() || !running.empty()) {
+    if (interrupt_requested() && !forwarded) {
+      forwarded = true;
+      geometry.clear();
+      prior.clear();
+      const int sig = interrupt_signal() > 0 ? interrupt_signal() : SIGINT;
+      for (const auto& [child, c] : running) ::kill(child, sig);
+      if (!a.quiet) {
+        std::printf("interrupted: waiting for %zu running run(s) to stop, then writing the summary\n", running.size());
+        std::fflush(stdout);
+      }
+      if (running.empty()) break;
+    }
     while (!prior.empty() && !free_devices.empty() && static_cast<int>(running.size()) < a.jobs + static_cast<int>(devices.size())) {
       const std::string dev = free_devices.back();
       free_devices.pop_back();
@@ -181,7 +200,13 @@ int run_local(const BatchArgs& a, const BatchManifest& m, const BatchOptions& o)
       ++geometry_running;
     }
     int status = 0;
-    const pid_t pid = ::waitpid(-1, &status, 0);
+    // Polled, not blocking: the handler restarts a blocking waitpid (SA_RESTART), and the flag
+    // must be seen while children run.
+    const pid_t pid = ::waitpid(-1, &status, WNOHANG);
+    if (pid == 0) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      continue;
+    }
     if (pid < 0) {
       if (errno == EINTR) continue;
       break;
@@ -218,6 +243,7 @@ int run_local(const BatchArgs& a, const BatchManifest& m, const BatchOptions& o)
       if (k != "done") std::printf(", %d %s", v.get<int>(), k.c_str());
     std::printf("); also summary.json, summary.csv\n");
   }
+  if (interrupt_requested()) return 128 + (interrupt_signal() > 0 ? interrupt_signal() : SIGINT);
   return done == m.num_runs() ? 0 : 1;
 }
 
@@ -257,8 +283,10 @@ int run_batch(BatchArgs a) {
                                 one_line(read_run_marker(o, r)).c_str());
       return read_run_marker(o, r).value("status", "") == "done" ? 0 : 1;
     }
+    InterruptHandledScope handled;  // a signal stops the edit after its iteration (partial result)
     const json marker = execute_run(m, r, o);
     std::printf("%s / %s: %s\n", r.case_->name.c_str(), r.method->name.c_str(), one_line(marker).c_str());
+    if (marker["status"] == "interrupted") return 128 + (interrupt_signal() > 0 ? interrupt_signal() : SIGINT);
     return marker["status"] == "done" ? 0 : 1;
   }
   if (a.collect) {

@@ -3,8 +3,10 @@
 // iteration, then a final summary line), spec.resolved.json (every default filled in) and
 // the images and report.html of edit_outputs.h (previews, frames, edit.mp4, before/after) into the
 // output folder. Flags override the specification (as one JSON object of the spec's keys, merged
-// into it before parsing: job/edit_job.h). Ctrl-C stops after the current iteration and writes
-// the current result, marked partial (exit code 130). The loop itself is the library's EditJob.
+// into it before parsing: job/edit_job.h). Ctrl-C (or SIGTERM) stops within a second or two, also
+// inside one long iteration (core/interrupt.h: between network blocks and render passes), and
+// writes the last complete iteration's result, marked partial (exit code 130, 143 for SIGTERM).
+// The loop itself is the library's EditJob.
 //
 // With prior "dds" (default) or "sds" the model (a diffusers folder, or an id found in the local
 // Hugging Face cache; never downloaded) is loaded before anything is written, so a wrong path or
@@ -21,6 +23,7 @@
 
 #include "command.h"
 #include "dragd3d/core/check.h"
+#include "dragd3d/core/interrupt.h"
 #include "dragd3d/core/log.h"
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
@@ -31,9 +34,6 @@ namespace dragd3d::app {
 namespace {
 
 using nlohmann::json;
-
-std::atomic<bool> g_interrupted{false};
-extern "C" void on_sigint(int) { g_interrupted.store(true); }
 
 struct EditArgs {
   std::string spec;
@@ -176,17 +176,13 @@ int run_edit(const EditArgs& a) {
                 static_cast<long long>(edit.roi().F.rows()), edit.roi().boundary_vertices.size(),
                 job.resolved().handles.size(), spec.iterations);
 
-  g_interrupted.store(false);
-  auto previous = std::signal(SIGINT, on_sigint);
-  struct Restore {
-    void (*handler)(int);
-    ~Restore() { std::signal(SIGINT, handler); }
-  } restore{previous == SIG_ERR ? SIG_DFL : previous};
+  // From here a signal stops the run (the partial result is written) instead of ending the process.
+  InterruptHandledScope handled;
 
   Progress progress(spec.iterations, quiet);
   EditJobHooks hooks;
   hooks.on_iteration = [&](Edit&, const LossTerms& t, const json&) { progress.update(t); };
-  hooks.cancelled = [] { return g_interrupted.load(); };
+  hooks.cancelled = [] { return interrupt_requested(); };
   const EditJobResult r = job.run(hooks);
   progress.finish();
   if (!quiet)
@@ -195,7 +191,7 @@ int run_edit(const EditArgs& a) {
                 r.partial ? "interrupted" : "done", static_cast<long long>(r.iterations_done), progress.seconds(),
                 r.final_terms.max_handle_error, r.final_terms.max_handle_error_pct, r.flipped_faces,
                 spec.output.string().c_str());
-  return r.partial ? 130 : 0;
+  return r.partial ? 128 + (interrupt_signal() > 0 ? interrupt_signal() : SIGINT) : 0;
 }
 
 const Registrar registrar(10, [](CLI::App& parent) {

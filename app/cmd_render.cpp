@@ -15,6 +15,7 @@
 
 #include "command.h"
 #include "dragd3d/core/check.h"
+#include "dragd3d/core/interrupt.h"
 #include "dragd3d/core/log.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh_io.h"
@@ -161,7 +162,10 @@ Registrar reg(40, [](CLI::App& parent) {
                   "Render operators after the rasteriser: cpu (the CPU kernels), tensor (the device-generic ATen "
                   "backend a GPU runs) or auto (cpu on the CPU)")
       ->capture_default_str();
-  return std::make_pair(sub, Action([args]() { return run_render(*args); }));
+  return std::make_pair(sub, Action([args]() {
+    InterruptibleScope interruptible;  // Ctrl-C between render passes: exit 130, nothing half-written
+    return run_render(*args);
+  }));
 });
 
 }  // namespace

@@ -11,6 +11,7 @@
 
 #include "command.h"
 #include "dragd3d/core/check.h"
+#include "dragd3d/core/interrupt.h"
 #include "dragd3d/core/log.h"
 #include "dragd3d/diffusion/model_source.h"
 #include "dragd3d/diffusion/pipeline.h"
@@ -79,7 +80,10 @@ Registrar reg(50, [](CLI::App& parent) {
                   static_cast<long long>(t), s);
       std::fflush(stdout);
     };
-    const auto r = pipe.txt2img(o);
+    const auto r = [&] {
+      InterruptibleScope interruptible;  // Ctrl-C between the networks' blocks: exit 130, no PNG
+      return pipe.txt2img(o);
+    }();
     write_png(args->out, tensor_to_image(r.image[0].permute({1, 2, 0}).contiguous()));
     std::printf("wrote %s (%lldx%lld)\n", args->out.c_str(), static_cast<long long>(r.image.size(3)),
                 static_cast<long long>(r.image.size(2)));

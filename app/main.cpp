@@ -3,6 +3,7 @@
 #include <ATen/Parallel.h>
 
 #include <CLI/CLI.hpp>
+#include <csignal>
 #include <cstdio>
 #include <exception>
 #include <map>
@@ -10,6 +11,7 @@
 #include "command.h"
 #include "version.h"
 #include "dragd3d/core/error.h"
+#include "dragd3d/core/interrupt.h"
 #include "dragd3d/core/log.h"
 #include "dragd3d/core/threads.h"
 #include "dragd3d/geometry/parallel.h"
@@ -40,6 +42,9 @@ int main(int argc, char** argv) {
     return cli.exit(e);
   }
   dragd3d::log::set_verbosity(quiet ? 0 : 1 + verbose);
+  // SIGINT / SIGTERM: a command that polls stops cleanly; any other ends at once but leaves no
+  // temporary file (core/interrupt.h). `serve` and `batch` install their own.
+  dragd3d::install_interrupt_handlers();
   try {
     // LibTorch defaults to one thread here; use the machine (or DRAGD3D_THREADS), fewer while
     // other processes keep cores busy.
@@ -50,6 +55,9 @@ int main(int argc, char** argv) {
     for (auto& [sub, action] : actions)
       if (sub->parsed()) return action();
     return 2;
+  } catch (const dragd3d::Interrupted& e) {
+    std::fprintf(stderr, "dragd3d: interrupted\n");
+    return 128 + (e.signal() > 0 ? e.signal() : SIGINT);
   } catch (const dragd3d::Error& e) {
     std::fprintf(stderr, "dragd3d: error: %s\n", e.what());
     return 1;

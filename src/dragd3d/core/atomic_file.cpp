@@ -6,23 +6,30 @@
 #include <fstream>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/core/interrupt.h"
 
 namespace dragd3d {
 
 namespace fs = std::filesystem;
 
+// Every temporary path is registered (core/interrupt.h), so a signal that ends the process
+// removes it, until commit_temporary unregisters it.
 fs::path temporary_path_for(const fs::path& path) {
   static std::atomic<int> counter{0};
   fs::path tmp = path;
   tmp += fmt::format(".tmp-{}-{}", ::getpid(), counter++);
+  register_temporary(tmp);  // removed if a signal ends the process before commit_temporary
   return tmp;
 }
 
 void commit_temporary(const fs::path& tmp, const fs::path& path) {
   std::error_code ec;
   fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
+  const std::error_code rename_error = ec;
+  if (ec) fs::remove(tmp, ec);
+  unregister_temporary(tmp);
+  if (rename_error) {
+    ec = rename_error;
     throw IoError(fmt::format("{}: cannot write ({})", path.string(), ec.message()));
   }
 }
@@ -43,6 +50,7 @@ void write_file_atomic(const fs::path& path, const std::function<void(std::ostre
   } catch (...) {
     std::error_code ec;
     fs::remove(tmp, ec);
+    unregister_temporary(tmp);
     throw;
   }
 }

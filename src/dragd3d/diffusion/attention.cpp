@@ -10,6 +10,8 @@
 #include <cstring>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/core/interrupt.h"
+#include "dragd3d/diffusion/interrupt_point.h"
 #include "dragd3d/diffusion/linear.h"
 
 namespace dragd3d {
@@ -129,6 +131,7 @@ at::Tensor blocked_attention(const at::Tensor& q, const at::Tensor& k, const at:
   };
   for (int64_t b = 0; b < B; ++b)
     for (int64_t h = 0; h < heads; ++h) {
+      throw_if_interrupted();  // one attention layer of a large batch takes a second or more on a CPU
       const auto qh = q4.select(0, b).select(1, h);        // [L, D]
       const auto kh = k4.select(0, b).select(1, h);        // [S, D]
       const auto vh = v4.select(0, b).select(1, h);        // [S, D]
@@ -245,7 +248,7 @@ at::Tensor BasicTransformerBlockImpl::forward(const at::Tensor& x, const at::Ten
   // 2. cross-attention on the text states
   h = attn2(norm2(h), context) + h;
   // 3. feed-forward
-  return ff(norm3(h)) + h;
+  return interrupt_point(ff(norm3(h)) + h);  // Ctrl-C between blocks, forward and backward
 }
 
 Transformer2DModelImpl::Transformer2DModelImpl(int64_t num_attention_heads, int64_t attention_head_dim,

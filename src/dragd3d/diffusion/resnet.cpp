@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include "dragd3d/diffusion/conv2d.h"
+#include "dragd3d/diffusion/interrupt_point.h"
 #include "dragd3d/diffusion/linear.h"
 
 namespace dragd3d::diffusers {
@@ -39,7 +40,7 @@ at::Tensor ResnetBlock2DImpl::forward(const at::Tensor& x, const at::Tensor& tem
   auto shortcut = conv_shortcut ? conv_shortcut(x) : x;
   auto out = shortcut + h;
   if (output_scale_factor_ != 1.0) out = out / output_scale_factor_;
-  return out;
+  return interrupt_point(out);  // Ctrl-C between blocks, forward and backward
 }
 
 Downsample2DImpl::Downsample2DImpl(int64_t channels, int64_t padding) : padding_(padding) {

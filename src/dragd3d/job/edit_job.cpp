@@ -11,6 +11,7 @@
 #include "dragd3d/core/atomic_file.h"
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/error.h"
+#include "dragd3d/core/interrupt.h"
 #include "dragd3d/deform/diffusion_prior.h"
 #include "dragd3d/diffusion/model_dir.h"
 #include "dragd3d/job/edit_outputs.h"
@@ -23,6 +24,11 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
+
+// Set while the final losses of a stopped run are evaluated: the prior's term is left out (0), since
+// evaluating it costs one more iteration's network passes (tens of seconds at 512² on a CPU) after
+// the user asked to stop.
+thread_local bool t_final_without_prior = false;
 
 // Removes what a failed run wrote: every file that appeared in the output folder after the
 // snapshot (temporary files, the mesh and its companions, the specification) and the folders it
@@ -208,7 +214,9 @@ EditJob::EditJob(EditSpec spec, EditJobOptions options)
   EditSettings settings = resolved_.settings;
   if (spec_.prior != "none") {
     prior_ = make_prior(spec_, mesh_, settings.normalisation, options_);
-    settings.prior = prior_->term();
+    settings.prior = [term = prior_->term()](const PriorInput& in) {
+      return t_final_without_prior ? in.roi_vertices.mul(0).sum() : term(in);
+    };
   }
   edit_ = std::make_unique<Edit>(mesh_.V, mesh_.F, settings);
 }
@@ -244,7 +252,16 @@ EditJobResult EditJob::run(const EditJobHooks& hooks) {
   EditJobResult result;
   for (int64_t it = edit.iteration(); it < spec_.iterations; ++it) {
     json line;
-    const LossTerms t = step(hooks, line);
+    LossTerms t;
+    try {
+      // Ctrl-C inside the iteration (between network blocks and render passes) ends it here; the
+      // mesh is the last complete iteration's (Edit::step changes nothing before its backward).
+      InterruptibleScope interruptible;
+      t = step(hooks, line);
+    } catch (const Interrupted&) {
+      result.partial = true;
+      break;
+    }
     if (write) {
       log << line.dump() << '\n';
       outputs->on_iteration(edit, line);
@@ -256,7 +273,13 @@ EditJobResult EditJob::run(const EditJobHooks& hooks) {
     }
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  result.final_terms = edit.evaluate();
+  {
+    t_final_without_prior = result.partial;
+    struct Reset {
+      ~Reset() { t_final_without_prior = false; }
+    } reset;
+    result.final_terms = edit.evaluate();
+  }
   result.flipped_faces = edit.flipped_faces();
   result.iterations_done = edit.iteration();
   const json summary = summary_line(edit, result.final_terms, result.flipped_faces, result.partial);
@@ -289,6 +312,8 @@ LossTerms EditJob::step(const EditJobHooks& hooks, json& log_line) {
   try {
     t = edit.step();
   } catch (const c10::Error& e) {
+    // A check point's Interrupted thrown in autograd's backward may come back wrapped.
+    if (interrupt_requested()) throw Interrupted(interrupt_signal());
     const std::string what = e.what_without_backtrace();
     if (is_out_of_memory(what))
       throw Error(fmt::format(

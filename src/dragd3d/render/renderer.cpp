@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "dragd3d/core/check.h"
+#include "dragd3d/core/interrupt.h"
 #include "dragd3d/core/log.h"
 #include "dragd3d/mesh/mesh.h"
 #include "dragd3d/render/antialias.h"
@@ -210,6 +211,7 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
   // copies are differentiable, so the barycentrics' gradient returns the same way.
   r.rast = on_host && !dev.is_cpu() ? rasterize(r.clip.to(at::kCPU), F.to(at::kCPU), H, W).to(dev)
                                     : rasterize(r.clip, F.to(dev), H, W);
+  throw_if_interrupted();
 
   SurfaceAttributes surface;
   surface.positions = V;
@@ -291,8 +293,10 @@ RenderResult render_full(const RenderMesh& mesh, const std::vector<Camera>& came
   sp.two_sided = options.two_sided_lighting;
   for (int c = 0; c < 3; ++c)
     sp.background[static_cast<size_t>(c)] = srgb_to_linear(options.background[static_cast<size_t>(c)]);
+  throw_if_interrupted();  // Ctrl-C between render passes (core/interrupt.h)
   at::Tensor color = shade(surface, F, r.rast, light, sp, be);
   if (options.antialias) {
+    throw_if_interrupted();
     const at::Tensor nb = mesh.neighbors.defined() ? mesh.neighbors : edge_neighbors(F);
     color = antialias(color, r.rast, r.clip, F, nb, mesh.neighbors.defined() ? mesh.edges : at::Tensor(), be);
   }
