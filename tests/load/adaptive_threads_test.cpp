@@ -83,6 +83,12 @@ double cores_busy_with_other_processes(double seconds) {
 /// from 0.6 free), less a margin.
 constexpr double kQuietLoad = 0.3;
 
+std::string cores(double x) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.2f", x);
+  return b;
+}
+
 int g_count = 0;
 int get_count() { return g_count; }
 void set_count(int n) { g_count = n; }
@@ -105,8 +111,8 @@ TEST(AdaptiveThreadsUnderLoad, ABusyCoreIsGivenUpAndTakenBack) {
   ::unsetenv("DRAGD3D_ADAPTIVE_THREADS");
   // It needs a quiet machine: measured first, as adapt_threads measures it.
   if (const double others = cores_busy_with_other_processes(1.0); others > kQuietLoad)
-    GTEST_SKIP() << "the machine is busy: other processes kept " << others << " of " << n
-                 << " cores busy during 1 s (this test needs them below " << kQuietLoad << ")";
+    GTEST_SKIP() << "the machine is busy: other processes kept " << cores(others) << " of " << n
+                 << " cores busy during 1 s (this test needs them below " << cores(kQuietLoad) << ")";
   // A quiet machine keeps the count. Another process's burst (a test's teardown, the VM's steal
   // time) may drop it for a moment, and rightly so; a drop in each of three windows is a fault.
   int drops = 0;
@@ -118,7 +124,7 @@ TEST(AdaptiveThreadsUnderLoad, ABusyCoreIsGivenUpAndTakenBack) {
   }
   if (drops == 3)
     if (const double others = cores_busy_with_other_processes(1.0); others > kQuietLoad)
-      GTEST_SKIP() << "the machine became busy: other processes kept " << others << " of " << n
+      GTEST_SKIP() << "the machine became busy: other processes kept " << cores(others) << " of " << n
                    << " cores busy (the count rightly dropped in each of 3 windows of 0.5 s)";
   EXPECT_LT(drops, 3) << "the count dropped on a quiet machine, in each of 3 windows of 0.5 s";
   g_count = n;
@@ -131,7 +137,7 @@ TEST(AdaptiveThreadsUnderLoad, ABusyCoreIsGivenUpAndTakenBack) {
       const double others = cores_busy_with_other_processes(1.0);
       if (others > kQuietLoad) {
         disable_adaptive_threads();
-        GTEST_SKIP() << "the machine became busy after the busy child ended: other processes kept " << others
+        GTEST_SKIP() << "the machine became busy after the busy child ended: other processes kept " << cores(others)
                      << " of " << n << " cores busy (count " << g_count << ")";
       }
       ADD_FAILURE() << "the busy process ended: count " << g_count;
