@@ -142,6 +142,32 @@ TEST(EditPrior, ThreeLevelVaeModelRuns) {
   }
 }
 
+// Issue 38 row 2: before the first iteration on the CPU one line estimates the time per iteration
+// and the peak memory; a --res / --views whose memory cannot fit is refused before anything is
+// loaded or written, naming both.
+TEST(EditPrior, TheCpuCostIsEstimatedFirstAndARunThatCannotFitIsRefused) {
+  DRAGD3D_REQUIRE_DATA(chair_spec(), "chair case");
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const fs::path dir = test::temp_dir("edit-prior-estimate");
+  const auto r = edit(quote(chair_spec()) + " --prior dds --model " + quote(tiny_sd2()) +
+                      " --res 64 --iterations 1 --no-renders --no-report --out " + quote(dir / "ok"));
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const size_t line = r.out.find("prior on the CPU: about ");
+  ASSERT_NE(line, std::string::npos) << r.out;
+  EXPECT_LT(line, r.out.find("iteration 1/1")) << "the estimate comes before the first iteration: " << r.out;
+  EXPECT_NE(r.out.find("per iteration", line), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("peak memory", line), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("at --res 64 with --views 4", line), std::string::npos) << r.out;
+  // 64 views at 4096²: a terabyte of VAE activations, more than any machine has.
+  const auto big = edit(quote(chair_spec()) + " --prior dds --model " + quote(tiny_sd2()) +
+                        " --res 4096 --views 64 --iterations 1 --out " + quote(dir / "big"));
+  EXPECT_EQ(big.exit_code, 1) << big.out;
+  EXPECT_NE(big.out.find("dragd3d: error: "), std::string::npos) << big.out;
+  EXPECT_NE(big.out.find("--res 4096 with --views 64"), std::string::npos) << big.out;
+  EXPECT_NE(big.out.find("lower --res or --views"), std::string::npos) << big.out;
+  EXPECT_FALSE(fs::exists(dir / "big")) << "nothing is written";
+}
+
 TEST(EditPrior, BadInputsGiveOneClearLine) {
   DRAGD3D_REQUIRE_DATA(chair_spec(), "chair case");
   DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");

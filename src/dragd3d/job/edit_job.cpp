@@ -1,5 +1,6 @@
 #include "dragd3d/job/edit_job.h"
 
+#include <ATen/Parallel.h>
 #include <c10/util/Exception.h>
 
 #include <chrono>
@@ -14,6 +15,9 @@
 #include "dragd3d/core/interrupt.h"
 #include "dragd3d/deform/diffusion_prior.h"
 #include "dragd3d/diffusion/model_dir.h"
+#include "dragd3d/diffusion/model_source.h"
+#include "dragd3d/diffusion/perp_neg.h"
+#include "dragd3d/diffusion/prior_cost.h"
 #include "dragd3d/job/edit_outputs.h"
 #include "dragd3d/mesh/mesh_io.h"
 #include "dragd3d/render/render_backend.h"
@@ -87,6 +91,44 @@ EditSpec parse_merged(const json& spec, const fs::path& base_dir, const std::str
 }
 
 // The prior's settings from the specification (model resolved on disk, never downloaded).
+// Issue 38 row 2: on the CPU, one line says what an iteration will cost (diffusion/prior_cost.h),
+// from the model's configs and size before its weights load, and a run whose memory does not fit
+// is refused before anything is loaded or written.
+void estimate_cpu_prior_cost(const EditSpec& spec, const DiffusionPriorSettings& ps, const EditJobOptions& options) {
+  UNet2DConditionConfig unet;
+  AutoencoderKLConfig vae;
+  PriorCostInputs in;
+  const ModelSource source = ModelSource::open(ps.model_dir.string());
+  if (const SingleFileCheckpoint* single = source.single_file()) {
+    unet = single->info().unet;
+    vae = single->info().vae;
+    for (const char* net : {"unet", "vae"})
+      if (const auto it = single->info().parameters.find(net); it != single->info().parameters.end())
+        in.weight_bytes += 4.0 * static_cast<double>(it->second);
+  } else {
+    unet = UNet2DConditionConfig::from_json_file(ps.model_dir / "unet" / "config.json");
+    vae = AutoencoderKLConfig::from_json_file(ps.model_dir / "vae" / "config.json");
+    std::error_code ec;
+    for (const char* net : {"unet", "vae"}) {
+      const auto size = fs::file_size(ps.model_dir / net / "diffusion_pytorch_model.safetensors", ec);
+      if (!ec) in.weight_bytes += static_cast<double>(size);  // float32 files; half files load as float32 too
+    }
+  }
+  in.resolution = spec.resolution;
+  in.views = spec.views;
+  in.dds = ps.guidance.mode == ScoreDistillation::DDS;
+  in.perp_neg_slots = kPerpNegSlots;
+  in.vae_checkpointing = spec.vae_checkpointing;
+  in.threads = at::get_num_threads();
+  const PriorCostEstimate e = estimate_prior_cost(unet, vae, in);
+  if (options.info) options.info(prior_cost_line(e, in));
+  try {
+    check_prior_memory(e, in, available_memory_bytes());
+  } catch (const InvalidInput& err) {
+    throw InvalidInput(fmt::format("{}: {}", spec.name, err.what()));
+  }
+}
+
 std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mesh, const Normalisation& n,
                                            const EditJobOptions& options) {
   DiffusionPriorSettings ps;
@@ -119,6 +161,7 @@ std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mes
   } catch (const InvalidInput& e) {
     throw InvalidInput(fmt::format("{}: {}", spec.name, e.what()));
   }
+  if (ps.device == "cpu") estimate_cpu_prior_cost(spec, ps, options);
   if (options.info) {
     const std::string where = ps.model_dir.string() == spec.model ? "" : " from " + ps.model_dir.string();
     options.info(fmt::format("loading {}{} ({}, {})", spec.model, where, spec.device, spec.dtype));
