@@ -5,6 +5,7 @@
 #include <chrono>
 #include <ctime>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "dragd3d/core/atomic_file.h"
@@ -142,6 +143,10 @@ json execute_run(const BatchManifest& m, const BatchRun& r, const BatchOptions& 
               {"fingerprint", run_fingerprint(m, r, o)}, {"host", host_name()}, {"started", utc_now()}};
   const auto t0 = std::chrono::steady_clock::now();
   bool interrupted = false;
+  // An edit stops on a signal after its iteration and keeps its partial result (marked
+  // "interrupted"); an ARAP run does not poll, so a signal ends it at once (it is "incomplete").
+  std::optional<InterruptHandledScope> handled;
+  if (!r.method->arap) handled.emplace();
   try {
     const EditSpec spec = load_edit_spec(r.case_->spec, run_overrides(m, r, o));
     Mesh input;

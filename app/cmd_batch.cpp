@@ -283,8 +283,7 @@ int run_batch(BatchArgs a) {
                                 one_line(read_run_marker(o, r)).c_str());
       return read_run_marker(o, r).value("status", "") == "done" ? 0 : 1;
     }
-    InterruptHandledScope handled;  // a signal stops the edit after its iteration (partial result)
-    const json marker = execute_run(m, r, o);
+    const json marker = execute_run(m, r, o);  // an edit stops on a signal, keeping its partial result
     std::printf("%s / %s: %s\n", r.case_->name.c_str(), r.method->name.c_str(), one_line(marker).c_str());
     if (marker["status"] == "interrupted") return 128 + (interrupt_signal() > 0 ? interrupt_signal() : SIGINT);
     return marker["status"] == "done" ? 0 : 1;
