@@ -153,6 +153,26 @@ TEST(Interrupt, EditStartedInTheBackgroundStillHandlesSigint) {
   EXPECT_FALSE(has_temporary(dir));
 }
 
+// txt2img polls the same check points inside the networks: 500 steps at 512² do not end in the
+// test's time, and SIGINT ends the command within 2 s with exit 130 and no PNG.
+TEST(Interrupt, Txt2imgStopsWithinTwoSecondsAndWritesNoImage) {
+  DRAGD3D_REQUIRE_DATA(tiny_sd2(), "golden tiny-sd2 model");
+  const fs::path dir = test::temp_dir("interrupt-txt2img");
+  const Started s = start({"txt2img", "--model", tiny_sd2().string(), "--prompt", "a chair", "--steps", "500",
+                           "--size", "512", "--out", (dir / "out.png").string()},
+                          dir / "stdout.txt");
+  ASSERT_TRUE(wait_for([&] { return read_text(s.output).find("step 1/") != std::string::npos; }, 60))
+      << read_text(s.output);
+  const auto t0 = Clock::now();
+  ::kill(s.pid, SIGINT);
+  const int code = wait_exit(s.pid, 60);
+  EXPECT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), 2.0) << read_text(s.output);
+  EXPECT_EQ(code, 130) << read_text(s.output);
+  EXPECT_NE(read_text(s.output).find("dragd3d: interrupted"), std::string::npos) << read_text(s.output);
+  EXPECT_FALSE(fs::exists(dir / "out.png"));
+  EXPECT_FALSE(has_temporary(dir));
+}
+
 json geometry_spec(int iterations) {
   return json{{"mesh", (test::cgal_mesh_dir() / "elephant.off").string()},
               {"handles", json::array({json{{"vertex", 691}, {"offset", {0, -0.12, 0.12}}}})},
