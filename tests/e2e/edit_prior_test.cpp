@@ -189,13 +189,14 @@ TEST(EditPrior, BadInputsGiveOneClearLine) {
   // The model's VAE factor (tiny-sd2: four levels, 8), named in the message.
   expect_error("--model " + quote(tiny_sd2()) + " --res 36",
                "edit.json: resolution = 36: the VAE of " + tiny_sd2().string() + " has 4 levels and needs a multiple of 8");
-  // Out of memory (here: the CPU allocator under a 2 GB address-space limit, 4 views at 2048²)
-  // names the memory options and leaves nothing behind.
+  // Out of memory (here: the CPU allocator under a 2 GB address-space limit, 4 views at 512²,
+  // which the up-front estimate lets through: it does not see ulimit) names the memory options
+  // and leaves nothing behind. (At 2048² the estimate refuses it before loading: issue 38 row 2.)
   const auto oom = test::run_command("ulimit -v 2000000 && " + quote(test::dragd3d_binary()) + " edit " +
-                                     quote(chair_spec()) + " --iterations 2 --no-renders --res 2048 --views 4 --model " +
+                                     quote(chair_spec()) + " --iterations 2 --no-renders --res 512 --views 4 --model " +
                                      quote(tiny_sd2()) + " --out " + quote(dir / "out"));
   EXPECT_EQ(oom.exit_code, 1) << oom.out;
-  EXPECT_NE(oom.out.find("dragd3d: error: iteration 0: out of memory on cpu (4 views at 2048²); try "
+  EXPECT_NE(oom.out.find("dragd3d: error: iteration 0: out of memory on cpu (4 views at 512²); try "
                          "--vae-checkpointing, fewer --views, a smaller --res"),
             std::string::npos)
       << oom.out;

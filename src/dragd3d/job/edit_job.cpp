@@ -98,6 +98,13 @@ void estimate_cpu_prior_cost(const EditSpec& spec, const DiffusionPriorSettings&
   UNet2DConditionConfig unet;
   AutoencoderKLConfig vae;
   PriorCostInputs in;
+  // A folder or file that is not a model gets its own error from the loader, which says what is
+  // missing; the estimate is then skipped.
+  std::error_code ec;
+  if (fs::is_directory(ps.model_dir, ec) &&
+      !(fs::is_regular_file(ps.model_dir / "unet" / "config.json", ec) &&
+        fs::is_regular_file(ps.model_dir / "vae" / "config.json", ec)))
+    return;
   const ModelSource source = ModelSource::open(ps.model_dir.string());
   if (const SingleFileCheckpoint* single = source.single_file()) {
     unet = single->info().unet;
@@ -108,7 +115,6 @@ void estimate_cpu_prior_cost(const EditSpec& spec, const DiffusionPriorSettings&
   } else {
     unet = UNet2DConditionConfig::from_json_file(ps.model_dir / "unet" / "config.json");
     vae = AutoencoderKLConfig::from_json_file(ps.model_dir / "vae" / "config.json");
-    std::error_code ec;
     for (const char* net : {"unet", "vae"}) {
       const auto size = fs::file_size(ps.model_dir / net / "diffusion_pytorch_model.safetensors", ec);
       if (!ec) in.weight_bytes += static_cast<double>(size);  // float32 files; half files load as float32 too
