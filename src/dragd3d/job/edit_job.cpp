@@ -1,5 +1,6 @@
 #include "dragd3d/job/edit_job.h"
 
+#include <ATen/Parallel.h>
 #include <c10/util/Exception.h>
 
 #include <chrono>
@@ -11,9 +12,13 @@
 #include "dragd3d/core/atomic_file.h"
 #include "dragd3d/core/check.h"
 #include "dragd3d/core/error.h"
+#include "dragd3d/core/interrupt.h"
+#include "dragd3d/core/log.h"
 #include "dragd3d/deform/diffusion_prior.h"
 #include "dragd3d/diffusion/model_dir.h"
-#include "dragd3d/core/log.h"
+#include "dragd3d/diffusion/model_source.h"
+#include "dragd3d/diffusion/perp_neg.h"
+#include "dragd3d/diffusion/prior_cost.h"
 #include "dragd3d/job/edit_outputs.h"
 #include "dragd3d/job/edit_warnings.h"
 #include "dragd3d/mesh/mesh_io.h"
@@ -29,6 +34,11 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 namespace {
+
+// Set while the final losses of a stopped run are evaluated: the prior's term is left out (0), since
+// evaluating it costs one more iteration's network passes (tens of seconds at 512² on a CPU) after
+// the user asked to stop.
+thread_local bool t_final_without_prior = false;
 
 // Removes what a failed run wrote: every file that appeared in the output folder after the
 // snapshot (temporary files, the mesh and its companions, the specification) and the folders it
@@ -87,6 +97,50 @@ EditSpec parse_merged(const json& spec, const fs::path& base_dir, const std::str
 }
 
 // The prior's settings from the specification (model resolved on disk, never downloaded).
+// Issue 38 row 2: on the CPU, one line says what an iteration will cost (diffusion/prior_cost.h),
+// from the model's configs and size before its weights load, and a run whose memory does not fit
+// is refused before anything is loaded or written.
+void estimate_cpu_prior_cost(const EditSpec& spec, const DiffusionPriorSettings& ps, const EditJobOptions& options) {
+  UNet2DConditionConfig unet;
+  AutoencoderKLConfig vae;
+  PriorCostInputs in;
+  // A folder or file that is not a model gets its own error from the loader, which says what is
+  // missing; the estimate is then skipped.
+  std::error_code ec;
+  if (fs::is_directory(ps.model_dir, ec) &&
+      !(fs::is_regular_file(ps.model_dir / "unet" / "config.json", ec) &&
+        fs::is_regular_file(ps.model_dir / "vae" / "config.json", ec)))
+    return;
+  const ModelSource source = ModelSource::open(ps.model_dir.string());
+  if (const SingleFileCheckpoint* single = source.single_file()) {
+    unet = single->info().unet;
+    vae = single->info().vae;
+    for (const char* net : {"unet", "vae"})
+      if (const auto it = single->info().parameters.find(net); it != single->info().parameters.end())
+        in.weight_bytes += 4.0 * static_cast<double>(it->second);
+  } else {
+    unet = UNet2DConditionConfig::from_json_file(ps.model_dir / "unet" / "config.json");
+    vae = AutoencoderKLConfig::from_json_file(ps.model_dir / "vae" / "config.json");
+    for (const char* net : {"unet", "vae"}) {
+      const auto size = fs::file_size(ps.model_dir / net / "diffusion_pytorch_model.safetensors", ec);
+      if (!ec) in.weight_bytes += static_cast<double>(size);  // float32 files; half files load as float32 too
+    }
+  }
+  in.resolution = spec.resolution;
+  in.views = spec.views;
+  in.dds = ps.guidance.mode == ScoreDistillation::DDS;
+  in.perp_neg_slots = kPerpNegSlots;
+  in.vae_checkpointing = spec.vae_checkpointing;
+  in.threads = at::get_num_threads();
+  const PriorCostEstimate e = estimate_prior_cost(unet, vae, in);
+  if (options.info) options.info(prior_cost_line(e, in));
+  try {
+    check_prior_memory(e, in, available_memory_bytes());
+  } catch (const InvalidInput& err) {
+    throw InvalidInput(fmt::format("{}: {}", spec.name, err.what()));
+  }
+}
+
 std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mesh, const Normalisation& n,
                                            const EditJobOptions& options) {
   DiffusionPriorSettings ps;
@@ -122,6 +176,7 @@ std::unique_ptr<DiffusionPrior> make_prior(const EditSpec& spec, const Mesh& mes
   } catch (const InvalidInput& e) {
     throw InvalidInput(fmt::format("{}: {}", spec.name, e.what()));
   }
+  if (ps.device == "cpu") estimate_cpu_prior_cost(spec, ps, options);
   if (options.info) {
     const std::string where = ps.model_dir.string() == spec.model ? "" : " from " + ps.model_dir.string();
     options.info(fmt::format("loading {}{} ({}, {})", spec.model, where, spec.device, spec.dtype));
@@ -254,7 +309,9 @@ EditJob::EditJob(EditSpec spec, EditJobOptions options)
   EditSettings settings = resolved_.settings;
   if (spec_.prior != "none") {
     prior_ = make_prior(spec_, mesh_, settings.normalisation, options_);
-    settings.prior = prior_->term();
+    settings.prior = [term = prior_->term()](const PriorInput& in) {
+      return t_final_without_prior ? in.roi_vertices.mul(0).sum() : term(in);
+    };
   }
   edit_ = std::make_unique<Edit>(mesh_.V, mesh_.F, settings);
   for (const std::string& w : edit_warnings(mesh_, input_mesh(), spec_, resolved_, *edit_)) log::warn("{}", w);
@@ -308,7 +365,16 @@ EditJobResult EditJob::run(const EditJobHooks& hooks) {
   EditJobResult result;
   for (int64_t it = edit.iteration(); it < spec_.iterations; ++it) {
     json line;
-    const LossTerms t = step(hooks, line);
+    LossTerms t;
+    try {
+      // Ctrl-C inside the iteration (between network blocks and render passes) ends it here; the
+      // mesh is the last complete iteration's (Edit::step changes nothing before its backward).
+      InterruptibleScope interruptible;
+      t = step(hooks, line);
+    } catch (const Interrupted&) {
+      result.partial = true;
+      break;
+    }
     if (write) {
       log << line.dump() << '\n';
       outputs->on_iteration(edit, line);
@@ -320,7 +386,13 @@ EditJobResult EditJob::run(const EditJobHooks& hooks) {
     }
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  result.final_terms = edit.evaluate();
+  {
+    t_final_without_prior = result.partial;
+    struct Reset {
+      ~Reset() { t_final_without_prior = false; }
+    } reset;
+    result.final_terms = edit.evaluate();
+  }
   result.flipped_faces = edit.flipped_faces();
   result.iterations_done = edit.iteration();
   const json summary = summary_line(edit, result.final_terms, result.flipped_faces, result.partial);
@@ -352,6 +424,8 @@ LossTerms EditJob::step(const EditJobHooks& hooks, json& log_line) {
   try {
     t = edit.step();
   } catch (const c10::Error& e) {
+    // A check point's Interrupted thrown in autograd's backward may come back wrapped.
+    if (interrupt_requested()) throw Interrupted(interrupt_signal());
     const std::string what = e.what_without_backtrace();
     if (is_out_of_memory(what))
       throw Error(fmt::format(
