@@ -98,12 +98,14 @@ void run(benchmark::State& state, const std::unique_ptr<Case>& c) {
   const double poisson_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / reps;
   for (int i = 0; i < 5; ++i) edit.step();  // warm-up
-  int64_t steps = 0;
+  int64_t steps = 0, halvings = 0, guarded = 0;
   StageTimes sum;
   t0 = std::chrono::steady_clock::now();
   for (auto _ : state) {
     const LossTerms t = edit.step();
     benchmark::DoNotOptimize(t.total);
+    halvings += t.refused_halvings;
+    guarded += t.fold_active_faces + t.fold_active_creases > 0;
     sum.poisson += t.stages.poisson;
     sum.backward += t.stages.backward;
     sum.optimiser += t.stages.optimiser;
@@ -122,6 +124,10 @@ void run(benchmark::State& state, const std::unique_ptr<Case>& c) {
   state.counters["step_over_poisson"] = step_ms / poisson_ms;
   state.counters["it_per_s"] = 1000.0 / step_ms;
   state.counters["threads"] = at::get_num_threads();
+  // The fold guard: steps halved (an extra solve each) and steps with a face or crease inside
+  // its barrier, per step.
+  state.counters["halvings_per_step"] = static_cast<double>(halvings) * per;
+  state.counters["barrier_active"] = static_cast<double>(guarded) * per;
 }
 
 void BM_EditStep_Chair(benchmark::State& state) {

@@ -52,7 +52,7 @@ TEST(GuidanceGolden, SdsStepBothWeightSetsDdsAndSdsBothGradScales) {
 // 1e-3 of the largest).
 TEST(ModelCheckTolerance, TheGuidanceSumIsHeldToItsLargestTerm) {
   torch::manual_seed(0);
-  const int64_t B = 2, K = 3;
+  const int64_t B = 2;
   const double s = 100;
   // ε_0 = ε_u + (r − ε_u)/s, so ε̂ = ε_u + s·δ_0 = r: UNet outputs up to 3.16, a result up to 0.74.
   at::Tensor eps_u = torch::randn({B, 4, 8, 8}, torch::kFloat64);
