@@ -82,9 +82,11 @@ summary=$dir/slurm/summary.json
 [ -f "$summary" ] || fail "the collect job wrote no summary.json"
 n_done=$(grep -c '"status": "done"' "$summary" || true)
 [ "$n_done" = 11 ] || fail "after the cancel, summary.json has $n_done runs done, expected 11"
-grep -q '"status": "incomplete"' "$summary" || fail "the cancelled run is not listed as incomplete"
+# scancel sends SIGTERM: the run stops after its iteration and keeps its partial result
+# (interrupted); a task killed before it could (incomplete) is redone the same way.
+grep -qE '"status": "(interrupted|incomplete)"' "$summary" || fail "the cancelled run is not listed as interrupted or incomplete"
 md5sum "$dir"/slurm/*/*/run.json | grep -v '/elephant/dragd3d/' >"$dir/markers.md5"
-say "first pass: 11 done, run 0 incomplete"
+say "first pass: 11 done, run 0 $(grep -oE '"status": "(interrupted|incomplete)"' "$summary" | head -1 | cut -d'"' -f4)"
 
 submit
 [ "$tasks" = 1 ] || fail "the resubmission has $tasks tasks, expected 1 (only the cancelled run)"
