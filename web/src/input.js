@@ -49,13 +49,21 @@ canvas.addEventListener('pointerdown', (ev) => {
 
 // A press on a handle that is not the active one grabs its target: it becomes the active one
 // and follows the mouse until the button is released (the gizmo drags the active one; the
-// orbit never sees the press). Shift+click still adds it to the selection. The target wins over
-// the active gizmo's pick zones round it (they reach past their drawn arrows, and a target placed
-// beside the active one often lies in them): what is drawn under the pointer is what it grabs.
+// orbit never sees the press). Shift+click adds a handle to the selection or takes it out. A
+// marker wins over the active gizmo's pick zones round it (they reach past their drawn arrows,
+// and a target placed beside the active one often lies in them): what is drawn under the
+// pointer is what the press takes.
 canvas.addEventListener('pointerdown', (ev) => {
-  if (S.modal || ev.button !== 0 || ev.shiftKey || S.tool !== 'handle' || !S.view) return;
+  if (S.modal || ev.button !== 0 || S.tool !== 'handle' || !S.view) return;
   const hi = pickHandle(ev, handleObjects());
-  if (hi < 0 || hi === S.selected) return;
+  if (hi < 0) return;
+  if (ev.shiftKey) {  // Shift+click on a marker: into or out of the selection, never a gizmo drag
+    ev.preventDefault();
+    ev.stopImmediatePropagation();
+    selectHandle(hi, { toggle: true });
+    return;
+  }
+  if (hi === S.selected) return;
   ev.preventDefault();
   ev.stopImmediatePropagation();
   selectHandle(hi);
