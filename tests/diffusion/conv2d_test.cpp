@@ -6,6 +6,7 @@
 
 #include <torch/torch.h>
 
+#include <cmath>
 #include <tuple>
 
 #include "dragd3d/diffusion/attention_backend.h"
@@ -143,7 +144,7 @@ TEST(Conv2d, AFullWeightCacheKeepsSmallConvolutionsDirect) {
   torch::NoGradGuard no_grad;
   struct Limit {  // scoped set_winograd_weight_cache_limit(0)
     Limit() { detail::set_winograd_weight_cache_limit(0); }
-    ~Limit() { detail::set_winograd_weight_cache_limit(int64_t{1} << 30); }
+    ~Limit() { detail::set_winograd_weight_cache_limit(detail::kWinogradWeightCacheLimit); }
     Limit(const Limit&) = delete;
     Limit& operator=(const Limit&) = delete;
   } full;
@@ -177,6 +178,136 @@ TEST(Conv2d, VaeLatentsAgreeWithTheDirectConvolutions) {
   }
   EXPECT_FALSE(torch::equal(winograd, direct));
   EXPECT_LT(rel(winograd, direct), 1e-4);
+}
+
+// Frozen weights under autograd (the prior's encoder, differentiated to its renders): the forward
+// is the Winograd path's, and the input gradient, itself a Winograd convolution with the transposed
+// weights, agrees with the direct convolution's gradient within 1e-5 of its scale, in both layouts.
+TEST(Conv2d, FrozenWeightsTakeTheWinogradPathForTheInputGradientToo) {
+  SKIP_WITHOUT_WINOGRAD();
+  torch::manual_seed(12);
+  for (auto [B, C, O, H, W, bias] : {std::tuple{1, 32, 48, 128, 128, true}, {2, 16, 24, 131, 67, true},
+                                     {1, 48, 16, 64, 96, false}}) {
+    torch::nn::Conv2d layer(torch::nn::Conv2dOptions(C, O, 3).padding(1).bias(bias));
+    for (auto& p : layer->parameters()) p.requires_grad_(false);
+    const auto x = torch::randn({B, C, H, W});
+    const auto g = torch::randn({B, O, H, W});
+    // The reference: the module's forward and its autograd gradient in float64.
+    torch::nn::Conv2d layer64(torch::nn::Conv2dOptions(C, O, 3).padding(1).bias(bias));
+    layer64->weight.set_data(layer->weight.to(at::kDouble));
+    if (bias) layer64->bias.set_data(layer->bias.to(at::kDouble));
+    auto x64 = x.to(at::kDouble).requires_grad_(true);
+    layer64->forward(x64).backward(g.to(at::kDouble));
+    // The direct float32 path (Winograd off), which the gradient must agree with.
+    auto xd = x.clone().requires_grad_(true);
+    {
+      Winograd off(false);
+      conv2d(layer, xd).backward(g);
+    }
+    for (const bool channels_last : {false, true}) {
+      const auto mf = channels_last ? at::MemoryFormat::ChannelsLast : at::MemoryFormat::Contiguous;
+      auto xi = x.contiguous(mf).detach().requires_grad_(true);
+      const auto y = conv2d(layer, xi);
+      ASSERT_TRUE(y.requires_grad());
+      {
+        torch::NoGradGuard no_grad;
+        EXPECT_TRUE(torch::equal(y.detach(), detail::winograd_conv3x3(xi, layer->weight, layer->bias)))
+            << "the forward under autograd is not the Winograd path";
+      }
+      y.backward(g.contiguous(mf));
+      ASSERT_TRUE(xi.grad().defined());
+      EXPECT_EQ(xi.grad().sizes(), x.sizes());
+      EXPECT_LT(rel(xi.grad(), xd.grad()), 1e-5) << x.sizes() << (channels_last ? " channels-last" : "");
+      EXPECT_LT(rel(xi.grad(), x64.grad()), 1e-5) << x.sizes();
+      EXPECT_FALSE(torch::equal(xi.grad(), xd.grad())) << "bit-equal to the direct gradient: not the Winograd path?";
+      EXPECT_FALSE(layer->weight.grad().defined()) << "frozen weights got a gradient";
+    }
+  }
+}
+
+// The input gradient by central differences of L(x) = <g, conv2d(x)> along a random direction v,
+// all on the Winograd path: <dL/dx, v> = (L(x + hv) − L(x − hv)) / 2h. L is linear in x, so with
+// h = 1 the difference is exact but for rounding; a wrong flip or transpose is off by O(1).
+TEST(Conv2d, FrozenWeightsInputGradientMatchesFiniteDifferences) {
+  SKIP_WITHOUT_WINOGRAD();
+  torch::manual_seed(13);
+  torch::nn::Conv2d layer(torch::nn::Conv2dOptions(8, 12, 3).padding(1));
+  for (auto& p : layer->parameters()) p.requires_grad_(false);
+  const auto x = torch::randn({1, 8, 70, 65});
+  const auto g = torch::randn({1, 12, 70, 65});
+  const auto v = torch::randn_like(x);
+  auto xi = x.clone().requires_grad_(true);
+  conv2d(layer, xi).backward(g);
+  const double analytic = (xi.grad().to(at::kDouble) * v.to(at::kDouble)).sum().item<double>();
+  torch::NoGradGuard no_grad;
+  const auto L = [&](const at::Tensor& at) { return (conv2d(layer, at).to(at::kDouble) * g.to(at::kDouble)).sum().item<double>(); };
+  const double h = 1.0;
+  const double numeric = (L(x + h * v) - L(x - h * v)) / (2 * h);
+  const double scale = (xi.grad().abs().to(at::kDouble) * v.abs().to(at::kDouble)).sum().item<double>();
+  EXPECT_LT(std::abs(analytic - numeric), 1e-5 * scale) << analytic << " against " << numeric;
+}
+
+// The transposed weights are a second kept entry of the same weight: reused by the next backward,
+// and transformed again after an in-place change of the weights (no stale gradient).
+TEST(Conv2d, TransposedWeightsAreKeptAndFollowTheWeights) {
+  SKIP_WITHOUT_WINOGRAD();
+  torch::manual_seed(14);
+  torch::nn::Conv2d layer(torch::nn::Conv2dOptions(16, 24, 3).padding(1));
+  for (auto& p : layer->parameters()) p.requires_grad_(false);
+  const auto x = torch::randn({1, 16, 128, 128});
+  const auto g = torch::randn({1, 24, 128, 128});
+  const auto direct_grad = [&] {
+    Winograd off(false);
+    auto xd = x.clone().requires_grad_(true);
+    conv2d(layer, xd).backward(g);
+    return xd.grad();
+  };
+  const auto winograd_grad = [&] {
+    auto xi = x.clone().requires_grad_(true);
+    conv2d(layer, xi).backward(g);
+    return xi.grad();
+  };
+  {
+    torch::NoGradGuard no_grad;
+    conv2d(layer, x);  // the forward's entry only
+  }
+  const int64_t forward_only = detail::winograd_weight_cache_bytes();
+  const auto g1 = winograd_grad();
+  const int64_t both = detail::winograd_weight_cache_bytes();
+  EXPECT_GT(both, forward_only) << "the transposed weights were not kept";
+  EXPECT_TRUE(torch::equal(winograd_grad(), g1));
+  EXPECT_EQ(detail::winograd_weight_cache_bytes(), both) << "the second backward transformed again";
+  EXPECT_LT(rel(g1, direct_grad()), 1e-5);
+  {
+    torch::NoGradGuard no_grad;
+    layer->weight.mul_(-2);
+  }
+  EXPECT_LT(rel(winograd_grad(), direct_grad()), 1e-5) << "stale transposed weights after an in-place change";
+}
+
+// A small VAE at 128² with frozen weights: the gradient of its latents to the image agrees with
+// the direct convolutions' to float32 rounding, as the latents themselves do.
+TEST(Conv2d, VaeInputGradientAgreesWithTheDirectConvolutions) {
+  SKIP_WITHOUT_WINOGRAD();
+  AutoencoderKLConfig config;
+  config.down_block_types = {"DownEncoderBlock2D", "DownEncoderBlock2D"};
+  config.up_block_types = {"UpDecoderBlock2D", "UpDecoderBlock2D"};
+  config.block_out_channels = {32, 64};
+  config.layers_per_block = 2;
+  auto vae = AutoencoderKL::from_config(config, 3);
+  vae.set_requires_grad(false);
+  torch::manual_seed(15);
+  const auto x = torch::rand({1, 3, 128, 128}) * 2 - 1;
+  const auto g = torch::randn({1, 4, 64, 64});
+  const auto grad = [&](bool winograd) {
+    Winograd on(winograd);
+    auto xi = x.clone().requires_grad_(true);
+    vae.encode(xi).mean.backward(g);
+    return xi.grad();
+  };
+  const auto w = grad(true), d = grad(false);
+  EXPECT_FALSE(torch::equal(w, d));
+  EXPECT_LT(rel(w, d), 1e-4);
 }
 
 }  // namespace

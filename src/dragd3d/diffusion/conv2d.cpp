@@ -3,6 +3,7 @@
 #include <ATen/ATen.h>
 #include <ATen/Parallel.h>
 #include <ATen/record_function.h>
+#include <torch/csrc/autograd/custom_function.h>
 
 #include <atomic>
 #include <map>
@@ -11,6 +12,7 @@
 #include <stdexcept>
 #include <tuple>
 #include <unordered_map>
+#include <utility>
 
 #include "dragd3d/diffusion/attention_backend.h"
 
@@ -105,8 +107,9 @@ memory scratch(const memory::desc& desc, at::Tensor& owner) {
 // the weight tensor lives unchanged. The models' weights are frozen
 // (the VAE's in the prior), so every call would otherwise transform the same weights again.
 struct CachedWeights {
-  c10::weak_intrusive_ptr<c10::TensorImpl> owner;  // does not keep the weights alive; while it is
-                                                   // held, no other tensor gets this key's address
+  c10::weak_intrusive_ptr<c10::TensorImpl> owner;  // the weight (also of a transposed entry); does not
+                                                   // keep it alive; while it is held, no other
+                                                   // tensor gets this key's address
   const void* data = nullptr;                      // the weight's storage (set_data changes it)
   int64_t version = 0;                             // the weight's version (in-place changes bump it)
   memory::desc format;                             // the Winograd format (alike for all input sizes)
@@ -114,16 +117,20 @@ struct CachedWeights {
 };
 
 // At most this much is kept (detail::set_winograd_weight_cache_limit): the SD 2.1 UNet's
-// convolutions at 64² and up take 253 MiB, the VAE encoder's at 512² 456 MiB. Past it, the weights
+// convolutions at 64² and up take 253 MiB, the VAE encoder's at 512² 456 MiB, and as many again
+// transposed where its input gradient is taken (the prior's deformed renders). Past it, the weights
 // of further convolutions of ≥ 128² pixels are transformed on each call; smaller ones stay direct.
-std::atomic<int64_t> g_weight_cache_limit{int64_t{1} << 30};
+std::atomic<int64_t> g_weight_cache_limit{detail::kWinogradWeightCacheLimit};
 
+// Keyed by the weight and whether the entry holds it transposed: the input gradient's convolution
+// (WinogradConv3x3::backward) has the weights with O and C swapped and the kernel turned by 180°.
+using WeightKey = std::pair<const c10::TensorImpl*, bool>;
 std::mutex g_weights_mutex;
-std::unordered_map<const c10::TensorImpl*, CachedWeights> g_weights;
+std::map<WeightKey, CachedWeights> g_weights;
 int64_t g_weights_bytes = 0;
 
 /// Drops the entries of weights that died (and `key`'s); the caller holds g_weights_mutex.
-void drop_dead_weights(const c10::TensorImpl* key) {
+void drop_dead_weights(const WeightKey& key) {
   for (auto it = g_weights.begin(); it != g_weights.end();) {
     if (it->second.owner.expired() || it->first == key) {
       g_weights_bytes -= static_cast<int64_t>(it->second.buffer.nbytes());
@@ -134,10 +141,11 @@ void drop_dead_weights(const c10::TensorImpl* key) {
   }
 }
 
-/// Whether `weight` in p's format is kept, or would be (room left once dead entries are dropped).
-bool weights_kept_or_fit(const Primitive& p, const at::Tensor& weight) {
+/// Whether `weight` (transposed: as the input gradient's convolution takes it) in p's format is
+/// kept, or would be (room left once dead entries are dropped).
+bool weights_kept_or_fit(const Primitive& p, const at::Tensor& weight, bool transposed) {
   std::lock_guard lock(g_weights_mutex);
-  const auto* key = weight.unsafeGetTensorImpl();
+  const WeightKey key{weight.unsafeGetTensorImpl(), transposed};
   int64_t live = 0;
   for (const auto& [k, c] : g_weights) {
     if (c.owner.expired()) continue;
@@ -148,9 +156,10 @@ bool weights_kept_or_fit(const Primitive& p, const at::Tensor& weight) {
   return live + static_cast<int64_t>(p.pd.weights_desc().get_size()) <= g_weight_cache_limit.load();
 }
 
-/// The buffer of `weight` in p's weights format: the cached one, or transformed now (and cached).
-at::Tensor weights_for(const Primitive& p, const at::Tensor& weight, dnnl::stream& stream) {
-  const auto* key = weight.unsafeGetTensorImpl();
+/// The buffer of `weight` (transposed: [C, O, 3, 3] turned by 180°) in p's weights format: the
+/// cached one, or transformed now (and cached).
+at::Tensor weights_for(const Primitive& p, const at::Tensor& weight, bool transposed, dnnl::stream& stream) {
+  const WeightKey key{weight.unsafeGetTensorImpl(), transposed};
   const auto version = weight._version();
   const auto fresh = [&](const CachedWeights& c) {
     return c.format == p.pd.weights_desc() && c.data == weight.data_ptr() && c.version == version && !c.owner.expired();
@@ -160,8 +169,8 @@ at::Tensor weights_for(const Primitive& p, const at::Tensor& weight, dnnl::strea
     if (const auto it = g_weights.find(key); it != g_weights.end() && fresh(it->second))
       return it->second.buffer;
   }
-  const auto wc = weight.contiguous();  // OIHW
-  memory w_mem({{weight.size(0), weight.size(1), 3, 3}, memory::data_type::f32, memory::format_tag::oihw},
+  const auto wc = transposed ? weight.transpose(0, 1).flip({2, 3}).contiguous() : weight.contiguous();  // OIHW
+  memory w_mem({{wc.size(0), wc.size(1), 3, 3}, memory::data_type::f32, memory::format_tag::oihw},
                cpu_engine(), wc.data_ptr());
   at::Tensor buffer;
   memory w = scratch(p.pd.weights_desc(), buffer);
@@ -176,6 +185,84 @@ at::Tensor weights_for(const Primitive& p, const at::Tensor& weight, dnnl::strea
   }
   return buffer;
 }
+
+/// The Winograd convolution of x with `weight` [O, C, 3, 3], or (transposed) with the weights of
+/// the input gradient's convolution: [C, O, 3, 3], the kernel turned by 180° (x then has O channels).
+at::Tensor winograd(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias, bool transposed) {
+  const int64_t in_channels = weight.size(transposed ? 0 : 1), out_channels = weight.size(transposed ? 1 : 0);
+  TORCH_CHECK(x.dim() == 4 && x.device().is_cpu() && x.scalar_type() == at::kFloat, "winograd_conv3x3: x must be [B, C, H, W] float32 on the CPU");
+  TORCH_CHECK(weight.dim() == 4 && in_channels == x.size(1) && weight.size(2) == 3 && weight.size(3) == 3 &&
+                  weight.scalar_type() == at::kFloat && (!bias.defined() || bias.scalar_type() == at::kFloat),
+              "winograd_conv3x3: weight must be [O, C, 3, 3] float32 with C = ", x.size(1), ", bias float32");
+  // Seen by profilers and by diffusion_bench's FLOP counter (which counts the direct convolution's:
+  // the weights as this convolution applies them, [out, in, 3, 3]).
+  RECORD_FUNCTION("dragd3d::winograd_conv3x3",
+                  std::vector<c10::IValue>({x, transposed ? weight.transpose(0, 1) : weight}));
+  const int64_t B = x.size(0), C = in_channels, H = x.size(2), W = x.size(3), O = out_channels;
+  const auto p = primitive_for(Shape{B, C, H, W, O, bias.defined()});
+  if (!p) throw std::runtime_error("winograd_conv3x3: oneDNN has no Winograd kernel for this CPU and shape");
+  const auto channels_last = x.is_contiguous(at::MemoryFormat::ChannelsLast) && !x.is_contiguous();
+  const auto xc = channels_last ? x : x.contiguous();
+  auto out = at::empty({B, O, H, W}, x.options().memory_format(channels_last ? at::MemoryFormat::ChannelsLast
+                                                                             : at::MemoryFormat::Contiguous));
+  at::internal::lazy_init_num_threads();  // oneDNN's OpenMP team follows this thread's LibTorch count
+  dnnl::stream stream(cpu_engine());
+  memory x_mem = user_memory(xc), out_mem = user_memory(out);
+  at::Tensor src_buf, dst_buf;
+  memory src = x_mem, dst = out_mem;
+  if (p->pd.src_desc() != x_mem.get_desc()) {
+    src = scratch(p->pd.src_desc(), src_buf);
+    dnnl::reorder(x_mem, src).execute(stream, x_mem, src);
+  }
+  const auto w_buf = weights_for(*p, weight, transposed, stream);
+  const memory w(p->pd.weights_desc(), cpu_engine(), w_buf.data_ptr());
+  if (p->pd.dst_desc() != out_mem.get_desc()) dst = scratch(p->pd.dst_desc(), dst_buf);
+  std::unordered_map<int, memory> args{{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, w}, {DNNL_ARG_DST, dst}};
+  at::Tensor bc;
+  if (bias.defined()) {
+    bc = bias.contiguous();
+    args.emplace(DNNL_ARG_BIAS, memory({{O}, memory::data_type::f32, memory::format_tag::x}, cpu_engine(), bc.data_ptr()));
+  }
+  at::Tensor scratchpad_buf;
+  args.emplace(DNNL_ARG_SCRATCHPAD, scratch(p->pd.scratchpad_desc(), scratchpad_buf));
+  p->conv.execute(stream, args);
+  if (dst != out_mem) dnnl::reorder(dst, out_mem).execute(stream, dst, out_mem);
+  stream.wait();
+  return out;
+}
+
+/// Whether a 3×3 convolution of x [B, C, H, W] to O channels (weights kept or not) goes Winograd.
+bool take_winograd(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias, bool transposed) {
+  const int64_t C = weight.size(transposed ? 0 : 1), O = weight.size(transposed ? 1 : 0);
+  const auto p = primitive_for(Shape{x.size(0), C, x.size(2), x.size(3), O, bias.defined()});
+  return p && (x.size(2) * x.size(3) >= kWinogradUncachedMinPixels || weights_kept_or_fit(*p, weight, transposed));
+}
+
+/// The Winograd convolution under autograd, for frozen weights (the prior's VAE encoder): the
+/// gradient goes to the input only, as the convolution of the output's gradient g with the
+/// transposed weights, dL/dx = g ⋆ rot180(Wᵀ) (3×3, stride 1, padding 1: the forward's form),
+/// itself on the Winograd path with its own kept weights. Nothing of x is saved.
+struct FrozenWeights {  // not autograd inputs: the weights get no gradient
+  at::Tensor weight, bias;
+};
+
+struct WinogradConv3x3 : torch::autograd::Function<WinogradConv3x3> {
+  static at::Tensor forward(torch::autograd::AutogradContext* ctx, const at::Tensor& x, const FrozenWeights& w) {
+    ctx->saved_data["weight"] = w.weight;
+    return winograd(x, w.weight, w.bias, false);
+  }
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto weight = ctx->saved_data["weight"].toTensor();
+    const auto& g = grads[0];
+    at::Tensor dx;
+    if (g.size(2) * g.size(3) >= kWinogradMinPixels && take_winograd(g, weight, {}, true))
+      dx = winograd(g, weight, {}, true);
+    else
+      dx = at::conv2d(g, weight.transpose(0, 1).flip({2, 3}), {}, 1, 1);
+    return {dx, at::Tensor()};
+  }
+};
 #endif
 
 }  // namespace
@@ -210,43 +297,7 @@ bool winograd_available() {
 
 at::Tensor winograd_conv3x3(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias) {
 #if DRAGD3D_HAVE_DNNL
-  TORCH_CHECK(x.dim() == 4 && x.device().is_cpu() && x.scalar_type() == at::kFloat, "winograd_conv3x3: x must be [B, C, H, W] float32 on the CPU");
-  TORCH_CHECK(weight.dim() == 4 && weight.size(1) == x.size(1) && weight.size(2) == 3 && weight.size(3) == 3 &&
-                  weight.scalar_type() == at::kFloat && (!bias.defined() || bias.scalar_type() == at::kFloat),
-              "winograd_conv3x3: weight must be [O, C, 3, 3] float32 with C = ", x.size(1), ", bias float32");
-  // Seen by profilers and by diffusion_bench's FLOP counter (which counts the direct convolution's).
-  RECORD_FUNCTION("dragd3d::winograd_conv3x3", std::vector<c10::IValue>({x, weight}));
-  const int64_t B = x.size(0), C = x.size(1), H = x.size(2), W = x.size(3), O = weight.size(0);
-  const auto p = primitive_for(Shape{B, C, H, W, O, bias.defined()});
-  if (!p) throw std::runtime_error("winograd_conv3x3: oneDNN has no Winograd kernel for this CPU and shape");
-  const auto channels_last = x.is_contiguous(at::MemoryFormat::ChannelsLast) && !x.is_contiguous();
-  const auto xc = channels_last ? x : x.contiguous();
-  auto out = at::empty({B, O, H, W}, x.options().memory_format(channels_last ? at::MemoryFormat::ChannelsLast
-                                                                             : at::MemoryFormat::Contiguous));
-  at::internal::lazy_init_num_threads();  // oneDNN's OpenMP team follows this thread's LibTorch count
-  dnnl::stream stream(cpu_engine());
-  memory x_mem = user_memory(xc), out_mem = user_memory(out);
-  at::Tensor src_buf, dst_buf;
-  memory src = x_mem, dst = out_mem;
-  if (p->pd.src_desc() != x_mem.get_desc()) {
-    src = scratch(p->pd.src_desc(), src_buf);
-    dnnl::reorder(x_mem, src).execute(stream, x_mem, src);
-  }
-  const auto w_buf = weights_for(*p, weight, stream);
-  const memory w(p->pd.weights_desc(), cpu_engine(), w_buf.data_ptr());
-  if (p->pd.dst_desc() != out_mem.get_desc()) dst = scratch(p->pd.dst_desc(), dst_buf);
-  std::unordered_map<int, memory> args{{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, w}, {DNNL_ARG_DST, dst}};
-  at::Tensor bc;
-  if (bias.defined()) {
-    bc = bias.contiguous();
-    args.emplace(DNNL_ARG_BIAS, memory({{O}, memory::data_type::f32, memory::format_tag::x}, cpu_engine(), bc.data_ptr()));
-  }
-  at::Tensor scratchpad_buf;
-  args.emplace(DNNL_ARG_SCRATCHPAD, scratch(p->pd.scratchpad_desc(), scratchpad_buf));
-  p->conv.execute(stream, args);
-  if (dst != out_mem) dnnl::reorder(dst, out_mem).execute(stream, dst, out_mem);
-  stream.wait();
-  return out;
+  return winograd(x, weight, bias, false);
 #else
   (void)x, (void)weight, (void)bias;
   throw std::runtime_error("winograd_conv3x3: built without oneDNN (libdnnl-dev)");
@@ -259,18 +310,18 @@ at::Tensor conv2d(const torch::nn::Conv2d& layer, const at::Tensor& x) {
   const auto& o = layer->options;
   const auto& w = layer->weight;
   const auto& b = layer->bias;
-  const bool needs_grad = at::GradMode::is_enabled() &&
-                          (x.requires_grad() || w.requires_grad() || (b.defined() && b.requires_grad()));
+  const bool grad_mode = at::GradMode::is_enabled();
+  const bool frozen = !w.requires_grad() && !(b.defined() && b.requires_grad());
+  const bool needs_grad = grad_mode && (x.requires_grad() || !frozen);
   const auto is = [](const torch::ExpandingArray<2>& a, int64_t v) { return (*a)[0] == v && (*a)[1] == v; };
   const auto* padding = c10::get_if<torch::ExpandingArray<2>>(&o.padding());
-  if (!needs_grad && x.dim() == 4 && x.device().is_cpu() && x.scalar_type() == at::kFloat &&
+  if ((!needs_grad || frozen) && x.dim() == 4 && x.device().is_cpu() && x.scalar_type() == at::kFloat &&
       w.scalar_type() == at::kFloat && x.size(2) * x.size(3) >= kWinogradMinPixels && is(o.kernel_size(), 3) &&
       is(o.stride(), 1) && is(o.dilation(), 1) && padding && is(*padding, 1) && o.groups() == 1 &&
       c10::holds_alternative<torch::enumtype::kZeros>(o.padding_mode()) && winograd_convolutions()) {
 #if DRAGD3D_HAVE_DNNL
-    const auto p = primitive_for(Shape{x.size(0), x.size(1), x.size(2), x.size(3), w.size(0), b.defined()});
-    if (p && (x.size(2) * x.size(3) >= kWinogradUncachedMinPixels || weights_kept_or_fit(*p, w)))
-      return detail::winograd_conv3x3(x, w, b);
+    if (take_winograd(x, w, b, false))
+      return needs_grad ? WinogradConv3x3::apply(x, FrozenWeights{w, b}) : winograd(x, w, b, false);
 #endif
   }
   return layer.ptr()->forward(x);
@@ -283,7 +334,7 @@ namespace dragd3d {
 void release_unused_winograd_weights() {
 #if DRAGD3D_HAVE_DNNL
   std::lock_guard lock(diffusers::g_weights_mutex);
-  diffusers::drop_dead_weights(nullptr);
+  diffusers::drop_dead_weights({nullptr, false});
 #endif
 }
 
