@@ -4,7 +4,8 @@
 //
 //   diffusion_bench [--device=cpu|cuda] [--dtype=float32|bfloat16|float16] [--threads=N]
 //                   [--attention=classic|sdpa|auto] [--channels-last=0|1] [--iters=N]
-//                   [--attention-block=N] [--onednn-products=0|1] [--winograd=0|1] [--op-times=N]
+//                   [--attention-block=N] [--onednn-products=0|1] [--winograd=0|1]
+//                   [--winograd-gradients=0|1] [--op-times=N]
 //                   [--adaptive-ab=1] [benchmark flags]
 //
 // --attention-block=N: scores per block of the classic attention's blocked CPU inference path
@@ -13,6 +14,9 @@
 // and mm (OpenBLAS sgemm) instead of the default oneDNN 1×1 convolutions (CPU float32 inference).
 // --winograd=0: the 3×3 convolutions of ≥ 64² pixels as LibTorch's direct oneDNN convolution
 // instead of the default Winograd F(4×4, 3×3) (CPU float32 inference, where oneDNN has it).
+// --winograd-gradients=0: the encoder's forward + backward (frozen weights, gradient to the image)
+// with LibTorch's direct convolution and its backward, as before issue 40; the default takes the
+// Winograd path both ways.
 // --adaptive-ab=1: the timed calls alternate (A B B A ...) between adaptive threads and the fixed
 // count --threads in this one process, so that both see the same machine and heap; counters
 // adaptive_s and fixed_s are their means, adaptive_over_fixed the ratio (issue 30's "costs ≤ 2 %").
@@ -532,6 +536,12 @@ int main(int argc, char** argv) {
         return 2;
       }
       dragd3d::set_onednn_products(v == "1");
+    } else if (take_flag(argv[i], "--winograd-gradients", v)) {
+      if (v != "0" && v != "1") {
+        std::fprintf(stderr, "diffusion_bench: --winograd-gradients must be 0 or 1\n");
+        return 2;
+      }
+      dragd3d::set_winograd_gradients(v == "1");
     } else if (take_flag(argv[i], "--winograd", v)) {
       if (v != "0" && v != "1") {
         std::fprintf(stderr, "diffusion_bench: --winograd must be 0 or 1\n");
@@ -622,6 +632,7 @@ int main(int argc, char** argv) {
   benchmark::AddCustomContext("intra_op_threads", std::to_string(at::get_num_threads()));
   benchmark::AddCustomContext("mkldnn", at::hasMKLDNN() ? "yes" : "no");
   benchmark::AddCustomContext("winograd", dragd3d::winograd_convolutions() ? "yes" : "no");
+  benchmark::AddCustomContext("winograd_gradients", dragd3d::winograd_gradients() ? "yes" : "no");
   benchmark::Initialize(&rest_argc, rest.data());
   if (benchmark::ReportUnrecognizedArguments(rest_argc, rest.data())) return 1;
   benchmark::RunSpecifiedBenchmarks();

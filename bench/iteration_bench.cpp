@@ -7,6 +7,7 @@
 //   iteration_bench [--device=cpu|cuda] [--dtype=float32|bfloat16|float16] [--views=4] [--res=512]
 //                   [--iters=5] [--threads=N] [--spec=EDIT.json] [--vae-checkpointing=0|1]
 //                   [--render-backend=auto|cpu|tensor] [--rasterizer=auto|cpu|cuda]
+//                   [--winograd-gradients=0|1]
 //
 // --spec: the edit whose mesh, region and handles are used (default: the paper's chair in
 // ../shared/cases, else examples/elephant_trunk.json once scripts/setup.sh has extracted its mesh).
@@ -14,7 +15,8 @@
 // iteration. One warm-up step is not timed. A markdown table is printed last, then the peak
 // memory and the host↔device traffic per iteration: every aten::copy_ between two devices (where
 // .to(), .cpu() and .cuda() end) and every item() of a device tensor, counted by a RecordFunction
-// callback during the timed steps.
+// callback during the timed steps. --winograd-gradients=0: the VAE encoder's forward + backward
+// with LibTorch's direct convolutions, as before issue 40 (the A/B in one binary; CPU, AVX-512).
 #include <ATen/record_function.h>
 #include <torch/torch.h>
 
@@ -34,6 +36,7 @@
 #include "dragd3d/core/error.h"
 #include "dragd3d/core/threads.h"
 #include "dragd3d/deform/diffusion_prior.h"
+#include "dragd3d/diffusion/attention_backend.h"
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh_io.h"
@@ -83,6 +86,7 @@ Flags parse(int argc, char** argv) {
     else if (take(argv[i], "--spec", v)) f.spec = v;
     else if (take(argv[i], "--render-backend", v)) f.render_backend = v;
     else if (take(argv[i], "--rasterizer", v)) f.rasterizer = v;
+    else if (take(argv[i], "--winograd-gradients", v)) set_winograd_gradients(to_int("winograd-gradients", v, 0) != 0);
     else throw InvalidInput(fmt::format("unknown argument '{}' (see the comment at the top of bench/iteration_bench.cpp)", argv[i]));
   }
   if (f.spec.empty()) {

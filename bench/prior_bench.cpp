@@ -2,7 +2,7 @@
 // diffusion_prior.h), with the tiny-sd2 golden model on the chair case: render (deformed +
 // reference), VAE encode (both), UNet (one batch) + guidance, backward (VAE encoder, renderer,
 // Poisson adjoint), forward geometry (Poisson) and Adan, as milliseconds and as a ratio to the
-// geometry-only iteration measured in the same run. 4 views, at 64² and 128² renders (with and without VAE checkpointing). The tiny
+// geometry-only iteration measured in the same run. 4 views, at 64², 128² and 256² renders (with and without VAE checkpointing). The tiny
 // model makes the network cheap, so this shows what the renderer and the plumbing cost; the full
 // SD 2.1-base figure needs a GPU (scripts/gpu-check.sh). peak_rss_mib: the process's peak
 // resident memory during the configuration's own iterations (Linux: VmHWM, reset before them);
@@ -22,6 +22,7 @@
 #include <torch/torch.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -30,6 +31,7 @@
 #include "dragd3d/core/threads.h"
 #include "dragd3d/geometry/parallel.h"
 #include "dragd3d/deform/diffusion_prior.h"
+#include "dragd3d/diffusion/attention_backend.h"
 #include "dragd3d/deform/edit.h"
 #include "dragd3d/deform/edit_spec.h"
 #include "dragd3d/mesh/mesh_io.h"
@@ -193,6 +195,7 @@ BENCHMARK(BM_PriorIteration)
     ->Args({64, 0})
     ->Args({128, 0})
     ->Args({128, 1})
+    ->Args({256, 0})
     ->Unit(benchmark::kMillisecond)
     ->MinTime(3.0);
 
@@ -203,6 +206,9 @@ int main(int argc, char** argv) {
   configure_allocator();  // as the CLI
   spdlog::set_default_logger(spdlog::stderr_color_mt("dragd3d"));  // stdout holds the results
   configure_threads();  // as the CLI: DRAGD3D_THREADS or the hardware's count, adaptive
+  // WINOGRAD_GRADIENTS=0: the VAE encoder's forward + backward with LibTorch's direct
+  // convolutions, as before issue 40 (the A/B in one binary; CPU, AVX-512).
+  if (const char* v = std::getenv("WINOGRAD_GRADIENTS"); v && std::string(v) == "0") set_winograd_gradients(false);
   benchmark::Initialize(&argc, argv);
   benchmark::RunSpecifiedBenchmarks();
   return 0;

@@ -71,6 +71,8 @@ TEST(Conv2d, EverythingElseIsTheModuleForward) {
   EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 3).padding(1).stride(2)), x));            // the down-samplers
   EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 1)), x));                                 // shortcuts
   EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 3).padding(1)), x.narrow(2, 0, 31)));     // under 64² pixels
+  EXPECT_TRUE(same(torch::nn::Conv2d(O(3, 16, 3).padding(1)), torch::randn({1, 3, 128, 128})));  // conv_in: 3 channels
+  EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 8, 3).padding(1)), x));                      // 8 output channels
   EXPECT_TRUE(same(torch::nn::Conv2d(O(16, 16, 3).padding(1).padding_mode(torch::kReflect)), x));
   torch::nn::Conv2d layer(O(16, 16, 3).padding(1));
   {
@@ -128,7 +130,7 @@ TEST(Conv2d, TransformedWeightsAreReusedUntilTheWeightsChange) {
   release_unused_winograd_weights();
   EXPECT_EQ(detail::winograd_weight_cache_bytes(), one_layer) << "a live layer's weights were dropped";
   {
-    torch::nn::Conv2d gone(torch::nn::Conv2dOptions(16, 8, 3).padding(1));
+    torch::nn::Conv2d gone(torch::nn::Conv2dOptions(16, 16, 3).padding(1));
     conv2d(gone, x);
     EXPECT_GT(detail::winograd_weight_cache_bytes(), one_layer);
   }
@@ -231,13 +233,18 @@ TEST(Conv2d, FrozenWeightsTakeTheWinogradPathForTheInputGradientToo) {
 TEST(Conv2d, FrozenWeightsInputGradientMatchesFiniteDifferences) {
   SKIP_WITHOUT_WINOGRAD();
   torch::manual_seed(13);
-  torch::nn::Conv2d layer(torch::nn::Conv2dOptions(8, 12, 3).padding(1));
+  torch::nn::Conv2d layer(torch::nn::Conv2dOptions(16, 20, 3).padding(1));
   for (auto& p : layer->parameters()) p.requires_grad_(false);
-  const auto x = torch::randn({1, 8, 70, 65});
-  const auto g = torch::randn({1, 12, 70, 65});
+  const auto x = torch::randn({1, 16, 70, 65});
+  const auto g = torch::randn({1, 20, 70, 65});
   const auto v = torch::randn_like(x);
   auto xi = x.clone().requires_grad_(true);
-  conv2d(layer, xi).backward(g);
+  const auto y = conv2d(layer, xi);
+  {
+    torch::NoGradGuard no_grad;
+    ASSERT_TRUE(torch::equal(y.detach(), detail::winograd_conv3x3(x, layer->weight, layer->bias))) << "not the Winograd path";
+  }
+  y.backward(g);
   const double analytic = (xi.grad().to(at::kDouble) * v.to(at::kDouble)).sum().item<double>();
   torch::NoGradGuard no_grad;
   const auto L = [&](const at::Tensor& at) { return (conv2d(layer, at).to(at::kDouble) * g.to(at::kDouble)).sum().item<double>(); };

@@ -44,9 +44,16 @@ bool onednn_products();
 void set_winograd_convolutions(bool on);
 bool winograd_convolutions();
 
+/// Whether the Winograd path also serves frozen-weight convolutions under autograd (the prior's
+/// VAE encoder differentiated to its renders): the forward, and the input gradient as the same
+/// Winograd convolution with the transposed weights. Initially on; off, those calls are the
+/// module's forward and LibTorch's backward (the benchmarks' A/B).
+void set_winograd_gradients(bool on);
+bool winograd_gradients();
+
 /// Frees the Winograd path's transformed weights (conv2d.h) of convolutions that no longer exist:
-/// a destroyed model's, which would otherwise be freed only at the next transform. Called when a
-/// DiffusionPrior is destroyed and after each server job.
+/// a destroyed model's, which would otherwise be freed only at the next transform, and the idle
+/// workspaces of its calls. Called when a DiffusionPrior is destroyed and after each server job.
 void release_unused_winograd_weights();
 
 /// Parses "classic" | "sdpa" | "auto". \throw InvalidInput naming the value.

@@ -24,9 +24,12 @@ namespace dragd3d {
 
 namespace {
 std::atomic<bool> g_winograd{true};
+std::atomic<bool> g_winograd_gradients{true};
 }  // namespace
 
 void set_winograd_convolutions(bool on) { g_winograd.store(on); }
+void set_winograd_gradients(bool on) { g_winograd_gradients.store(on); }
+bool winograd_gradients() { return g_winograd_gradients.load(); }
 bool winograd_convolutions() { return g_winograd.load() && diffusers::detail::winograd_available(); }
 
 }  // namespace dragd3d
@@ -44,6 +47,12 @@ namespace {
 // for the encoder at 512²).
 constexpr int64_t kWinogradMinPixels = 64 * 64;          // weights kept (or room to keep them)
 constexpr int64_t kWinogradUncachedMinPixels = 128 * 128;  // weights transformed on each call
+// Nor with fewer input or output channels than this: oneDNN pads them to 16 and the reorders
+// dominate. Measured with conv3x3_bench (BENCHMARKS.md, issue 40), Winograd over direct: the VAE's
+// conv_in (3 → 128 channels at 512²) 3.3× without gradient and 1.3× with the input gradient, the
+// tiny golden VAE's 8 → 8 at 256² 4.1× and 2.1×; 16 → 16 at 64²-128² 0.74-0.87×, 128 → 128 at 512²
+// 0.46× and 0.33×.
+constexpr int64_t kWinogradMinChannels = 16;
 
 #if DRAGD3D_HAVE_DNNL
 using dnnl::memory;
@@ -96,11 +105,61 @@ memory user_memory(const at::Tensor& t) {
   return memory({{t.size(0), t.size(1), t.size(2), t.size(3)}, memory::data_type::f32, tag}, cpu_engine(), t.data_ptr());
 }
 
-/// A scratch buffer for `desc` from LibTorch's allocator (reused between calls, unlike a fresh mapping).
+/// A buffer for `desc` from LibTorch's allocator, owned by `owner`.
 memory scratch(const memory::desc& desc, at::Tensor& owner) {
   owner = at::empty({static_cast<int64_t>((desc.get_size() + 3) / 4)}, at::kFloat);
   return memory(desc, cpu_engine(), owner.data_ptr());
 }
+
+// The scratch memory of the Winograd calls (the input and output reordered to oneDNN's blocked
+// layout, and its scratchpad of transformed tiles: about 5× the input at 512² for 128 channels).
+// Each call leases one workspace, kept between calls and grown to the largest need, instead of
+// allocating its buffers afresh: between the activations autograd keeps alive, fresh ones of a
+// few hundred MiB each fragment the heap (the VAE encoder's forward + backward at 512² peaked at
+// 7.3 GiB that way, against 4.3 with the direct convolutions). One workspace per concurrent call
+// (two server jobs lease two); release_unused_winograd_weights() frees the idle ones.
+std::mutex g_workspace_mutex;
+std::vector<at::Tensor> g_idle_workspaces;
+
+class WorkspaceLease {
+ public:
+  explicit WorkspaceLease(int64_t bytes) {
+    {
+      std::lock_guard lock(g_workspace_mutex);
+      // The largest idle one (calls of one thread reuse theirs; a second job takes another).
+      auto best = g_idle_workspaces.end();
+      for (auto it = g_idle_workspaces.begin(); it != g_idle_workspaces.end(); ++it)
+        if (best == g_idle_workspaces.end() || it->nbytes() > best->nbytes()) best = it;
+      if (best != g_idle_workspaces.end()) {
+        buffer_ = std::move(*best);
+        g_idle_workspaces.erase(best);
+      }
+    }
+    if (!buffer_.defined() || static_cast<int64_t>(buffer_.nbytes()) < bytes) {
+      buffer_ = at::Tensor();  // freed before the larger one is allocated
+      buffer_ = at::empty({(bytes + 3) / 4}, at::kFloat);
+    }
+  }
+  ~WorkspaceLease() {
+    std::lock_guard lock(g_workspace_mutex);
+    g_idle_workspaces.push_back(std::move(buffer_));
+  }
+  WorkspaceLease(const WorkspaceLease&) = delete;
+  WorkspaceLease& operator=(const WorkspaceLease&) = delete;
+
+  /// A oneDNN memory for `desc` at the next free offset of the workspace.
+  memory take(const memory::desc& desc) {
+    void* at = static_cast<char*>(buffer_.data_ptr()) + used_;
+    used_ += aligned(static_cast<int64_t>(desc.get_size()));
+    TORCH_INTERNAL_ASSERT(used_ <= static_cast<int64_t>(buffer_.nbytes()), "winograd workspace overrun");
+    return memory(desc, cpu_engine(), at);
+  }
+  static int64_t aligned(int64_t bytes) { return (bytes + 4095) / 4096 * 4096; }
+
+ private:
+  at::Tensor buffer_;
+  int64_t used_ = 0;
+};
 
 // The weights of a convolution in its primitive's Winograd format (transformed tiles: 6×6 of F(4×4,
 // 3×3), 4× the weights' size; oneDNN takes F(2×2, 3×3) with 4×4 for some small shapes), kept while
@@ -208,32 +267,33 @@ at::Tensor winograd(const at::Tensor& x, const at::Tensor& weight, const at::Ten
   at::internal::lazy_init_num_threads();  // oneDNN's OpenMP team follows this thread's LibTorch count
   dnnl::stream stream(cpu_engine());
   memory x_mem = user_memory(xc), out_mem = user_memory(out);
-  at::Tensor src_buf, dst_buf;
-  memory src = x_mem, dst = out_mem;
-  if (p->pd.src_desc() != x_mem.get_desc()) {
-    src = scratch(p->pd.src_desc(), src_buf);
-    dnnl::reorder(x_mem, src).execute(stream, x_mem, src);
-  }
+  const bool reorder_src = p->pd.src_desc() != x_mem.get_desc(), reorder_dst = p->pd.dst_desc() != out_mem.get_desc();
   const auto w_buf = weights_for(*p, weight, transposed, stream);
   const memory w(p->pd.weights_desc(), cpu_engine(), w_buf.data_ptr());
-  if (p->pd.dst_desc() != out_mem.get_desc()) dst = scratch(p->pd.dst_desc(), dst_buf);
+  WorkspaceLease workspace((reorder_src ? WorkspaceLease::aligned(static_cast<int64_t>(p->pd.src_desc().get_size())) : 0) +
+                           (reorder_dst ? WorkspaceLease::aligned(static_cast<int64_t>(p->pd.dst_desc().get_size())) : 0) +
+                           WorkspaceLease::aligned(static_cast<int64_t>(p->pd.scratchpad_desc().get_size())));
+  memory src = reorder_src ? workspace.take(p->pd.src_desc()) : x_mem;
+  memory dst = reorder_dst ? workspace.take(p->pd.dst_desc()) : out_mem;
+  if (reorder_src) dnnl::reorder(x_mem, src).execute(stream, x_mem, src);
   std::unordered_map<int, memory> args{{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, w}, {DNNL_ARG_DST, dst}};
   at::Tensor bc;
   if (bias.defined()) {
     bc = bias.contiguous();
     args.emplace(DNNL_ARG_BIAS, memory({{O}, memory::data_type::f32, memory::format_tag::x}, cpu_engine(), bc.data_ptr()));
   }
-  at::Tensor scratchpad_buf;
-  args.emplace(DNNL_ARG_SCRATCHPAD, scratch(p->pd.scratchpad_desc(), scratchpad_buf));
+  args.emplace(DNNL_ARG_SCRATCHPAD, workspace.take(p->pd.scratchpad_desc()));
   p->conv.execute(stream, args);
-  if (dst != out_mem) dnnl::reorder(dst, out_mem).execute(stream, dst, out_mem);
+  if (reorder_dst) dnnl::reorder(dst, out_mem).execute(stream, dst, out_mem);
   stream.wait();
   return out;
 }
 
-/// Whether a 3×3 convolution of x [B, C, H, W] to O channels (weights kept or not) goes Winograd.
+/// Whether a 3×3 convolution of x [B, C, H, W] to O channels (weights kept or not) goes Winograd:
+/// enough channels, a kernel for the shape, and its weights kept or the output large.
 bool take_winograd(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias, bool transposed) {
   const int64_t C = weight.size(transposed ? 0 : 1), O = weight.size(transposed ? 1 : 0);
+  if (C < kWinogradMinChannels || O < kWinogradMinChannels) return false;
   const auto p = primitive_for(Shape{x.size(0), C, x.size(2), x.size(3), O, bias.defined()});
   return p && (x.size(2) * x.size(3) >= kWinogradUncachedMinPixels || weights_kept_or_fit(*p, weight, transposed));
 }
@@ -315,7 +375,7 @@ at::Tensor conv2d(const torch::nn::Conv2d& layer, const at::Tensor& x) {
   const bool needs_grad = grad_mode && (x.requires_grad() || !frozen);
   const auto is = [](const torch::ExpandingArray<2>& a, int64_t v) { return (*a)[0] == v && (*a)[1] == v; };
   const auto* padding = c10::get_if<torch::ExpandingArray<2>>(&o.padding());
-  if ((!needs_grad || frozen) && x.dim() == 4 && x.device().is_cpu() && x.scalar_type() == at::kFloat &&
+  if ((!needs_grad || (frozen && winograd_gradients())) && x.dim() == 4 && x.device().is_cpu() && x.scalar_type() == at::kFloat &&
       w.scalar_type() == at::kFloat && x.size(2) * x.size(3) >= kWinogradMinPixels && is(o.kernel_size(), 3) &&
       is(o.stride(), 1) && is(o.dilation(), 1) && padding && is(*padding, 1) && o.groups() == 1 &&
       c10::holds_alternative<torch::enumtype::kZeros>(o.padding_mode()) && winograd_convolutions()) {
@@ -333,8 +393,12 @@ namespace dragd3d {
 
 void release_unused_winograd_weights() {
 #if DRAGD3D_HAVE_DNNL
-  std::lock_guard lock(diffusers::g_weights_mutex);
-  diffusers::drop_dead_weights({nullptr, false});
+  {
+    std::lock_guard lock(diffusers::g_weights_mutex);
+    diffusers::drop_dead_weights({nullptr, false});
+  }
+  std::lock_guard lock(diffusers::g_workspace_mutex);
+  diffusers::g_idle_workspaces.clear();
 #endif
 }
 

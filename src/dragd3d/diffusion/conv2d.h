@@ -8,7 +8,8 @@ namespace dragd3d::diffusers {
 
 /// `layer->forward(x)`. On the CPU in float32, a 3×3 convolution with stride 1, padding 1 and one
 /// group runs as oneDNN's Winograd convolution (F(4×4, 3×3) for the models' shapes) when this
-/// oneDNN has one for the CPU (AVX-512 on x86) and its output has at least 64² pixels: 2–3× the
+/// oneDNN has one for the CPU (AVX-512 on x86), it has at least 16 input and output channels and
+/// its output at least 64² pixels: 2–3× the
 /// speed of the direct convolution LibTorch calls, for 4× fewer multiplications, and equal to it
 /// within a few 1e-6 of the output's scale. That holds with no gradient needed and under autograd
 /// with frozen weights (the prior's VAE encoder, differentiated to its input): the input gradient
