@@ -67,7 +67,7 @@ int run_arap(const ArapArgs& a) {
   return 0;
 }
 
-const Registrar registrar(20, [](CLI::App& parent) {
+const Registrar register_arap(20, [](CLI::App& parent) {
   auto args = std::make_shared<ArapArgs>();
   CLI::App* sub = parent.add_subcommand(
       "arap", "The ARAP baseline (CGAL Surface_mesh_deformation) on an edit specification's region and handles");

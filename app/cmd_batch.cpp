@@ -315,7 +315,7 @@ int run_batch(BatchArgs a) {
   return run_local(a, m, o);
 }
 
-const Registrar registrar(35, [](CLI::App& parent) {
+const Registrar register_batch(35, [](CLI::App& parent) {
   auto a = std::make_shared<BatchArgs>();
   CLI::App* sub = parent.add_subcommand(
       "batch", "Many edits at once: a manifest of cases × methods (dragd3d, ablation variants, ARAP), run locally "

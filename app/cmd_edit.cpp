@@ -206,7 +206,7 @@ int run_edit(const EditArgs& a) {
   return r.partial ? 128 + (interrupt_signal() > 0 ? interrupt_signal() : SIGINT) : 0;
 }
 
-const Registrar registrar(10, [](CLI::App& parent) {
+const Registrar register_edit(10, [](CLI::App& parent) {
   auto args = std::make_shared<EditArgs>();
   CLI::App* sub = parent.add_subcommand(
       "edit", "Run a DragD3D edit from an edit specification (JSON, see README); flags override the spec");

@@ -74,7 +74,7 @@ void print_text(const std::string& file, const Mesh& mesh, const MeshReport& r) 
   for (const auto& p : r.problems) std::printf("    - %s\n", p.message.c_str());
 }
 
-Registrar reg(90, [](CLI::App& parent) {
+const Registrar register_info(90, [](CLI::App& parent) {
   struct Args {
     std::string mesh;
     bool json = false;

@@ -132,7 +132,7 @@ int run_metrics(const MetricsArgs& a) {
   return 0;
 }
 
-const Registrar registrar(30, [](CLI::App& parent) {
+const Registrar register_metrics(30, [](CLI::App& parent) {
   auto args = std::make_shared<MetricsArgs>();
   CLI::App* sub = parent.add_subcommand("metrics", "Quality metrics of a result mesh against its input (docs/metrics.md)");
   sub->add_option("INPUT", args->input, "The input mesh (.obj, .ply, .off, .gltf, .glb)")->required();

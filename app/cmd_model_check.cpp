@@ -15,7 +15,7 @@ namespace {
 
 constexpr int kExitAboveTolerance = 3;
 
-Registrar reg(60, [](CLI::App& parent) {
+const Registrar register_model_check(60, [](CLI::App& parent) {
   struct Args {
     std::string model, case_file;
     ModelOptions options;

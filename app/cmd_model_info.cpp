@@ -150,7 +150,7 @@ void print_text(const SingleFileInfo& i) {
   for (size_t k = 0; k < i.ignored.size(); ++k) row(k == 0 ? "ignored" : "", i.ignored[k]);
 }
 
-Registrar reg(65, [](CLI::App& parent) {
+const Registrar register_model_info(65, [](CLI::App& parent) {
   struct Args {
     std::string model;
     bool json = false;

@@ -142,7 +142,7 @@ int run_render(const RenderArgs& a) {
   return 0;
 }
 
-Registrar reg(40, [](CLI::App& parent) {
+const Registrar register_render(40, [](CLI::App& parent) {
   auto args = std::make_shared<RenderArgs>();
   CLI::App* sub = parent.add_subcommand(
       "render", "Render a mesh from canonical views or a turntable into a contact sheet and per-view PNGs; "

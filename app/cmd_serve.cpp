@@ -180,7 +180,7 @@ int run_serve(const ServeArgs& a) {
   return 0;
 }
 
-const Registrar registrar(60, [](CLI::App& parent) {
+const Registrar register_serve(60, [](CLI::App& parent) {
   auto args = std::make_shared<ServeArgs>();
   CLI::App* sub = parent.add_subcommand(
       "serve", "The editor in the browser: click handles, drag them live, paint the region and the rigidity mask, "

@@ -22,7 +22,7 @@
 namespace dragd3d::app {
 namespace {
 
-Registrar reg(50, [](CLI::App& parent) {
+const Registrar register_txt2img(50, [](CLI::App& parent) {
   struct Args {
     std::string model, prompt, negative, out, latents, device = "cpu", dtype = "auto";
     int64_t steps = 30, size = 512;

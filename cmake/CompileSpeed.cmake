@@ -1,10 +1,31 @@
-# Compile less, and never twice: ccache as the compiler launcher where it is installed, and one
-# precompiled <torch/torch.h> shared by every LibTorch-heavy target (BENCHMARKS.md "Build times").
+# Compile less, and never twice: ccache as the compiler launcher where it is installed, one
+# precompiled <torch/torch.h> shared by every LibTorch-heavy target, and each module's sources
+# compiled in batches (BENCHMARKS.md "Build times").
 #   -DDRAGD3D_CCACHE=OFF   compile without ccache
 #   -DDRAGD3D_PCH=OFF      no precompiled headers (each translation unit parses LibTorch itself)
+#   -DDRAGD3D_UNITY=OFF    one translation unit per source (an edit then recompiles one file, not
+#                          its batch: for working on one module)
 
 option(DRAGD3D_CCACHE "Compile through ccache when it is installed" ON)
 option(DRAGD3D_PCH "Precompile <torch/torch.h> once for the LibTorch-heavy targets" ON)
+option(DRAGD3D_UNITY "Compile each library's and program's sources in batches (unity build)" ON)
+set(DRAGD3D_UNITY_BATCH 8 CACHE STRING "Sources per batch of the unity build")
+
+# A unity build: CMake compiles `target`'s sources DRAGD3D_UNITY_BATCH at a time as one
+# translation unit that includes them. Nearly every source includes LibTorch's headers, whose
+# parsing (or loading the precompiled one: several seconds for 600 MB) and whose inline templates'
+# code generation cost more than most files' own code; a batch pays them once. Sources' file-local
+# names (anonymous namespaces) must therefore be distinct within a module.
+function(dragd3d_unity target)
+  if(DRAGD3D_UNITY)
+    set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${DRAGD3D_UNITY_BATCH})
+    # GCC warns when a class with linkage (a pimpl's Impl) holds a type of an anonymous namespace
+    # that is not the main file's: in a batch, no source is the main file.
+    if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+      target_compile_options(${target} PRIVATE -Wno-subobject-linkage)
+    endif()
+  endif()
+endfunction()
 
 # Must run before the first target is created: targets copy the launcher when they are made.
 if(DRAGD3D_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
@@ -33,8 +54,10 @@ function(dragd3d_torch_pch target)
   endif()
   # Loading the 600 MB header costs a few seconds, more than a file that includes only
   # <ATen/core/Tensor.h> spends parsing it: only the sources that include <torch/torch.h> use it.
+  # In a unity build a batch holds several sources: it gets the header when any of the target's does.
   get_target_property(_srcs ${target} SOURCES)
   get_target_property(_dir ${target} SOURCE_DIR)
+  get_target_property(_unity ${target} UNITY_BUILD)
   set(_users 0)
   foreach(_s IN LISTS _srcs)
     get_filename_component(_abs "${_s}" ABSOLUTE BASE_DIR "${_dir}")
@@ -44,7 +67,7 @@ function(dragd3d_torch_pch target)
     endif()
     if(_hit)
       math(EXPR _users "${_users} + 1")
-    else()
+    elseif(NOT _unity)
       set_source_files_properties("${_s}" TARGET_DIRECTORY ${target} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
     endif()
   endforeach()

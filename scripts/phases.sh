@@ -1,6 +1,8 @@
 # Sourced by setup.sh and test.sh: `phase NAME` starts a timed phase (ending the one before),
 # `phases_done` ends the last and prints every phase's wall time.
-_phase_names=(); _phase_secs=(); _phase_name=""; _phase_start=0
+_phase_names=(); _phase_secs=(); _phase_name=""; _phase_start=0; _phases_begin=$(date +%s)
+# The wall time since the script began, as M:SS.
+phases_elapsed() { local s=$(($(date +%s) - _phases_begin)); printf '%d:%02d' $((s / 60)) $((s % 60)); }
 phase() {
   local now; now=$(date +%s)
   if [ -n "$_phase_name" ]; then _phase_names+=("$_phase_name"); _phase_secs+=($((now - _phase_start))); fi

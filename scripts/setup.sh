@@ -2,8 +2,9 @@
 # One command for a fresh Debian 12 machine: installs every dependency from Debian's archive,
 # extracts the CGAL demo meshes to data/, installs the editor's npm packages (web/), builds the dragd3d binary, the
 # Python module build/python/dragd3d/ and the Blender add-on build/blender/dragd3d_blender.zip (Release; only
-# what they need: scripts/test.sh builds the tests and benchmarks) and runs an example edit. Prints each phase's
-# wall time at the end. Compiles through ccache (installed here), so a rebuild is quick.
+# what they need: scripts/test.sh builds the tests and benchmarks) and runs an example edit right after the
+# binary, before the other two. Prints each phase's wall time at the end. Compiles through ccache (installed
+# here) in batches (a unity build), so a first build is about 6 minutes on 2 cores and a rebuild is quick.
 #   scripts/setup.sh                everything
 #   scripts/setup.sh --no-example   skip the example edit
 #   scripts/setup.sh --deps-only    only install packages and data (CI)
@@ -70,16 +71,24 @@ if [ -f web/package-lock.json ]; then
   fi
 fi
 
+# The binary first and its example edit at once (the first result), then the Python module and
+# the Blender add-on.
 if [ "$build" = 1 ]; then
   phase "configure (Release, build/)"
   cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
-  phase "build the dragd3d binary, the Python module and the Blender add-on's zip"
-  cmake --build build --target dragd3d dragd3d_python dragd3d_blender_zip
+  phase "build the dragd3d binary"
+  cmake --build build --target dragd3d
 fi
 
 if [ "$run_example" = 1 ]; then
   phase "example edit: examples/elephant_trunk.json"
   ./build/app/dragd3d edit examples/elephant_trunk.json --out out/elephant_trunk
+  echo "==> first result (out/elephant_trunk) $(phases_elapsed) after setup.sh started"
+fi
+
+if [ "$build" = 1 ]; then
+  phase "build the Python module and the Blender add-on's zip"
+  cmake --build build --target dragd3d_python dragd3d_blender_zip
 fi
 phases_done setup.sh
 if [ "$run_example" = 1 ]; then

@@ -19,7 +19,7 @@ using torch::autograd::tensor_list;
 
 namespace {
 
-const auto kF64 = torch::TensorOptions().dtype(torch::kFloat64);
+const auto kF64Options = torch::TensorOptions().dtype(torch::kFloat64);
 constexpr double kContinuation = 1e-3;  // c_lo = ε·kContinuation
 
 double log_barrier(double c, double e) {
@@ -130,7 +130,7 @@ FoldBarrier::FoldBarrier(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, con
     total += a2;
   }
   for (double& w : weight_) w /= total;
-  fixed_tensor_ = torch::empty({static_cast<int64_t>(fixed.rows()), 3}, kF64);
+  fixed_tensor_ = torch::empty({static_cast<int64_t>(fixed.rows()), 3}, kF64Options);
   std::copy(fixed_.begin(), fixed_.end(), fixed_tensor_.data_ptr<double>());
   const FaceGraph graph = face_graph(all);
   const int64_t E = graph.num_pairs();
@@ -182,7 +182,7 @@ at::Tensor FoldBarrier::orientation(const at::Tensor& Vin) const {
   check_vertices(Vin, n_);
   const at::Tensor V = Vin.detach().contiguous();
   solved_normals(data_of(V));
-  return torch::tensor(c_, kF64);
+  return torch::tensor(c_, kF64Options);
 }
 
 at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
@@ -235,7 +235,7 @@ at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
   st.active_faces = scan.active;
   st.active_creases = static_cast<int>(active_pairs.size());
   if (stats) *stats = st;
-  if (active_faces.empty() && active_pairs.empty()) return torch::zeros({}, kF64);  // inert: no node
+  if (active_faces.empty() && active_pairs.empty()) return torch::zeros({}, kF64Options);  // inert: no node
 
   // g_i = ∂L_fold/∂N_i of the faces the active terms touch.
   std::vector<int64_t>& slot = slot_;  // all −1 between evaluations: only touched entries are reset
@@ -265,13 +265,13 @@ at::Tensor FoldBarrier::loss(const at::Tensor& Vin, FoldStats* stats) const {
   for (int64_t i : touched) slot[i] = -1;
   const int64_t t = static_cast<int64_t>(touched.size());
   at::Tensor corners = torch::empty({t, 3}, torch::TensorOptions().dtype(torch::kInt64));
-  at::Tensor gN = torch::empty({t, 3}, kF64);
+  at::Tensor gN = torch::empty({t, 3}, kF64Options);
   for (int64_t r = 0; r < t; ++r)
     for (int q = 0; q < 3; ++q) {
       corners.data_ptr<int64_t>()[3 * r + q] = faces_[3 * touched[r] + q];
       gN.data_ptr<double>()[3 * r + q] = g[r][q];
     }
-  return FoldBarrierFn::apply(Vin, torch::full({}, value, kF64), corners, gN, fixed_tensor_);
+  return FoldBarrierFn::apply(Vin, torch::full({}, value, kF64Options), corners, gN, fixed_tensor_);
 }
 
 }  // namespace dragd3d

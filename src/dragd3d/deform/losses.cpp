@@ -79,7 +79,7 @@ FaceGraph face_graph(const Eigen::MatrixXi& F) {
 
 namespace {
 
-constexpr int64_t kGrain = 512;
+constexpr int64_t kLossGrain = 512;
 
 // n(d) and dn/dd·w for one difference vector of K entries (K fixed at compile time for 6 and 9).
 template <int K>
@@ -104,7 +104,7 @@ double difference_norm_forward(const double* p, int64_t m, const int64_t* pp, in
   std::vector<double> val(std::max(E, m));
   double total = 0;
   if (w) {
-    at::parallel_for(0, E, kGrain, [&](int64_t b, int64_t e) {
+    at::parallel_for(0, E, kLossGrain, [&](int64_t b, int64_t e) {
       double d[K];
       for (int64_t i = b; i < e; ++i) {
         const double* a = p + K * pp[2 * i];
@@ -116,7 +116,7 @@ double difference_norm_forward(const double* p, int64_t m, const int64_t* pp, in
     for (int64_t i = 0; i < E; ++i) total += val[i];  // fixed order: reproducible
   }
   if (u) {
-    at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+    at::parallel_for(0, m, kLossGrain, [&](int64_t b, int64_t e) {
       double d[K];
       for (int64_t i = b; i < e; ++i) {
         if (u[i] == 0) {
@@ -136,7 +136,7 @@ double difference_norm_forward(const double* p, int64_t m, const int64_t* pp, in
 template <int K>
 void difference_norm_backward(double go, int64_t m, const int64_t* off, const int64_t* inc, const double* edge_grad,
                               const double* face_grad, double* g) {
-  at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+  at::parallel_for(0, m, kLossGrain, [&](int64_t b, int64_t e) {
     for (int64_t i = b; i < e; ++i) {
       double acc[K];
       for (int t = 0; t < K; ++t) acc[t] = face_grad ? face_grad[K * i + t] : 0.0;
@@ -228,7 +228,7 @@ void pair_forward(const Block& A, const Block& B, int64_t m, const int64_t* pp, 
   std::vector<double> va(rows), vb(rows);
   total_a = total_b = 0;
   if (A.w || B.w) {
-    at::parallel_for(0, E, kGrain, [&](int64_t b, int64_t e) {
+    at::parallel_for(0, E, kLossGrain, [&](int64_t b, int64_t e) {
       double d[K];
       for (int64_t i = b; i < e; ++i) {
         const int64_t fi = pp[2 * i], fj = pp[2 * i + 1];
@@ -253,7 +253,7 @@ void pair_forward(const Block& A, const Block& B, int64_t m, const int64_t* pp, 
       for (int64_t i = 0; i < E; ++i) total_b += vb[i];
   }
   if (A.u || B.u) {
-    at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+    at::parallel_for(0, m, kLossGrain, [&](int64_t b, int64_t e) {
       double d[K];
       for (int64_t i = b; i < e; ++i) {
         double* g = fg + K2 * i;
@@ -282,7 +282,7 @@ template <int K>
 void pair_backward(double go, int64_t m, const int64_t* off, const int64_t* inc, const double* eg, const double* fg,
                    double* ga, double* gb) {
   constexpr int K2 = 2 * K;
-  at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+  at::parallel_for(0, m, kLossGrain, [&](int64_t b, int64_t e) {
     for (int64_t i = b; i < e; ++i) {
       double acc[K2];
       for (int t = 0; t < K2; ++t) acc[t] = fg ? fg[K2 * i + t] : 0.0;

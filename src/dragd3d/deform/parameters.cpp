@@ -72,7 +72,7 @@ void check_jacobians(const at::Tensor& J, const char* fn) {
                 "{}: J must be a CPU float64 tensor of shape [m, 3, 3]", fn);
 }
 
-constexpr int64_t kGrain = 256;
+constexpr int64_t kFaceGrain = 256;
 
 // Per face, the forward keeps what the backward needs: the 6-D frame's cache (R, |a|, |x × b|)
 // and P = S·J, so the backward rebuilds neither (no square roots or divisions twice).
@@ -90,7 +90,7 @@ class DeformedJacobiansFn : public torch::autograd::Function<DeformedJacobiansFn
     const double* j = Jc.data_ptr<double>();
     double* out = M.data_ptr<double>();
     double* pc = cache.data_ptr<double>();
-    at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+    at::parallel_for(0, m, kFaceGrain, [&](int64_t b, int64_t e) {
       for (int64_t i = b; i < e; ++i) {
         double* ci = pc + kCache * i;
         const Mat3 R = rotation_from_6d(r + 6 * i, ci);
@@ -121,7 +121,7 @@ class DeformedJacobiansFn : public torch::autograd::Function<DeformedJacobiansFn
     const double* g = gM.data_ptr<double>();
     double* pgr = gr.data_ptr<double>();
     double* pgs = gs.data_ptr<double>();
-    at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+    at::parallel_for(0, m, kFaceGrain, [&](int64_t b, int64_t e) {
       for (int64_t i = b; i < e; ++i) {
         const double* ci = pc + kCache * i;
         Eigen::Map<const Mat3> R(ci);
@@ -148,7 +148,7 @@ class DeformedJacobiansFreeFn : public torch::autograd::Function<DeformedJacobia
     const double* t = Tc.data_ptr<double>();
     const double* j = Jc.data_ptr<double>();
     double* out = M.data_ptr<double>();
-    at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+    at::parallel_for(0, m, kFaceGrain, [&](int64_t b, int64_t e) {
       for (int64_t i = b; i < e; ++i) {
         Eigen::Map<RowMat3>(out + 9 * i).noalias() =
             Eigen::Map<const RowMat3>(t + 9 * i) * Eigen::Map<const RowMat3>(j + 9 * i);
@@ -167,7 +167,7 @@ class DeformedJacobiansFreeFn : public torch::autograd::Function<DeformedJacobia
     const double* j = Jc.data_ptr<double>();
     const double* g = gM.data_ptr<double>();
     double* out = gT.data_ptr<double>();
-    at::parallel_for(0, m, kGrain, [&](int64_t b, int64_t e) {
+    at::parallel_for(0, m, kFaceGrain, [&](int64_t b, int64_t e) {
       for (int64_t i = b; i < e; ++i) {
         Eigen::Map<RowMat3>(out + 9 * i).noalias() =
             Eigen::Map<const RowMat3>(g + 9 * i) * Eigen::Map<const RowMat3>(j + 9 * i).transpose();

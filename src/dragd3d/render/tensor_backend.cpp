@@ -11,7 +11,7 @@ namespace dragd3d::detail {
 
 namespace {
 
-constexpr double kInvPi = 0.31830988618379067154;
+constexpr double kOneOverPi = 0.31830988618379067154;
 
 // Each pixel's face (0 on the background, so that gathers stay in range) and whether it is covered.
 struct PixelFaces {
@@ -133,7 +133,7 @@ at::Tensor shade_tensor(const SurfaceAttributes& surface, const at::Tensor& tri,
   };
   const at::Tensor c = (unit(N) * unit(D)).sum(2, true);  // n̂·l̂, [B, HW, 1]
   const at::Tensor L = at::relu(sp.two_sided ? c.abs() : c);
-  const at::Tensor k = sp.ambient + (sp.light_power * kInvPi) * L;
+  const at::Tensor k = sp.ambient + (sp.light_power * kOneOverPi) * L;
   const at::Tensor lit = A.to(at::kDouble) * k;
   const at::Tensor bg = at::tensor({sp.background[0], sp.background[1], sp.background[2]}, lit.options());
   return at::where(pf.covered.reshape({B, HW, 1}), lit, bg).to(rast.scalar_type()).reshape({B, H, W, 3});

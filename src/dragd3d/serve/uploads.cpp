@@ -19,7 +19,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::string lower(std::string s) {
+std::string lowercase(std::string s) {
   std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   return s;
 }
@@ -30,7 +30,7 @@ void check_name(const std::string& name) {
   for (char c : name) ok = ok && (std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-');
   DRAGD3D_CHECK(ok, "name = \"{}\": a file name of letters, digits, '.', '_' and '-' (not starting with '.', no folders)",
                 name);
-  const std::string ext = lower(fs::path(name).extension().string());
+  const std::string ext = lowercase(fs::path(name).extension().string());
   DRAGD3D_CHECK(ext == ".obj" || ext == ".off" || ext == ".ply", "name = \"{}\": expected a .obj, .off or .ply file", name);
   DRAGD3D_CHECK(fs::path(name).stem().string().size() > 0, "name = \"{}\": the file name has no stem", name);
 }
@@ -78,7 +78,7 @@ StoredUpload store_upload(const FileAccess& files, const std::string& name, cons
 
   const fs::path ext = fs::path(name).extension();
   const std::string stem = fs::path(name).stem().string();
-  const IncomingFile tmp(incoming, "upload" + lower(ext.string()), bytes);
+  const IncomingFile tmp(incoming, "upload" + lowercase(ext.string()), bytes);
   StoredUpload stored;
   try {
     // Read by the reader itself, as every later read will be: a material library or texture may
