@@ -79,19 +79,21 @@ set_tests_properties(package.deb PROPERTIES SKIP_RETURN_CODE 77)
 # The browser editor end to end: playwright-core (web/node_modules) driving Debian's chromium
 # (web/test/editor_test.mjs), on a copy of a CGAL demo mesh the setup extracts, plus the chair case
 # when ../shared exists. Skipped (exit 77, with the reason) without chromium or node_modules.
+# One browser test at a time (RESOURCE_LOCK), started first (COST: their seconds on 2 cores) beside
+# the other tests: run alone (RUN_SERIAL) their 260 s left a core idle and the suite took 17 min.
 find_program(DRAGD3D_NODE node)
 if(DRAGD3D_NODE)
   add_test(NAME web.editor COMMAND ${DRAGD3D_NODE} ${PROJECT_SOURCE_DIR}/web/test/editor_test.mjs
     --binary $<TARGET_FILE:dragd3d> --root ${DRAGD3D_DATA_DIR}/cgal/meshes --out ${CMAKE_CURRENT_BINARY_DIR}/web_editor)
-  set_tests_properties(web.editor PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL TRUE)
+  set_tests_properties(web.editor PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RESOURCE_LOCK browser COST 40)
   # The editor as a new user meets it (issue 29): one case per point, real mouse and key events.
   add_test(NAME web.editor_ux COMMAND ${DRAGD3D_NODE} ${PROJECT_SOURCE_DIR}/web/test/editor_ux_test.mjs
     --binary $<TARGET_FILE:dragd3d> --root ${DRAGD3D_DATA_DIR}/cgal/meshes --out ${CMAKE_CURRENT_BINARY_DIR}/web_editor_ux)
-  set_tests_properties(web.editor_ux PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL TRUE)
+  set_tests_properties(web.editor_ux PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RESOURCE_LOCK browser COST 110)
   # The editor's findings of issue 37, one case per row (a textured mesh the test writes).
   add_test(NAME web.editor_findings COMMAND ${DRAGD3D_NODE} ${PROJECT_SOURCE_DIR}/web/test/editor_findings_test.mjs
     --binary $<TARGET_FILE:dragd3d> --root ${DRAGD3D_DATA_DIR}/cgal/meshes --out ${CMAKE_CURRENT_BINARY_DIR}/web_editor_findings)
-  set_tests_properties(web.editor_findings PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RUN_SERIAL TRUE)
+  set_tests_properties(web.editor_findings PROPERTIES LABELS web SKIP_RETURN_CODE 77 TIMEOUT 900 RESOURCE_LOCK browser COST 110)
   # The page's pure logic (face-set runs, G / R / S maths, undo history) and its modules' layers
   # (no import cycle, no import upwards) under `node --test`.
   add_test(NAME web.unit COMMAND ${DRAGD3D_NODE} --test ${PROJECT_SOURCE_DIR}/web/test/unit/)
@@ -106,7 +108,7 @@ if(DRAGD3D_NODE)
   add_test(NAME web.batch_summary COMMAND ${DRAGD3D_NODE} ${PROJECT_SOURCE_DIR}/web/test/batch_summary_test.mjs
     --binary $<TARGET_FILE:dragd3d> --spec ${PROJECT_SOURCE_DIR}/examples/elephant_trunk.json
     --out ${CMAKE_CURRENT_BINARY_DIR}/batch_summary)
-  set_tests_properties(web.batch_summary PROPERTIES LABELS "web;batch" SKIP_RETURN_CODE 77 TIMEOUT 600)
+  set_tests_properties(web.batch_summary PROPERTIES LABELS "web;batch" SKIP_RETURN_CODE 77 TIMEOUT 600 RESOURCE_LOCK browser)
 endif()
 add_test(NAME batch.slurm_harness COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slurm_harness_test.sh)
 add_test(NAME batch.slurm COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch/slurm_batch_test.sh $<TARGET_FILE:dragd3d> ${DRAGD3D_DATA_DIR})
