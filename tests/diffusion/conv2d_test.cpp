@@ -32,6 +32,23 @@ struct Winograd {  // a scoped set_winograd_convolutions
   GTEST_SKIP() << "no oneDNN Winograd kernel on this build or CPU (it needs libdnnl-dev and "      \
                   "AVX-512): conv2d() is the module's forward"
 
+// A 3×3 convolution (padding 1) with frozen weights, as the prior's VAE encoder has them.
+torch::nn::Conv2d frozen_conv(int64_t C, int64_t O, bool bias = true) {
+  torch::nn::Conv2d layer(torch::nn::Conv2dOptions(C, O, 3).padding(1).bias(bias));
+  for (auto& p : layer->parameters()) p.requires_grad_(false);
+  return layer;
+}
+
+// A two-level VAE (32 and 64 channels): at 128² its first level's resnets take the Winograd path.
+AutoencoderKL small_vae() {
+  AutoencoderKLConfig config;
+  config.down_block_types = {"DownEncoderBlock2D", "DownEncoderBlock2D"};
+  config.up_block_types = {"UpDecoderBlock2D", "UpDecoderBlock2D"};
+  config.block_out_channels = {32, 64};
+  config.layers_per_block = 2;
+  return AutoencoderKL::from_config(config, 3);
+}
+
 TEST(Conv2d, WinogradPathEqualsTheConvolutionInBothLayouts) {
   SKIP_WITHOUT_WINOGRAD();
   torch::manual_seed(7);
@@ -163,12 +180,7 @@ TEST(Conv2d, AFullWeightCacheKeepsSmallConvolutionsDirect) {
 // agrees with the direct convolutions' to float32 rounding.
 TEST(Conv2d, VaeLatentsAgreeWithTheDirectConvolutions) {
   SKIP_WITHOUT_WINOGRAD();
-  AutoencoderKLConfig config;
-  config.down_block_types = {"DownEncoderBlock2D", "DownEncoderBlock2D"};
-  config.up_block_types = {"UpDecoderBlock2D", "UpDecoderBlock2D"};
-  config.block_out_channels = {32, 64};
-  config.layers_per_block = 2;
-  const auto vae = AutoencoderKL::from_config(config, 3);
+  const auto vae = small_vae();
   torch::manual_seed(9);
   const auto x = torch::rand({1, 3, 128, 128}) * 2 - 1;
   torch::NoGradGuard no_grad;
@@ -190,8 +202,7 @@ TEST(Conv2d, FrozenWeightsTakeTheWinogradPathForTheInputGradientToo) {
   torch::manual_seed(12);
   for (auto [B, C, O, H, W, bias] : {std::tuple{1, 32, 48, 128, 128, true}, {2, 16, 24, 131, 67, true},
                                      {1, 48, 16, 64, 96, false}}) {
-    torch::nn::Conv2d layer(torch::nn::Conv2dOptions(C, O, 3).padding(1).bias(bias));
-    for (auto& p : layer->parameters()) p.requires_grad_(false);
+    torch::nn::Conv2d layer = frozen_conv(C, O, bias);
     const auto x = torch::randn({B, C, H, W});
     const auto g = torch::randn({B, O, H, W});
     // The reference: the module's forward and its autograd gradient in float64.
@@ -233,8 +244,7 @@ TEST(Conv2d, FrozenWeightsTakeTheWinogradPathForTheInputGradientToo) {
 TEST(Conv2d, FrozenWeightsInputGradientMatchesFiniteDifferences) {
   SKIP_WITHOUT_WINOGRAD();
   torch::manual_seed(13);
-  torch::nn::Conv2d layer(torch::nn::Conv2dOptions(16, 20, 3).padding(1));
-  for (auto& p : layer->parameters()) p.requires_grad_(false);
+  torch::nn::Conv2d layer = frozen_conv(16, 20);
   const auto x = torch::randn({1, 16, 70, 65});
   const auto g = torch::randn({1, 20, 70, 65});
   const auto v = torch::randn_like(x);
@@ -259,8 +269,7 @@ TEST(Conv2d, FrozenWeightsInputGradientMatchesFiniteDifferences) {
 TEST(Conv2d, TransposedWeightsAreKeptAndFollowTheWeights) {
   SKIP_WITHOUT_WINOGRAD();
   torch::manual_seed(14);
-  torch::nn::Conv2d layer(torch::nn::Conv2dOptions(16, 24, 3).padding(1));
-  for (auto& p : layer->parameters()) p.requires_grad_(false);
+  torch::nn::Conv2d layer = frozen_conv(16, 24);
   const auto x = torch::randn({1, 16, 128, 128});
   const auto g = torch::randn({1, 24, 128, 128});
   const auto direct_grad = [&] {
@@ -296,12 +305,7 @@ TEST(Conv2d, TransposedWeightsAreKeptAndFollowTheWeights) {
 // the direct convolutions' to float32 rounding, as the latents themselves do.
 TEST(Conv2d, VaeInputGradientAgreesWithTheDirectConvolutions) {
   SKIP_WITHOUT_WINOGRAD();
-  AutoencoderKLConfig config;
-  config.down_block_types = {"DownEncoderBlock2D", "DownEncoderBlock2D"};
-  config.up_block_types = {"UpDecoderBlock2D", "UpDecoderBlock2D"};
-  config.block_out_channels = {32, 64};
-  config.layers_per_block = 2;
-  auto vae = AutoencoderKL::from_config(config, 3);
+  auto vae = small_vae();
   vae.set_requires_grad(false);
   torch::manual_seed(15);
   const auto x = torch::rand({1, 3, 128, 128}) * 2 - 1;
